@@ -1,0 +1,125 @@
+"""Walk log: what the plant recorded, saved and loaded as NPZ without pickle.
+
+Every array has one row per plant sample (index ``k``, time ``t[k]``) unless its name
+starts with ``event_`` (one row per event) or ``nmpc_`` (one row per control step).
+Positions are world coordinates ``(x, height)`` in the walking plane [m]: x forward, the
+second component is the paper's y (the URDF's z).
+
+Physical legs keep their identity across relabellings: ``stance_leg[k]`` is 0 when leg A
+is the model's stance leg (chain rooted at its ankle), 1 when leg B is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+PHASE_DSP = 0
+PHASE_SSP = 1
+
+#: Order of the rows of ``points``: SPEC section 1's chain from the stance ankle.
+POINT_NAMES = ("stance_ankle", "stance_knee", "hip", "torso_top", "swing_knee", "swing_ankle")
+
+#: name -> (per-sample trailing shape, dtype) of the sample arrays.
+SAMPLE_FIELDS = {
+    "t": ((), float),  # [s]
+    "phase": ((), np.int8),  # PHASE_DSP or PHASE_SSP
+    "stance_leg": ((), np.int8),  # 0: leg A is stance, 1: leg B is stance
+    "q": ((5,), float),  # Pinocchio joint angles [rad] (SPEC section 1)
+    "v": ((5,), float),  # joint velocities [rad/s]
+    "torque": ((5,), float),  # controller torque held on each joint [N m]
+    "disturbance": ((5,), float),  # external generalized torque T_ext [N m]
+    "stance_ankle_x": ((), float),  # x_b [m]
+    "points": ((6, 2), float),  # POINT_NAMES in world (x, height) [m]
+    "com": ((2,), float),  # centre of mass [m]
+    "com_velocity": ((2,), float),  # [m/s]
+    "stance_force": ((2,), float),  # ground reaction on the stance foot (x, vertical) [N]
+    "stance_cop_x": ((), float),  # centre of pressure of the stance foot [m]
+    "rear_force": ((2,), float),  # ground reaction on the rear foot in DSP, 0 in SSP [N]
+    "support_min": ((), float),  # support area [support_min, support_max] [m]
+    "support_max": ((), float),
+    "support_margin": ((), float),  # signed distance of CoM x to the nearest edge [m]
+    "constraint_error": ((), float),  # |Phi| of the DSP rear-foot constraint, 0 in SSP [m]
+}
+
+EVENT_FIELDS = {"event_time": float, "event_kind": str}  # kinds: liftoff, impact, push_start, push_end, fall
+
+NMPC_FIELDS = {
+    "nmpc_time": float,  # control instant [s]
+    "nmpc_phase": np.int8,
+    "nmpc_status": np.int8,  # 0 converged, 1 iteration cap, 2 failed (fallback used)
+    "nmpc_iterations": np.int32,
+    "nmpc_cost": float,
+    "nmpc_violation": float,  # max constraint violation of the accepted plan
+    "nmpc_ms": float,  # wall time of the solve [ms]
+}
+
+
+@dataclasses.dataclass
+class WalkLog:
+    """Arrays of one walk plus a JSON-able ``meta`` dict (config, fall time and reason)."""
+
+    arrays: dict[str, np.ndarray]
+    meta: dict
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        try:
+            return self.__dict__["arrays"][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.arrays["t"])
+
+    def events(self, kind: str) -> np.ndarray:
+        """Times [s] of the events of one kind."""
+        return self.arrays["event_time"][self.arrays["event_kind"] == kind]
+
+    def save(self, path: str | Path) -> Path:
+        """Write an NPZ (no pickled objects; ``meta`` stored as a JSON string)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, **self.arrays, meta_json=np.array(json.dumps(self.meta)))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "WalkLog":
+        with np.load(Path(path), allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files if k != "meta_json"}
+            meta = json.loads(str(data["meta_json"])) if "meta_json" in data.files else {}
+        return cls(arrays, meta)
+
+
+class LogRecorder:
+    """Appends samples, events and NMPC statistics; ``finish()`` returns a WalkLog."""
+
+    def __init__(self) -> None:
+        self._samples: dict[str, list] = {k: [] for k in SAMPLE_FIELDS}
+        self._events: list[tuple[float, str]] = []
+        self._nmpc: dict[str, list] = {k: [] for k in NMPC_FIELDS}
+
+    def sample(self, **values) -> None:
+        for key in SAMPLE_FIELDS:
+            self._samples[key].append(values[key])
+
+    def event(self, time: float, kind: str) -> None:
+        self._events.append((float(time), kind))
+
+    def nmpc(self, **values) -> None:
+        for key in NMPC_FIELDS:
+            self._nmpc[key].append(values[key])
+
+    def finish(self, meta: dict | None = None) -> WalkLog:
+        arrays = {}
+        for key, (shape, dtype) in SAMPLE_FIELDS.items():
+            rows = self._samples[key]
+            arrays[key] = np.array(rows, dtype=dtype).reshape((len(rows),) + shape)
+        arrays["event_time"] = np.array([e[0] for e in self._events], dtype=float)
+        arrays["event_kind"] = np.array([e[1] for e in self._events], dtype="<U16")
+        for key, dtype in NMPC_FIELDS.items():
+            arrays[key] = np.array(self._nmpc[key], dtype=dtype)
+        return WalkLog(arrays, dict(meta or {}))

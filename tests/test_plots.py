@@ -1,0 +1,152 @@
+"""Tests of biped5.plots on synthetic walk logs with known steps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from biped5.log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog
+from biped5.plots import FILE_NAMES, plot_walk, step_lengths, step_times
+
+DT = 0.005  # sample period [s]
+FOOT = 0.15  # F_L [m]
+DSP_TIME = 0.15  # DSP duration after each impact [s]
+# Dyadic lengths are exact in binary, so x_b(after) - x_b(before) reproduces them exactly.
+LENGTHS = (0.4375, 0.3125)  # [m]
+IMPACTS = (0.8025, 1.6025)  # between sample instants, like a located impact [s]
+PUSH = (1.46, 1.66)  # [s]
+
+
+def synthetic_log(t_end: float = 2.2, fall: bool = False, with_events: bool = True) -> WalkLog:
+    """A point-mass-like walker: parabolic swing, stance_ankle_x jumping by LENGTHS at
+    IMPACTS, DSP at the start and for DSP_TIME after each impact, and a piecewise-linear
+    CoM inside the support area that reaches x_b + 0.02 m at each liftoff."""
+    feet = np.cumsum((-0.3, 0.3) + LENGTHS)  # rear, stance, then each landing [m]
+    liftoffs = (0.3,) + tuple(t + DSP_TIME for t in IMPACTS)
+    knots_t = (0.0, liftoffs[0], IMPACTS[0], liftoffs[1], IMPACTS[1], liftoffs[2], 2.2)
+    knots_x = (-0.15, 0.02, 0.14, feet[2] + 0.02, feet[2] + 0.14, feet[3] + 0.02, feet[3] + 0.14)
+    rec = LogRecorder()
+    for t in np.arange(0.0, t_end + DT / 2, DT):
+        n = int(np.searchsorted(IMPACTS, t, side="right"))  # impacts so far
+        rear, stance = feet[n], feet[n + 1]
+        ssp = t >= liftoffs[n]
+        com_x = np.interp(t, knots_t, knots_x)
+        segment = min(int(np.searchsorted(knots_t, t, side="right")), len(knots_t) - 1)
+        com_speed = np.diff(knots_x)[segment - 1] / np.diff(knots_t)[segment - 1]
+        if ssp:
+            s = (t - liftoffs[n]) / (IMPACTS[n] - liftoffs[n]) if n < len(IMPACTS) else 0.0
+            swing = (rear + s * (feet[min(n + 2, len(feet) - 1)] - rear), 0.36 * s * (1 - s))
+            lo = stance
+        else:
+            swing, lo = (rear, 0.0), rear
+        hi = stance + FOOT
+        hip = (com_x, 0.70 + 0.01 * np.cos(4 * np.pi * t))
+        ankle = (stance, 0.0)
+        knee = ((ankle[0] + hip[0]) / 2, hip[1] / 2)
+        pushed = PUSH[0] <= t < PUSH[1]
+        bad = fall and t >= t_end - DT / 2  # last sample of a fall is non-finite
+        rec.sample(
+            t=t,
+            phase=PHASE_SSP if ssp else PHASE_DSP,
+            stance_leg=n % 2,
+            q=np.zeros(5),
+            v=np.zeros(5),
+            torque=250 * np.sin(2 * np.pi * t * np.arange(1, 6) / 3),
+            disturbance=[400.0 if pushed else 0.0, 0, 0, 0, 0],
+            stance_ankle_x=stance,
+            points=[ankle, knee, hip, (hip[0], hip[1] + 0.5), knee, swing],
+            com=(np.nan, np.nan) if bad else (com_x, 0.9),
+            com_velocity=(com_speed, 0.0),
+            stance_force=(0.0, 801.0),
+            stance_cop_x=stance + 0.05,
+            rear_force=(0.0, 0.0),
+            support_min=lo,
+            support_max=hi,
+            support_margin=np.nan if bad else min(com_x - lo, hi - com_x),
+            constraint_error=0.0,
+        )
+    if with_events:
+        for kind, when in (("impact", IMPACTS), ("liftoff", liftoffs), ("push_start", PUSH[:1]),
+                           ("push_end", PUSH[1:])):
+            for time in when:
+                if time <= t_end:
+                    rec.event(time, kind)
+    meta = {"mode": "adaptive"}
+    if fall:
+        rec.event(t_end, "fall")
+        meta.update(fell=True, fall_time=t_end, fall_reason="support")
+    return rec.finish(meta)
+
+
+@pytest.fixture
+def walk() -> WalkLog:
+    return synthetic_log()
+
+
+def assert_pngs(paths, out_dir) -> None:
+    """The four files exist and each is a real, non-blank image."""
+    assert [p.name for p in paths] == list(FILE_NAMES)
+    for path in paths:
+        assert path.parent == out_dir and path.is_file()
+        image = imread(path)
+        assert image.shape[0] > 400 and image.shape[1] > 400
+        rgb = image[..., :3].reshape(-1, 3)
+        assert np.ptp(rgb, axis=0).max() > 0.5  # not a single colour
+        assert np.mean(rgb.min(axis=1) < 0.9) > 0.01  # more than a blank page's worth of ink
+
+
+def test_step_lengths_exact(walk):
+    assert np.array_equal(step_lengths(walk), np.array(LENGTHS))
+
+
+def test_step_times_are_the_impact_events(walk):
+    assert np.array_equal(step_times(walk), np.array(IMPACTS))
+
+
+def test_step_times_without_events_use_the_first_sample_after_the_jump():
+    log = synthetic_log(with_events=False)
+    expected = [log.t[np.flatnonzero(log.t > t)[0]] for t in IMPACTS]
+    assert np.array_equal(step_times(log), expected)
+    assert np.array_equal(step_lengths(log), np.array(LENGTHS))
+
+
+def test_no_step_before_the_first_impact():
+    log = synthetic_log(t_end=0.5)
+    assert step_lengths(log).shape == (0,) and step_times(log).shape == (0,)
+
+
+def test_paper_like_lengths_to_rounding():
+    log = synthetic_log()
+    log.arrays["stance_ankle_x"] = np.where(log.t < IMPACTS[0], 0.0,
+                                            np.where(log.t < IMPACTS[1], 0.43, 0.75))
+    assert np.allclose(step_lengths(log), [0.43, 0.32], rtol=0, atol=1e-12)
+
+
+def test_plot_one_log(walk, tmp_path):
+    out = tmp_path / "one"
+    assert_pngs(plot_walk(walk, out), out)
+
+
+def test_plot_two_logs_after_save_and_load(walk, tmp_path):
+    fixed = WalkLog.load(synthetic_log(t_end=1.8, fall=True).save(tmp_path / "fixed.npz"))
+    out = tmp_path / "two"
+    assert_pngs(plot_walk([walk, fixed], out, labels=["adaptive", "fixed"]), out)
+
+
+def test_plot_fallen_log(tmp_path):
+    log = synthetic_log(t_end=1.7, fall=True)
+    assert_pngs(plot_walk([log], tmp_path), tmp_path)
+
+
+def test_fall_without_time_uses_last_sample(tmp_path):
+    log = synthetic_log(t_end=1.7, fall=True)
+    log.meta["fall_time"] = None
+    assert_pngs(plot_walk(log, tmp_path), tmp_path)
+
+
+def test_bad_arguments(walk, tmp_path):
+    with pytest.raises(ValueError):
+        plot_walk([], tmp_path)
+    with pytest.raises(ValueError):
+        plot_walk([walk, walk], tmp_path, labels=["only one"])
