@@ -263,7 +263,8 @@ class Plant:
         recorder = recorder if recorder is not None else LogRecorder()
         h = self.config.step
         n_steps = round(duration / h)
-        t_end = state.t + n_steps * h
+        t0 = state.t
+        t_end = t0 + n_steps * h
         push_edges = sorted({p.start for p in pushes} | {p.end for p in pushes})
         for p in pushes:
             if p.start >= state.t:
@@ -271,8 +272,12 @@ class Plant:
             recorder.event(p.end, "push_end")
         tau = np.zeros(5)
         step_index = 0
+        event_happened = False
         while state.t < t_end - 1e-12:
-            if step_index % steps_per_control == 0:
+            # Zero-order hold on the control grid; after a phase event the held torque
+            # belongs to the old phase (and, after an impact, to the old leg labels), so
+            # the controller is asked again at once.
+            if step_index % steps_per_control == 0 or event_happened:
                 tau = np.asarray(controller(state.t, state), dtype=float)
                 if tau.shape != (5,) or not np.all(np.isfinite(tau)):
                     raise StateError(f"controller returned {tau!r} at t = {state.t:.3f} s; expected 5 finite torques")
@@ -285,8 +290,13 @@ class Plant:
             if state.phase == PHASE_DSP and self.config.end_dsp_on_pull and measured["rear_force_z"] < 0:
                 recorder.event(state.t, "liftoff")
                 state = dataclasses.replace(state, phase=PHASE_SSP, rear_anchor=None)
-            state = self.advance(state, tau + disturbance, min(h, t_end - state.t), push_edges, recorder)
-            step_index += 1
+            phase_before = (state.phase, state.stance_leg)
+            next_grid = t0 + (step_index + 1) * h
+            state = self.advance(state, tau + disturbance, next_grid - state.t, push_edges, recorder)
+            event_happened = (state.phase, state.stance_leg) != phase_before
+            if state.t >= next_grid - 1e-12:
+                state = dataclasses.replace(state, t=next_grid)  # no round-off drift of the grid
+                step_index += 1
             if progress is not None:
                 progress(state.t)
         return SimulationResult(state, False, None, None)

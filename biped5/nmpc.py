@@ -1,0 +1,251 @@
+"""The NMPC problem of SPEC section 3: costs (eqs. 6-8) and constraints over the horizon.
+
+``HorizonProblem`` evaluates, for a torque sequence U (n_c, 5), the cost and the
+constraints ``c(U) <= 0`` of the current phase from a rollout of the prediction model,
+with their derivatives w.r.t. U. The cost is returned in the pieces an SQP treats
+exactly: a quadratic torque term, a linear term and weighted absolute values |r(U)|.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .errors import ConfigError
+from .log import PHASE_DSP, PHASE_SSP
+from .model import FOOT_LENGTH, THETA_FROM_Q, Biped
+from .plant import PlantState
+from .prediction import Predictor
+
+
+@dataclasses.dataclass(frozen=True)
+class NmpcConfig:
+    """NMPC parameters (paper section IV defaults; deviations flagged).
+
+    Attributes:
+        dt: control period Delta t [s]. n_p, n_c: prediction / control horizons [steps].
+        substeps: Euler substeps per dt in the prediction model.
+        desired_speed: xd_CoM^d [m/s]. liftoff_offset: dx [m].
+        mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
+        fixed_step_length: L_fix of fixed mode [m].
+        w1_dsp, w2_dsp, w3_dsp: DSP weights (eq. 6).
+        w11, w21, w31: SSP weights while the swing ankle is behind the stance ankle (V=1).
+            w21 < 0 rewards swing height (deviation D1, paper: 0).
+        w12, w32: SSP weights once it has passed it (V=2); w22 from eq. 8 with h, s.
+        weight_h [-], weight_s [m]: eq. 8's h and s.
+        torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
+        swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).
+        constraint_penalty: weight of the L1 penalty on softened state constraints.
+    """
+
+    dt: float = 0.02
+    n_p: int = 5
+    n_c: int = 3
+    substeps: int = 2
+    desired_speed: float = 0.3
+    liftoff_offset: float = 0.02
+    mode: str = "adaptive"
+    fixed_step_length: float = 0.43
+    w1_dsp: float = 0.001
+    w2_dsp: float = 1000.0
+    w3_dsp: float = 100.0
+    w11: float = 0.001
+    w21: float = -1000.0
+    w31: float = 100.0
+    w12: float = 0.001
+    w32: float = 100.0
+    weight_h: float = 500.0
+    weight_s: float = 0.05
+    torso_limit: float = math.radians(3.0)
+    knee_min: float = 0.1
+    knee_max: float = 2.0
+    hip_min: float = 0.68
+    hip_max: float = 0.72
+    swing_height_max: float = 0.1
+    torque_limit: float = 270.0
+    constraint_penalty: float = 1e5
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, message: str) -> None:
+            if not ok:
+                raise ConfigError(message)
+
+        for name in ("dt", "desired_speed", "weight_h", "weight_s", "swing_height_max",
+                     "torque_limit", "constraint_penalty", "fixed_step_length", "torso_limit"):
+            value = getattr(self, name)
+            need(isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
+                 f"{name} must be a finite number > 0, got {value!r}")
+        need(self.dt <= 0.1, f"dt must be in (0, 0.1] s, got {self.dt}")
+        for name in ("n_p", "n_c", "substeps"):
+            value = getattr(self, name)
+            need(isinstance(value, int) and 1 <= value <= 200, f"{name} must be an integer in [1, 200], got {value!r}")
+        need(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
+        need(self.mode in ("adaptive", "fixed"), f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
+        for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32", "liftoff_offset"):
+            value = getattr(self, name)
+            need(isinstance(value, (int, float)) and math.isfinite(value), f"{name} must be finite, got {value!r}")
+        need(0 < self.knee_min < self.knee_max, f"need 0 < knee_min < knee_max, got {self.knee_min}, {self.knee_max}")
+        need(0 < self.hip_min < self.hip_max, f"need 0 < hip_min < hip_max, got {self.hip_min}, {self.hip_max}")
+        need(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
+
+    def w22(self, com_x: float) -> float:
+        """Eq. (8) as printed: h exp((F_L + s) / (F_L + s - x_CoM)), x_CoM from the stance
+        ankle [m] (h e at x_CoM = 0). Fixed mode: the constant h e."""
+        if self.mode == "fixed":
+            return self.weight_h * math.e
+        denominator = max(FOOT_LENGTH + self.weight_s - com_x, 1e-3)
+        return self.weight_h * math.exp(min((FOOT_LENGTH + self.weight_s) / denominator, 50.0))
+
+
+#: Rows of the output vector evaluated at every predicted state.
+OUTPUTS = ("com_x", "com_vx", "hip_z", "tip_x", "tip_z", "tip_vx", "tip_vz", "torso", "knee1", "knee2")
+O = {name: k for k, name in enumerate(OUTPUTS)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """Cost pieces and constraints at U (flattened, n_u = 5 n_c), with derivatives.
+
+    cost(U) = sum(quad_weight * U^2) + linear + sum(abs_weight * |abs_residual|).
+    Constraints: constraint <= 0 (rows), all softened by the SQP.
+    """
+
+    U: np.ndarray
+    quad_weight: np.ndarray
+    linear: float
+    linear_grad: np.ndarray | None
+    abs_residual: np.ndarray
+    abs_jac: np.ndarray | None
+    abs_weight: np.ndarray
+    constraint: np.ndarray
+    constraint_jac: np.ndarray | None
+    outputs: np.ndarray  # (n_p, len(OUTPUTS)) predicted outputs
+
+    def cost(self) -> float:
+        return float(self.quad_weight @ self.U**2 + self.linear + self.abs_weight @ np.abs(self.abs_residual))
+
+    def violation(self) -> float:
+        return float(max(0.0, self.constraint.max(initial=0.0)))
+
+
+class HorizonProblem:
+    """One NMPC problem: the measured state fixes phase, V, w22 and the prediction start."""
+
+    def __init__(self, biped: Biped, config: NmpcConfig, predictor: Predictor | None = None) -> None:
+        self.biped, self.config = biped, config
+        self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps)
+        self.state: PlantState | None = None
+        self.n_u = 5 * config.n_c
+
+    def set_state(self, state: PlantState) -> None:
+        """Measure: phase, V (swing ankle behind or past the stance ankle), w22 (eq. 8)."""
+        self.state = state
+        kin = self.biped.kinematics(state.q, state.v)
+        self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
+        self.measured_com_x = float(kin.com[0])
+        self.w22 = self.config.w22(self.measured_com_x)
+
+    @property
+    def n_abs(self) -> int:
+        return self.config.n_p * (2 if self.state.phase == PHASE_DSP else 1)
+
+    @property
+    def n_constraints(self) -> int:
+        return self.config.n_p * (11 if self.state.phase == PHASE_DSP else 15)
+
+    def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
+        """Output vector (OUTPUTS) and its Jacobians w.r.t. q and v at one state."""
+        kin = self.biped.kinematics(q, v, derivatives)
+        theta = THETA_FROM_Q @ q
+        y = np.array([kin.com[0], kin.com_velocity[0], kin.hip[1], kin.swing_ankle[0], kin.swing_ankle[1],
+                      kin.swing_ankle_velocity[0], kin.swing_ankle_velocity[1],
+                      theta[2], theta[0] - theta[1], theta[4] - theta[3]])
+        if not derivatives:
+            return y, None, None
+        dq = np.zeros((10, 5))
+        dv = np.zeros((10, 5))
+        dq[0] = kin.com_jacobian[0]
+        dq[1], dv[1] = kin.com_velocity_dq[0], kin.com_jacobian[0]
+        dq[2] = kin.hip_jacobian[1]
+        dq[3:5] = kin.swing_ankle_jacobian
+        dq[5:7], dv[5:7] = kin.swing_ankle_velocity_dq, kin.swing_ankle_jacobian
+        dq[7] = THETA_FROM_Q[2]
+        dq[8] = THETA_FROM_Q[0] - THETA_FROM_Q[1]
+        dq[9] = THETA_FROM_Q[4] - THETA_FROM_Q[3]
+        return y, dq, dv
+
+    def evaluate(self, U: np.ndarray, derivatives: bool = True) -> Evaluation:
+        """Cost pieces and constraints at U (n_u,) [N m]."""
+        cfg, state = self.config, self.state
+        U = np.asarray(U, float)
+        rollout = self.predictor.rollout(state.phase, state.q, state.v, U.reshape(cfg.n_c, 5),
+                                         state.rear_anchor, derivatives)
+        Y = np.zeros((cfg.n_p, len(OUTPUTS)))
+        dY = np.zeros((cfg.n_p, len(OUTPUTS), self.n_u)) if derivatives else None
+        for i in range(cfg.n_p):
+            Y[i], dq, dv = self.outputs(rollout.q[i], rollout.v[i], derivatives)
+            if derivatives:
+                dY[i] = dq @ rollout.dq_dU[i] + dv @ rollout.dv_dU[i]
+        rows = self._constraint_rows(Y, dY)
+        constraint = np.concatenate([r[0] for r in rows])
+        constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
+        return self._cost(U, Y, dY, constraint, constraint_jac)
+
+    def _cost(self, U, Y, dY, constraint, constraint_jac) -> Evaluation:
+        cfg, n_p = self.config, self.config.n_p
+        d = dY is not None
+        speed_error = Y[:, O["com_vx"]] - cfg.desired_speed
+        speed_jac = dY[:, O["com_vx"]] if d else None
+        if self.state.phase == PHASE_DSP:
+            w1 = cfg.w1_dsp
+            position_error = Y[:, O["com_x"]] - cfg.liftoff_offset
+            abs_residual = np.concatenate((position_error, speed_error))
+            abs_jac = np.vstack((dY[:, O["com_x"]], speed_jac)) if d else None
+            abs_weight = np.concatenate((np.full(n_p, cfg.w2_dsp), np.full(n_p, cfg.w3_dsp)))
+            linear, linear_grad = 0.0, (np.zeros(self.n_u) if d else None)
+        else:
+            w1, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
+            abs_residual, abs_jac = speed_error, speed_jac
+            abs_weight = np.full(n_p, w3)
+            linear = w2 * Y[:, O["tip_z"]].sum()
+            linear_grad = w2 * dY[:, O["tip_z"]].sum(axis=0) if d else None
+        quad_weight = np.full(self.n_u, w1)
+        return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight,
+                          constraint, constraint_jac, Y)
+
+    def _constraint_rows(self, Y, dY):
+        """List of (values, jacobian) blocks, each block one constraint over the horizon."""
+        cfg = self.config
+        d = dY is not None
+
+        def upper(name, bound):  # y <= bound
+            return Y[:, O[name]] - bound, (dY[:, O[name]] if d else None)
+
+        def lower(name, bound):  # y >= bound
+            return bound - Y[:, O[name]], (-dY[:, O[name]] if d else None)
+
+        rows = [upper("torso", cfg.torso_limit), lower("torso", -cfg.torso_limit),
+                lower("knee1", cfg.knee_min), upper("knee1", cfg.knee_max),
+                lower("knee2", cfg.knee_min), upper("knee2", cfg.knee_max),
+                lower("com_vx", 0.0),
+                lower("hip_z", cfg.hip_min), upper("hip_z", cfg.hip_max),
+                upper("com_x", FOOT_LENGTH)]
+        if self.state.phase == PHASE_DSP:  # CoM ahead of the rear ankle
+            rows.append((Y[:, O["tip_x"]] - Y[:, O["com_x"]],
+                         (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))
+            return rows
+        rows += [lower("com_x", 0.0), lower("tip_z", 0.0), upper("tip_z", cfg.swing_height_max)]
+        # Constraint 6: 2 xd_CoM sin(pi/2 y_e / h_m) <= xd_e.
+        angle = 0.5 * math.pi * Y[:, O["tip_z"]] / cfg.swing_height_max
+        pace = 2 * Y[:, O["com_vx"]] * np.sin(angle) - Y[:, O["tip_vx"]]
+        pace_jac = None
+        if d:
+            pace_jac = (2 * np.sin(angle)[:, None] * dY[:, O["com_vx"]]
+                        + (2 * Y[:, O["com_vx"]] * np.cos(angle) * 0.5 * math.pi / cfg.swing_height_max)[:, None]
+                        * dY[:, O["tip_z"]] - dY[:, O["tip_vx"]])
+        rows.append((pace, pace_jac))
+        # Constraint 7: the swing ankle rises while behind the stance ankle, then descends.
+        rows.append(upper("tip_vz", 0.0) if self.swing_passed else lower("tip_vz", 0.0))
+        return rows
