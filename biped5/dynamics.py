@@ -62,11 +62,13 @@ class ConstrainedAcceleration:
         qdd: joint accelerations [rad/s^2].
         rear_force: lambda, the ground reaction on the rear foot (x, vertical) [N].
         derivatives: (dqdd_dq, dqdd_dv, dqdd_dtau) when asked for, else None.
+        rear_force_derivatives: (dlambda_dq, dlambda_dv, dlambda_dtau), or None.
     """
 
     qdd: np.ndarray
     rear_force: np.ndarray
     derivatives: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    rear_force_derivatives: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def constrained_acceleration(biped: Biped, q, v, tau, anchor, baumgarte=Baumgarte(),
@@ -108,8 +110,9 @@ def constrained_acceleration(biped: Biped, q, v, tau, anchor, baumgarte=Baumgart
     r2_dq = acc_dq[rows] + 2 * alpha * kin.swing_ankle_velocity_dq + beta**2 * J
     r2_dv = acc_dv[rows] + 2 * alpha * J
     sensitivity = -kkt_lu @ np.vstack((np.hstack((r1_dq, drnea_dv)), np.hstack((r2_dq, r2_dv))))
-    dqdd_dtau = kkt_lu[:nv, :nv]
-    return ConstrainedAcceleration(qdd, lam, (sensitivity[:nv, :nv], sensitivity[:nv, nv:], dqdd_dtau))
+    return ConstrainedAcceleration(
+        qdd, lam, (sensitivity[:nv, :nv], sensitivity[:nv, nv:], kkt_lu[:nv, :nv]),
+        (sensitivity[nv:, :nv], sensitivity[nv:, nv:], kkt_lu[nv:, :nv]))
 
 
 def impact_velocity(biped: Biped, q, v) -> tuple[np.ndarray, np.ndarray]:

@@ -38,6 +38,8 @@ class NmpcConfig:
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
         swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).
         constraint_penalty: weight of the L1 penalty on softened state constraints.
+        rear_force_min: DSP, least normal force on the rear foot [N] (deviation D2: the
+            paper has no such constraint; without it the rear foot pulls on the ground).
     """
 
     dt: float = 0.02
@@ -66,6 +68,7 @@ class NmpcConfig:
     swing_height_max: float = 0.1
     torque_limit: float = 270.0
     constraint_penalty: float = 1e5
+    rear_force_min: float = 20.0
 
     def __post_init__(self) -> None:
         def need(ok: bool, message: str) -> None:
@@ -153,7 +156,7 @@ class HorizonProblem:
 
     @property
     def n_constraints(self) -> int:
-        return self.config.n_p * (11 if self.state.phase == PHASE_DSP else 15)
+        return self.config.n_p * (12 if self.state.phase == PHASE_DSP else 15)
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vector (OUTPUTS) and its Jacobians w.r.t. q and v at one state."""
@@ -189,6 +192,9 @@ class HorizonProblem:
             if derivatives:
                 dY[i] = dq @ rollout.dq_dU[i] + dv @ rollout.dv_dU[i]
         rows = self._constraint_rows(Y, dY)
+        if state.phase == PHASE_DSP:  # the rear foot may only push: lambda_z >= min
+            rows.append((cfg.rear_force_min - rollout.rear_normal_force,
+                         -rollout.rear_normal_force_dU if derivatives else None))
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
         return self._cost(U, Y, dY, constraint, constraint_jac)

@@ -24,12 +24,16 @@ class Rollout:
     Attributes:
         q, v: (n_p, 5) [rad], [rad/s].
         dq_dU, dv_dU: (n_p, 5, 5 n_c) sensitivities, or None.
+        rear_normal_force: DSP, (n_p,) rear-foot lambda_z [N] at the last substep of each
+            interval (zeros in SSP); rear_normal_force_dU its (n_p, 5 n_c) derivative.
     """
 
     q: np.ndarray
     v: np.ndarray
     dq_dU: np.ndarray | None
     dv_dU: np.ndarray | None
+    rear_normal_force: np.ndarray
+    rear_normal_force_dU: np.ndarray | None
 
 
 def torque_index(i: int, n_c: int) -> int:
@@ -52,14 +56,18 @@ class Predictor:
         self.substeps, self.baumgarte = substeps, baumgarte
 
     def _acceleration(self, phase, q, v, tau, anchor, derivatives):
+        """(qdd, its partials, lambda_z, its partials); partials None unless derivatives."""
         if phase == PHASE_SSP:
             if not derivatives:
-                return dynamics.free_acceleration(self.biped.model, self.biped.data, q, v, tau), None
+                return dynamics.free_acceleration(self.biped.model, self.biped.data, q, v, tau), None, 0.0, None
             a, da_dq, da_dv, da_dtau = dynamics.free_acceleration_derivatives(
                 self.biped.model, self.biped.data, q, v, tau)
-            return a, (da_dq, da_dv, da_dtau)
+            return a, (da_dq, da_dv, da_dtau), 0.0, None
         solution = dynamics.constrained_acceleration(self.biped, q, v, tau, anchor, self.baumgarte, derivatives)
-        return solution.qdd, solution.derivatives
+        force_partials = None
+        if derivatives:
+            force_partials = tuple(d[1] for d in solution.rear_force_derivatives)
+        return solution.qdd, solution.derivatives, solution.rear_force[1], force_partials
 
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True) -> Rollout:
         """Predict from (q0, v0) under U (n_c, 5) [N m] held over each dt."""
@@ -69,12 +77,17 @@ class Predictor:
         dq = np.zeros((5, n_u))
         dv = np.zeros((5, n_u))
         qs, vs, dqs, dvs = [], [], [], []
+        forces = np.zeros(self.n_p)
+        forces_dU = np.zeros((self.n_p, n_u)) if derivatives else None
         for i in range(self.n_p):
             j = torque_index(i, self.n_c)
             tau = U[j]
             columns = slice(5 * j, 5 * j + 5)
             for _ in range(self.substeps):
-                a, partials = self._acceleration(phase, q, v, tau, anchor, derivatives)
+                a, partials, forces[i], force_partials = self._acceleration(phase, q, v, tau, anchor, derivatives)
+                if force_partials is not None:
+                    forces_dU[i] = force_partials[0] @ dq + force_partials[1] @ dv
+                    forces_dU[i, columns] += force_partials[2]
                 if derivatives:
                     da_dq, da_dv, da_dtau = partials
                     da_dU = da_dq @ dq + da_dv @ dv
@@ -89,5 +102,5 @@ class Predictor:
                 dqs.append(dq.copy())
                 dvs.append(dv.copy())
         if not derivatives:
-            return Rollout(np.array(qs), np.array(vs), None, None)
-        return Rollout(np.array(qs), np.array(vs), np.array(dqs), np.array(dvs))
+            return Rollout(np.array(qs), np.array(vs), None, None, forces, None)
+        return Rollout(np.array(qs), np.array(vs), np.array(dqs), np.array(dvs), forces, forces_dU)
