@@ -1,0 +1,230 @@
+"""The paper's scenario (SPEC section 4) as one call: config in, log and summary out."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .controller import NmpcController
+from .errors import ConfigError
+from .log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog
+from .model import FOOT_LENGTH, THETA_FROM_Q, Biped, double_support_posture, load_model
+from .nmpc import NmpcConfig
+from .plant import Plant, PlantConfig, PlantState, Push, require_finite_positive
+from .plots import step_lengths, step_times
+from .sqp import SqpSettings
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkConfig:
+    """One closed-loop run.
+
+    Attributes:
+        duration: simulated time [s].
+        push_torque: push on joint 1 (stance ankle) [N m]; 0 for none (SPEC section 4: 400).
+        push_start [s], push_duration [s]: the push window (paper: 1.46 s, 0.2 s).
+        hip_x [m], hip_height [m], feet_apart [m]: the initial DSP posture at rest, relative
+            to the front (stance) ankle; torso upright.
+        nmpc, sqp, plant: the controller, solver and plant settings.
+        urdf: robot description; None for the packaged one.
+    """
+
+    duration: float = 3.0
+    push_torque: float = 0.0
+    push_start: float = 1.46
+    push_duration: float = 0.2
+    hip_x: float = -0.10
+    hip_height: float = 0.70
+    feet_apart: float = 0.30
+    nmpc: NmpcConfig = NmpcConfig()
+    sqp: SqpSettings = SqpSettings()
+    plant: PlantConfig = PlantConfig()
+    urdf: str | None = None
+
+    def __post_init__(self) -> None:
+        require_finite_positive("duration [s]", self.duration, 3600.0)
+        if not math.isfinite(self.push_torque) or abs(self.push_torque) > 5000:
+            raise ConfigError(f"push_torque must be finite in [-5000, 5000] N m, got {self.push_torque}")
+        if self.push_torque != 0:
+            Push(self.push_start, self.push_duration)  # validates the window
+        for name, low, high in (("hip_height", 0.3, 0.82), ("feet_apart", 0.0, 0.8), ("hip_x", -0.8, 0.4)):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and low <= value <= high):
+                raise ConfigError(f"{name} must be in [{low}, {high}] m, got {value}")
+
+    @property
+    def pushes(self) -> tuple[Push, ...]:
+        if self.push_torque == 0:
+            return ()
+        return (Push(self.push_start, self.push_duration, (self.push_torque, 0, 0, 0, 0)),)
+
+
+def paper_scenario(mode: str = "adaptive", push: bool = True, **overrides) -> WalkConfig:
+    """SPEC section 4: two steps from DSP at rest, 400 N m push at 1.46 s for 0.2 s."""
+    nmpc = dataclasses.replace(NmpcConfig(), mode=mode)
+    return WalkConfig(duration=3.0, push_torque=400.0 if push else 0.0, nmpc=nmpc, **overrides)
+
+
+def initial_state(biped: Biped, config: WalkConfig) -> PlantState:
+    """DSP at rest in the configured posture, front ankle at x = 0."""
+    q = double_support_posture(config.hip_x, config.hip_height, config.feet_apart)
+    anchor = biped.kinematics(q, np.zeros(5)).swing_ankle
+    return PlantState(0.0, PHASE_DSP, q, np.zeros(5), 0.0, anchor, 0)
+
+
+@dataclasses.dataclass
+class WalkResult:
+    """A run's log, its summary (JSON-able) and the controller (for its reports)."""
+
+    log: WalkLog
+    summary: dict[str, Any]
+    controller: NmpcController
+
+
+def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder | None = None) -> WalkResult:
+    """Simulate the closed loop; a fall is a result (``summary['fell']``), not an error.
+
+    Args:
+        config: the run. progress: show a tqdm bar on stderr.
+        recorder: pass one in to keep the partial log if the run is interrupted.
+    """
+    biped = load_model(config.urdf)
+    recorder = recorder if recorder is not None else LogRecorder()
+    controller = NmpcController(biped, config.nmpc, config.sqp, recorder=recorder)
+    plant = Plant(biped, config.plant)
+    bar = None
+    callback = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(config.duration, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+        def callback(t: float) -> None:
+            done = min(round(t, 2), bar.total)
+            if done > bar.n:
+                bar.update(done - bar.n)
+    meta = {"mode": config.nmpc.mode, "config": config_dict(config)}
+    try:
+        result = plant.simulate(controller, initial_state(biped, config), config.duration,
+                                config.nmpc.dt, config.pushes, recorder, callback)
+    except BaseException as error:  # Ctrl-C or a failing callback: keep what was recorded
+        meta.update(fell=False, fall_time=None, fall_reason=None, interrupted=repr(error))
+        log = recorder.finish(meta)
+        error.partial_result = WalkResult(log, summarize(log, controller.failures), controller)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    meta.update(fell=result.fell, fall_time=result.fall_time, fall_reason=result.fall_reason)
+    log = recorder.finish(meta)
+    return WalkResult(log, summarize(log, controller.failures), controller)
+
+
+def config_dict(config: WalkConfig) -> dict:
+    """The config as plain JSON-able nested dicts."""
+    return dataclasses.asdict(config)
+
+
+def _percentiles(values: np.ndarray) -> dict:
+    if values.size == 0:
+        return {"median": None, "p95": None, "max": None}
+    return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95)), "max": float(values.max())}
+
+
+def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
+    """The figures of a run (issue #3's summary keys); units in the key docs of the README."""
+    a = log.arrays
+    t, phase = a["t"], a["phase"]
+    theta = a["q"] @ THETA_FROM_Q.T
+    ssp = phase == PHASE_SSP
+    dsp = phase == PHASE_DSP
+    x_b = a["stance_ankle_x"]
+    cop = a["stance_cop_x"]
+    cop_margin = np.minimum(cop - x_b, x_b + FOOT_LENGTH - cop)
+    forces = np.vstack((a["stance_force"], a["rear_force"][dsp]))
+    loaded = forces[:, 1] > 1e-9
+    friction = np.abs(forces[loaded, 0] / forces[loaded, 1])
+    duration = t[-1] - t[0] if t.size > 1 else 0.0
+
+    def extreme(fn, values):
+        return float(fn(values)) if values.size else None
+
+    return {
+        "fell": bool(log.meta.get("fell", False)),
+        "fall_time": log.meta.get("fall_time"),
+        "fall_reason": log.meta.get("fall_reason"),
+        "duration": float(duration),
+        "step_lengths": [float(x) for x in step_lengths(log)],
+        "step_times": [float(x) for x in step_times(log)],
+        "mean_speed": float((a["com"][-1, 0] - a["com"][0, 0]) / duration) if duration > 0 else 0.0,
+        "max_abs_torque": float(np.abs(a["torque"]).max()),
+        "hip_height_min": float(a["points"][:, 2, 1].min()),
+        "hip_height_max": float(a["points"][:, 2, 1].max()),
+        "torso_angle_min": float(theta[:, 2].min()),
+        "torso_angle_max": float(theta[:, 2].max()),
+        "swing_height_max": extreme(np.max, a["points"][ssp, 5, 1]),
+        "com_support_margin_min": float(a["support_margin"].min()),
+        "dsp_constraint_error_max": float(a["constraint_error"].max()),
+        "nmpc_ms": _percentiles(a["nmpc_ms"]),
+        "nmpc_solves": int(a["nmpc_ms"].size),
+        "nmpc_status_counts": {name: int(np.sum(a["nmpc_status"] == k))
+                               for k, name in enumerate(("converged", "iteration_cap", "failed"))},
+        "qp_failures": int(qp_failures if qp_failures is not None else np.sum(a["nmpc_status"] == 2)),
+        "max_constraint_violation": extreme(np.max, a["nmpc_violation"]),
+        "normal_force_min": {"stance": float(a["stance_force"][:, 1].min()),
+                             "rear": extreme(np.min, a["rear_force"][dsp, 1])},
+        "friction_ratio_max": extreme(np.max, friction),
+        "cop_margin_min": float(np.nanmin(cop_margin)),
+    }
+
+
+def write_outputs(result: WalkResult, log_path: Path | None = None, summary_path: Path | None = None) -> None:
+    """Save the log (NPZ) and the summary (JSON)."""
+    import json
+
+    if log_path is not None:
+        result.log.save(log_path)
+    if summary_path is not None:
+        summary_path = Path(summary_path)
+        summary_path.parent.mkdir(parents=True, exist_ok=True)
+        summary_path.write_text(json.dumps(result.summary, indent=2))
+
+
+_SECTIONS = {"nmpc": NmpcConfig, "sqp": SqpSettings, "plant": PlantConfig}
+
+
+def _build(cls, values: dict, where: str):
+    import difflib
+
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in values:
+        if key not in fields:
+            close = difflib.get_close_matches(key, fields, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise ConfigError(f"unknown key '{key}' in {where}{hint}; allowed: {sorted(fields)}")
+    try:
+        return cls(**values)
+    except TypeError as error:
+        raise ConfigError(f"{where}: {error}") from None
+
+
+def load_config(path: str | Path, **overrides) -> WalkConfig:
+    """Read a TOML file whose top-level keys are WalkConfig fields and whose tables
+    [nmpc], [sqp], [plant] map one-to-one onto NmpcConfig, SqpSettings, PlantConfig."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        import tomli as tomllib
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{path}: malformed TOML ({error})") from None
+    sections = {name: _build(cls, data.pop(name, {}), f"[{name}] of {path}") for name, cls in _SECTIONS.items()}
+    top = {**data, **overrides}
+    return _build(WalkConfig, {**top, **sections}, str(path))
