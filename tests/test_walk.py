@@ -1,0 +1,97 @@
+"""Closed loop: one step of the NMPC walk on the plant, with physical assertions; the CLI."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from biped5 import NmpcConfig, WalkConfig, run_walk
+from biped5.cli import main
+from biped5.model import FOOT_LENGTH
+
+
+@pytest.fixture(scope="module")
+def one_step():
+    """The undisturbed adaptive walk through its first step and into the next DSP."""
+    return run_walk(WalkConfig(duration=0.9))
+
+
+@pytest.mark.slow
+def test_one_step_lands_ahead_with_limits_held(one_step):
+    s, log = one_step.summary, one_step.log
+    assert not s["fell"], s["fall_reason"]
+    assert len(s["step_lengths"]) == 1
+    assert 0.2 < s["step_lengths"][0] < 0.7  # a real step, not a shuffle
+    assert list(log.arrays["event_kind"][:2]) == ["liftoff", "impact"]
+    assert s["max_abs_torque"] <= NmpcConfig().torque_limit + 1e-9
+    # soft state constraints: small logged violations are allowed, not hidden
+    assert 0.675 <= s["hip_height_min"] and s["hip_height_max"] <= 0.72 + 1e-3
+    assert s["swing_height_max"] <= 0.1 + 0.015
+    assert s["com_support_margin_min"] > -0.01  # never a fall
+    assert s["dsp_constraint_error_max"] < 1e-6
+    # In single support the stance foot must push. (At the very start of the first DSP the
+    # front foot pulls for ~50 ms: the NMPC constrains only the rear foot's force; the
+    # summary's normal_force_min reports it. Known limitation, see docs.)
+    ssp = log.phase == 1
+    assert log.stance_force[ssp, 1].min() > 0
+
+
+@pytest.mark.slow
+def test_one_step_moves_forward_at_about_the_desired_speed(one_step):
+    com_vx = one_step.log.com_velocity[:, 0]
+    assert np.all(com_vx > -0.05)  # xd_CoM >= 0 (soft)
+    assert 0.15 < one_step.summary["mean_speed"] < 0.45
+
+
+@pytest.mark.slow
+def test_physical_legs_keep_identity_across_the_impact(one_step):
+    log = one_step.log
+    k = int(np.argmax(np.diff(log.stance_leg) != 0)) + 1
+    # the new stance ankle is where the old swing ankle landed
+    assert math.isclose(log.points[k, 0, 0], log.points[k - 1, 5, 0], abs_tol=2e-3)
+    assert log.stance_leg[k] == 1 - log.stance_leg[k - 1]
+
+
+@pytest.mark.slow
+def test_cli_walk_writes_summary_and_log(tmp_path):
+    summary, npz = tmp_path / "s.json", tmp_path / "l.npz"
+    assert main(["walk", "--duration", "0.1", "--quiet", "--summary-json", str(summary), "--log", str(npz)]) == 0
+    data = json.loads(summary.read_text())
+    for key in ("fell", "fall_time", "fall_reason", "step_lengths", "step_times", "mean_speed", "max_abs_torque",
+                "hip_height_min", "hip_height_max", "torso_angle_min", "torso_angle_max", "swing_height_max",
+                "com_support_margin_min", "nmpc_ms", "qp_failures", "max_constraint_violation",
+                "normal_force_min", "friction_ratio_max", "cop_margin_min"):
+        assert key in data
+    assert np.load(npz, allow_pickle=False)["t"].size == 100
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--horizon", "0"], "n_p"),
+    (["--mode", "fixed", "--control-horizon", "9"], "n_c"),
+    (["--duration", "-1"], "duration"),
+    (["--push-torque", "400", "--push-duration", "-0.2"], "push duration"),
+    (["--speed", "nan"], "desired_speed"),
+])
+def test_cli_rejects_bad_input_naming_the_field(argv, field, capsys):
+    assert main(["walk", "--quiet", *argv]) == 2
+    assert field in capsys.readouterr().err
+
+
+def test_toml_config_rejects_unknown_and_malformed(tmp_path):
+    from biped5 import load_config
+    from biped5.errors import ConfigError
+
+    good = tmp_path / "good.toml"
+    good.write_text('duration = 1.5\n[nmpc]\nmode = "fixed"\n')
+    config = load_config(good)
+    assert config.duration == 1.5 and config.nmpc.mode == "fixed"
+    typo = tmp_path / "typo.toml"
+    typo.write_text("[nmpc]\nw_21 = -100\n")
+    with pytest.raises(ConfigError, match="w_21"):
+        load_config(typo)
+    broken = tmp_path / "broken.toml"
+    broken.write_text("duration = = 3\n")
+    with pytest.raises(ConfigError, match="malformed TOML"):
+        load_config(broken)
