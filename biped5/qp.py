@@ -59,9 +59,9 @@ class QpWorkspace:
             qp.settings.initial_guess = guess.NO_INITIAL_GUESS
             qp.init(H, g, None, None, C, l, u, l_box, u_box)
             self._initialised = True
-        else:
-            qp.update(H, g, None, None, C, l, u, l_box, u_box, update_preconditioner=True)
+        else:  # the guess must be set before update(), which acts on it
             qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT if warm_start else guess.NO_INITIAL_GUESS
+            qp.update(H, g, None, None, C, l, u, l_box, u_box, update_preconditioner=True)
         try:
             qp.solve()
         except Exception as error:  # never leak the engine's exception types

@@ -1,0 +1,265 @@
+"""The NMPC problem, its sensitivities, the SQP against SLSQP, config checks, fallback."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from biped5 import qp as qp_module
+from biped5.controller import NmpcController
+from biped5.dynamics import bias_forces
+from biped5.errors import ConfigError, SolverError
+from biped5.log import PHASE_DSP, PHASE_SSP
+from biped5.model import FOOT_LENGTH, double_support_posture, load_model
+from biped5.nmpc import HorizonProblem, NmpcConfig
+from biped5.plant import Plant, PlantState
+from biped5.prediction import Predictor
+from biped5.slsqp import solve_slsqp
+from biped5.sqp import STATUS_CONVERGED, STATUS_FAILED, SolveReport, SqpSettings, SqpSolver
+
+CONFIG = NmpcConfig()
+
+
+@pytest.fixture(scope="module")
+def biped():
+    return load_model()
+
+
+@pytest.fixture(scope="module")
+def states(biped):
+    """DSP at rest, then two states recorded from a short closed-loop run: mid-swing with
+    the swing ankle still behind the stance ankle (V = 1) and after it passed it (V = 2)."""
+    q0 = double_support_posture(-0.10, 0.70, 0.3)
+    zero = np.zeros(5)
+    anchor = biped.kinematics(q0, zero).swing_ankle
+    dsp = PlantState(0.0, PHASE_DSP, q0, zero, 0.0, anchor, 0)
+    plant, controller = Plant(biped), NmpcController(biped)
+    run = plant.simulate(controller, dsp, 0.40)
+    assert not run.fell, run.fall_reason
+    ssp_behind = run.final_state
+    run = plant.simulate(controller, ssp_behind, 0.15)
+    assert not run.fell, run.fall_reason
+    ssp_passed = run.final_state
+    for state, passed in ((ssp_behind, False), (ssp_passed, True)):
+        tip = biped.kinematics(state.q, state.v).swing_ankle
+        assert state.phase == PHASE_SSP, "the closed-loop run should be in single support here"
+        assert (tip[0] >= 0) == passed and tip[1] > 0.01, f"unexpected swing ankle {tip}"
+    return {"dsp": dsp, "ssp_behind": ssp_behind, "ssp_passed": ssp_passed}
+
+
+ALL_STATES = ("dsp", "ssp_behind", "ssp_passed")
+
+
+def problem_at(biped, state) -> HorizonProblem:
+    problem = HorizonProblem(biped, CONFIG)
+    problem.set_state(state)
+    return problem
+
+
+def gravity_guess(biped, state) -> np.ndarray:
+    """Gravity-compensation torques, held over the control horizon [N m]."""
+    return np.tile(bias_forces(biped.model, biped.data, state.q, np.zeros(5)), CONFIG.n_c)
+
+
+def perturbed_guess(biped, state, seed=0) -> np.ndarray:
+    return gravity_guess(biped, state) + np.random.default_rng(seed).normal(0.0, 5.0, 5 * CONFIG.n_c)
+
+
+def central_difference(function, U, eps):
+    """d function / dU by central differences, function returning an array; (..., n_u)."""
+    columns = []
+    for k in range(U.size):
+        step = np.zeros(U.size)
+        step[k] = eps
+        columns.append((np.asarray(function(U + step)) - np.asarray(function(U - step))) / (2 * eps))
+    return np.stack(columns, axis=-1)
+
+
+def assert_jacobian_close(analytic, numeric, rtol=1e-6):
+    scale = max(np.abs(analytic).max(), 1e-8)
+    assert np.abs(analytic - numeric).max() <= rtol * scale, np.abs(analytic - numeric).max() / scale
+
+
+# ------------------------------------------------------------------ sensitivities
+@pytest.mark.parametrize("name", ALL_STATES)
+def test_rollout_sensitivities_match_finite_differences(biped, states, name):
+    state = states[name]
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
+    U = perturbed_guess(biped, state)
+
+    def run(U, derivatives=False):
+        return predictor.rollout(state.phase, state.q, state.v, U.reshape(CONFIG.n_c, 5),
+                                 state.rear_anchor, derivatives)
+
+    rollout = run(U, True)
+    assert rollout.dq_dU.shape == (CONFIG.n_p, 5, U.size) == rollout.dv_dU.shape
+    eps = 1e-3  # [N m]
+    assert_jacobian_close(rollout.dq_dU, central_difference(lambda x: run(x).q, U, eps))
+    assert_jacobian_close(rollout.dv_dU, central_difference(lambda x: run(x).v, U, eps))
+    # Moves beyond the prediction's reach have no effect on the first interval.
+    assert np.all(rollout.dq_dU[0][:, 5:] == 0)
+    if state.phase == PHASE_DSP:
+        assert np.all(rollout.rear_normal_force > 0)  # at rest on both feet
+        assert_jacobian_close(rollout.rear_normal_force_dU,
+                              central_difference(lambda x: run(x).rear_normal_force, U, eps))
+    else:
+        assert np.all(rollout.rear_normal_force == 0)
+
+
+@pytest.mark.parametrize("name", ALL_STATES)
+def test_problem_jacobians_match_finite_differences(biped, states, name):
+    problem = problem_at(biped, states[name])
+    U = perturbed_guess(biped, states[name], seed=1)
+    ev = problem.evaluate(U, derivatives=True)
+    assert ev.abs_residual.size == problem.n_abs and ev.constraint.size == problem.n_constraints
+    assert ev.abs_jac.shape == (problem.n_abs, problem.n_u)
+    assert ev.constraint_jac.shape == (problem.n_constraints, problem.n_u)
+    eps = 1e-3
+
+    def values(U):
+        other = problem.evaluate(U, derivatives=False)
+        return np.concatenate((other.abs_residual, other.constraint, [other.linear]))
+
+    numeric = central_difference(values, U, eps)
+    n_a, n_g = problem.n_abs, problem.n_constraints
+    assert_jacobian_close(ev.abs_jac, numeric[:n_a])
+    assert_jacobian_close(ev.constraint_jac, numeric[n_a:n_a + n_g])
+    if states[name].phase == PHASE_DSP:
+        assert np.all(ev.linear_grad == 0) and np.all(numeric[-1] == 0)
+    else:
+        assert_jacobian_close(ev.linear_grad, numeric[-1])
+    # derivatives=False gives the same values
+    plain = problem.evaluate(U, derivatives=False)
+    np.testing.assert_allclose(plain.constraint, ev.constraint, rtol=0, atol=1e-12)
+    assert plain.cost() == pytest.approx(ev.cost(), rel=1e-12)
+
+
+# -------------------------------------------------------------- SQP against SLSQP
+def check_report(report: SolveReport, problem: HorizonProblem) -> None:
+    assert isinstance(report, SolveReport)
+    assert math.isfinite(report.cost) and math.isfinite(report.violation) and report.violation >= 0
+    assert report.status in (0, 1, 2)
+    assert report.iterations >= 1
+    assert report.wall_ms > 0
+    assert report.U.shape == (problem.n_u,) and np.all(np.isfinite(report.U))
+    assert np.all(np.abs(report.U) <= problem.config.torque_limit + 1e-9)
+    # cost and violation are those of the returned U
+    ev = problem.evaluate(report.U, derivatives=False)
+    assert report.cost == pytest.approx(ev.cost(), rel=1e-9, abs=1e-9)
+    assert report.violation == pytest.approx(ev.violation(), rel=1e-9, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def slsqp_reference(biped, states):
+    """SLSQP's optimum per state from the gravity-compensation guess."""
+    out = {}
+    for name in ALL_STATES:
+        problem = problem_at(biped, states[name])
+        out[name] = solve_slsqp(problem, gravity_guess(biped, states[name]))
+    return out
+
+
+@pytest.mark.parametrize("name", ALL_STATES)
+@pytest.mark.parametrize("settings", [SqpSettings(), SqpSettings(max_iterations=50)],
+                         ids=["default", "max50"])
+def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, settings):
+    problem = problem_at(biped, states[name])
+    solver = SqpSolver(problem, settings)
+    report = solver.solve(gravity_guess(biped, states[name]))
+    reference = slsqp_reference[name]
+    check_report(report, problem)
+    check_report(reference, problem)
+    assert reference.status == STATUS_CONVERGED, reference.message
+    assert report.status != STATUS_FAILED, report.message
+    sqp_merit = solver.merit(problem.evaluate(report.U, derivatives=False))
+    slsqp_merit = solver.merit(problem.evaluate(reference.U, derivatives=False))
+    assert abs(sqp_merit - slsqp_merit) <= 0.01 * abs(slsqp_merit), (sqp_merit, slsqp_merit)
+
+
+def test_slsqp_respects_iteration_cap(biped, states):
+    problem = problem_at(biped, states["ssp_behind"])
+    report = solve_slsqp(problem, gravity_guess(biped, states["ssp_behind"]), max_iter=2)
+    assert report.status == STATUS_FAILED and report.iterations <= 2
+    assert math.isfinite(report.cost) and report.wall_ms > 0
+
+
+def test_rti_and_single_iteration_reports(biped, states):
+    for name in ("dsp", "ssp_behind"):
+        problem = problem_at(biped, states[name])
+        for settings in (SqpSettings(rti=True, max_iterations=1), SqpSettings(max_iterations=1)):
+            check_report(SqpSolver(problem, settings).solve(gravity_guess(biped, states[name])), problem)
+
+
+# ------------------------------------------------------------------ configuration
+@pytest.mark.parametrize("changes, field", [
+    ({"n_c": 6, "n_p": 5}, "n_c"),
+    ({"dt": 0.0}, "dt"),
+    ({"dt": -0.02}, "dt"),
+    ({"w2_dsp": float("nan")}, "w2_dsp"),
+    ({"w31": float("nan")}, "w31"),
+    ({"mode": "clever"}, "mode"),
+])
+def test_config_validation(changes, field):
+    with pytest.raises(ConfigError, match=field):
+        NmpcConfig(**changes)
+
+
+def test_adaptive_weight_eq8():
+    config = NmpcConfig()
+    assert config.w22(0.0) == pytest.approx(config.weight_h * math.e, rel=1e-12)
+    xs = np.linspace(-0.2, FOOT_LENGTH, 41)
+    weights = np.array([config.w22(x) for x in xs])
+    assert np.all(np.isfinite(weights)) and np.all(np.diff(weights) > 0)
+    # printed form: h exp((F_L + s) / (F_L + s - x_CoM))
+    x = 0.07
+    s = config.weight_s
+    assert config.w22(x) == pytest.approx(config.weight_h * math.exp((FOOT_LENGTH + s) / (FOOT_LENGTH + s - x)))
+    fixed = NmpcConfig(mode="fixed")
+    assert {fixed.w22(x) for x in xs} == {fixed.w22(0.0)}
+
+
+# ----------------------------------------------------------------------- fallback
+def test_controller_falls_back_on_failed_status(biped, states, monkeypatch):
+    controller = NmpcController(biped)
+    plan = np.arange(15.0).reshape(3, 5)
+    controller.plan = plan.copy()
+
+    def failed(U0):
+        return SolveReport(np.full(15, np.nan), STATUS_FAILED, 1, math.inf, 0.0, 0.1, 0, "forced failure")
+
+    monkeypatch.setattr(controller.solver, "solve", failed)
+    torque = controller(0.0, states["dsp"])
+    np.testing.assert_array_equal(torque, plan[1])
+    assert controller.failures == 1
+    np.testing.assert_array_equal(controller.plan, np.vstack((plan[1:], plan[-1:])))
+    torque = controller(0.02, states["dsp"])  # and again: the plan keeps shifting
+    np.testing.assert_array_equal(torque, plan[2])
+    assert controller.failures == 2
+
+
+def test_controller_falls_back_when_qp_raises(biped, states, monkeypatch):
+    controller = NmpcController(biped)
+    plan = np.tile(gravity_guess(biped, states["ssp_behind"])[:5], (3, 1)) + np.arange(3.0)[:, None]
+    controller.plan = plan.copy()
+
+    def raises(self, *args, **kwargs):
+        raise SolverError("forced QP failure")
+
+    monkeypatch.setattr(qp_module.QpWorkspace, "solve", raises)
+    torque = controller(0.0, states["ssp_behind"])
+    np.testing.assert_array_equal(torque, plan[1])
+    assert controller.failures == 1
+    report = controller.reports[-1]
+    assert report.status == STATUS_FAILED and "forced QP failure" in report.message
+    assert report.iterations >= 1 and report.wall_ms > 0 and math.isfinite(report.cost)
+
+
+def test_controller_success_counts_no_failure(biped, states):
+    controller = NmpcController(biped)
+    torque = controller(0.0, states["dsp"])
+    assert controller.failures == 0 and torque.shape == (5,)
+    assert np.all(np.abs(torque) <= CONFIG.torque_limit)
+    np.testing.assert_array_equal(torque, controller.plan[0])
+    check_report(controller.reports[-1], controller.problem)
