@@ -1,0 +1,346 @@
+"""biped5.plant: energy conservation at the order of RK4, the DSP constraint under a PD
+controller, impact time against an independent bisection reference, event bookkeeping,
+lift-off, fall detection, input validation and the NPZ log round trip."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import lagrangian_reference as ref  # noqa: E402
+
+from biped5 import dynamics  # noqa: E402
+from biped5 import model as bm  # noqa: E402
+from biped5.errors import ConfigError, StateError  # noqa: E402
+from biped5.log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog  # noqa: E402
+from biped5.plant import Plant, PlantConfig, PlantState, Push  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def biped():
+    return bm.load_model()
+
+
+def zero_torque(t, state):
+    return np.zeros(5)
+
+
+def total_energy(biped, q, v):
+    return sum(biped.energy(q, v))
+
+
+def run(biped, state, duration, controller=zero_torque, **config):
+    recorder = LogRecorder()
+    result = Plant(biped, PlantConfig(**config)).simulate(controller, state, duration, recorder=recorder)
+    return result, recorder.finish()
+
+
+# ------------------------------------------------------------------ SSP energy
+def swinging_leg_state():
+    """Zero-torque SSP start with the swing leg swinging and its foot off the ground.
+
+    The straight pose is an equilibrium whose linearisation D qdd + K q = 0 has two
+    oscillatory modes (the swing leg bending at the knee) and three unstable ones (the
+    stance leg and torso toppling). Exciting only the two oscillatory modes keeps the
+    body up and the swing foot just above the ground (and never descending ahead of the
+    stance foot, so no impact) for 1 s, while the leg swings at 0.5-0.7 Hz (the foot
+    sweeps 0.22 m, joint speeds reach 2.4 rad/s, the stance side starts to topple).
+    """
+    q0 = np.zeros(5)
+    w, vectors = scipy.linalg.eigh(-ref.gravity_stiffness_q(q0), ref.mass_matrix_q(q0))
+    assert np.sum(w < 0) == 2  # -omega^2 of the two oscillatory modes, listed first
+    modes = [vectors[:, k] / vectors[np.argmax(np.abs(vectors[:, k])), k] for k in (0, 1)]
+    omegas = np.sqrt(-w[:2])
+    q = 0.15 * (modes[0] - modes[1])
+    v = 0.15 * (omegas[0] * modes[0] + omegas[1] * modes[1])
+    return PlantState(0.0, PHASE_SSP, q, v)
+
+
+def test_ssp_zero_torque_conserves_energy_at_rk4_order(biped):
+    state = swinging_leg_state()
+    e0 = total_energy(biped, state.q, state.v)
+    drifts = {}
+    for step in (2e-3, 1e-3):
+        result, log = run(biped, state, 1.0, step=step)
+        assert not result.fell and len(log.event_time) == 0, (result.fall_reason, log.event_kind)
+        assert result.final_state.t == pytest.approx(1.0, abs=1e-12)
+        assert np.all(log.phase == PHASE_SSP)
+        energies = [total_energy(biped, q, v) for q, v in zip(log.q, log.v)]
+        energies.append(total_energy(biped, result.final_state.q, result.final_state.v))
+        drifts[step] = np.max(np.abs(np.array(energies) - e0))
+        # the motion is not trivial: the swing leg swings, its foot stays off the ground
+        swing = log.points[:, 5]
+        assert np.ptp(swing[:, 0]) > 0.05 and swing[:, 1].min() > 0
+        assert np.abs(log.v).max() > 1.0
+    assert drifts[1e-3] < 1e-6
+    assert 10 < drifts[2e-3] / drifts[1e-3] < 22  # RK4: error ~ h^4
+
+
+# ------------------------------------------------------------------ DSP under PD control
+def pd_controller(biped, reference, rear_push=300.0, kp=800.0, kd=80.0):
+    """PD on all joints + gravity compensation; -J^T (0, rear_push) makes the rear foot
+    carry rear_push [N] so that it never pulls."""
+
+    def controller(t, state):
+        if state.phase != PHASE_DSP:
+            return np.zeros(5)
+        gravity = dynamics.bias_forces(biped.model, biped.data, state.q, np.zeros(5))
+        J = biped.kinematics(state.q, state.v).swing_ankle_jacobian
+        return gravity - J.T @ np.array([0.0, rear_push]) + kp * (reference(t) - state.q) - kd * state.v
+
+    return controller
+
+
+def dsp_state(biped, q):
+    anchor = biped.kinematics(q, np.zeros(5)).swing_ankle
+    return PlantState(0.0, PHASE_DSP, q, np.zeros(5), 0.0, anchor, 0)
+
+
+@pytest.mark.slow
+def test_dsp_pd_keeps_constraint(biped):
+    def reference(t):
+        return bm.double_support_posture(-0.15 + 0.03 * np.sin(np.pi * t),
+                                         0.70 + 0.04 * np.sin(1.6 * np.pi * t), 0.3)
+
+    state = dsp_state(biped, reference(0.0))
+    result, log = run(biped, state, 5.0, pd_controller(biped, reference))
+    assert not result.fell, result.fall_reason
+    assert result.final_state.t == pytest.approx(5.0)
+    assert np.all(log.phase == PHASE_DSP) and len(log.event_time) == 0
+    assert log.constraint_error.max() < 1e-6
+    # the rear ankle stays where it was put (world frame) and the motion is non-trivial
+    np.testing.assert_allclose(log.points[:, 5], np.tile(state.rear_anchor, (log.n_samples, 1)), atol=1e-6)
+    hip_height = log.points[:, 2, 1]
+    assert np.ptp(hip_height) > 0.06
+    assert log.rear_force[:, 1].min() > 0  # the rear foot pushes throughout
+    # the two feet carry the robot: mean vertical reaction = m g (no net vertical motion)
+    total_vertical = log.stance_force[:, 1] + log.rear_force[:, 1]
+    assert np.mean(total_vertical) == pytest.approx(biped.total_mass * 9.81, rel=1e-2)
+
+
+# ------------------------------------------------------------------ impact
+FALLING_FORWARD = (np.array([0.12, 0.06, 0.0, -0.30, -0.15]), np.array([0.4, 0.3, 0.2, 0.0, 0.0]))
+
+
+def reference_impact(q, v, h=5e-5, t_max=0.5):
+    """Impact time and landing point by an independent fine RK4 of the reference model
+    (zero torque), then bisection of the crossing step on the tip height."""
+    tau = np.zeros(5)
+
+    def step(q_, v_, dt):
+        def f(x, y):
+            return ref.free_acceleration_q(x, y, tau)
+        k1q, k1v = v_, f(q_, v_)
+        k2q, k2v = v_ + 0.5 * dt * k1v, f(q_ + 0.5 * dt * k1q, v_ + 0.5 * dt * k1v)
+        k3q, k3v = v_ + 0.5 * dt * k2v, f(q_ + 0.5 * dt * k2q, v_ + 0.5 * dt * k2v)
+        k4q, k4v = v_ + dt * k3v, f(q_ + dt * k3q, v_ + dt * k3v)
+        return q_ + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q), v_ + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+
+    def struck(q_):
+        tip = ref.point("swing_ankle", q_)
+        return tip[1] <= 0 and tip[0] > 0
+
+    t = 0.0
+    while t < t_max:
+        q_next, v_next = step(q, v, h)
+        if struck(q_next):
+            low, high = 0.0, h
+            while high - low > 1e-10:
+                middle = 0.5 * (low + high)
+                if struck(step(q, v, middle)[0]):
+                    high = middle
+                else:
+                    low = middle
+            q_hit, v_hit = step(q, v, high)
+            return t + high, q_hit, v_hit
+        q, v, t = q_next, v_next, t + h
+    raise AssertionError("no impact in the reference integration")
+
+
+def test_impact_time_events_and_relabelling(biped):
+    theta, thetad = FALLING_FORWARD
+    q, v = bm.q_from_theta(theta), bm.q_from_theta(thetad)
+    kin = biped.kinematics(q, v)
+    assert kin.swing_ankle[0] > 0 and kin.swing_ankle[1] > 0.01 and kin.swing_ankle_velocity[1] < 0
+    t_ref, q_hit, v_hit = reference_impact(q, v)
+    landing = ref.point("swing_ankle", q_hit)
+    assert abs(landing[1]) < 1e-9 and 0.05 < t_ref < 0.25
+
+    state = PlantState(0.0, PHASE_SSP, q, v, stance_ankle_x=0.5, stance_leg=0)
+    calls = []
+
+    def controller(t, s):
+        calls.append((t, s.phase))
+        return np.zeros(5)
+
+    result, log = run(biped, state, t_ref + 0.05, controller, end_dsp_on_pull=False)
+    assert not result.fell, result.fall_reason
+    assert list(log.event_kind) == ["impact"]
+    t_impact = log.events("impact")[0]
+    assert abs(t_impact - t_ref) < 1e-4
+
+    before, after = log.t < t_impact, log.t >= t_impact
+    assert before.sum() > 50 and after.sum() > 5
+    assert np.all(log.phase[before] == PHASE_SSP) and np.all(log.phase[after] == PHASE_DSP)
+    assert np.all(log.stance_leg[before] == 0) and np.all(log.stance_leg[after] == 1)
+    np.testing.assert_allclose(log.stance_ankle_x[before], 0.5)
+    np.testing.assert_allclose(log.stance_ankle_x[after], 0.5 + landing[0], atol=1e-5)
+    # the first DSP sample is the post-impact state at the impact instant
+    first = np.argmax(after)
+    assert log.t[first] == pytest.approx(t_impact, abs=1e-12)
+    # world points are continuous across the impact (same robot, new labels)
+    mapping = [5, 4, 2, 3, 1, 0]
+    np.testing.assert_allclose(log.points[first], log.points[first - 1][mapping], atol=0.01)
+    # the new rear foot is the old stance ankle, at rest; the old swing foot stopped too
+    final = result.final_state
+    assert final.phase == PHASE_DSP and final.stance_leg == 1
+    np.testing.assert_allclose(final.rear_anchor, (-landing[0], 0.0), atol=1e-5)
+    post = biped.kinematics(log.q[first], log.v[first])
+    np.testing.assert_allclose(post.swing_ankle_velocity, 0, atol=1e-9)
+    # time keeping: samples on the 1 ms grid plus the impact instant; the controller is
+    # called on the 20 ms grid (zero-order hold) and once more right after the impact
+    off_grid = np.abs(log.t / 1e-3 - np.round(log.t / 1e-3)) > 1e-9
+    np.testing.assert_allclose(log.t[off_grid], [t_impact], atol=1e-12)
+    assert result.final_state.t == pytest.approx(round((t_ref + 0.05) / 1e-3) * 1e-3, abs=1e-12)
+    call_times = np.array([c[0] for c in calls])
+    expected = np.sort(np.concatenate((np.arange(0, result.final_state.t - 1e-9, 0.02), [t_impact])))
+    np.testing.assert_allclose(call_times, expected, atol=1e-12)
+    assert [c[1] for c in calls if c[0] >= t_impact] == [PHASE_DSP] * int(np.sum(call_times >= t_impact))
+    # energy: conserved in flight, lost at the impact
+    e0 = total_energy(biped, q, v)
+    flight = [total_energy(biped, a, b) for a, b in zip(log.q[before], log.v[before])]
+    assert np.max(np.abs(np.array(flight) - e0)) < 1e-6
+    # (potential energy is measured from the stance ankle's height: both ankles are at 0)
+    assert total_energy(biped, log.q[first], log.v[first]) < e0 - 1e-3
+
+
+# ------------------------------------------------------------------ lift-off and falls
+@pytest.mark.parametrize("dx", [0.02, 0.04])
+def test_liftoff_when_com_reaches_front_foot(biped, dx):
+    def reference(t):
+        return bm.double_support_posture(-0.08 + 0.2 * min(t / 0.6, 1.0), 0.70, 0.3)
+
+    result, log = run(biped, dsp_state(biped, reference(0.0)), 1.0, pd_controller(biped, reference),
+                      liftoff_offset=dx)
+    assert "liftoff" in list(log.event_kind)
+    t_lift = log.events("liftoff")[0]
+    dsp, ssp = log.t < t_lift, log.t >= t_lift
+    assert np.all(log.phase[dsp] == PHASE_DSP) and log.phase[np.argmax(ssp)] == PHASE_SSP
+    assert np.all(log.com[dsp, 0] < dx) and np.all(log.rear_force[dsp, 1] > 0)
+    # lift-off was located, not just detected at the next sample
+    first = np.argmax(ssp)
+    assert log.t[first] == pytest.approx(t_lift, abs=1e-12)
+    assert log.com[first, 0] == pytest.approx(dx, abs=1e-6)
+    assert log.rear_force[first, 1] == 0 and log.constraint_error[first] == 0
+
+
+def test_zero_torque_from_upright_dsp_falls(biped):
+    state = dsp_state(biped, bm.double_support_posture(-0.15, 0.70, 0.3))
+    result, log = run(biped, state, 3.0)
+    assert result.fell
+    assert 0 < result.fall_time < 1.0
+    assert "hip height" in result.fall_reason or "CoM projection" in result.fall_reason
+    assert log.events("fall") == pytest.approx([result.fall_time])
+    assert log.t[-1] == pytest.approx(result.fall_time)
+    last_hip = log.points[-1, 2, 1]
+    assert last_hip < 0.5 or log.support_margin[-1] < -0.01
+    assert log.points[0, 2, 1] == pytest.approx(0.70)
+
+
+def test_non_finite_controller_output_raises(biped):
+    state = dsp_state(biped, bm.double_support_posture(-0.15, 0.70, 0.3))
+    with pytest.raises(StateError, match="controller"):
+        Plant(biped).simulate(lambda t, s: np.full(5, np.nan), state, 0.1)
+
+
+# ------------------------------------------------------------------ validation
+def test_push_validation():
+    with pytest.raises(ConfigError, match="duration"):
+        Push(1.0, -0.2)
+    with pytest.raises(ConfigError, match="duration"):
+        Push(1.0, 0.0)
+    with pytest.raises(ConfigError, match="start"):
+        Push(float("nan"), 0.2)
+    with pytest.raises(ConfigError, match="duration"):
+        Push(1.0, float("nan"))
+    with pytest.raises(ConfigError, match="torque"):
+        Push(1.0, 0.2, (400.0, np.nan, 0.0, 0.0, 0.0))
+    with pytest.raises(ConfigError, match="torque"):
+        Push(1.0, 0.2, (400.0, 0.0))
+    push = Push(1.46, 0.2)
+    assert push.end == pytest.approx(1.66)
+    np.testing.assert_array_equal(push.torque_at(1.5), (400, 0, 0, 0, 0))
+    np.testing.assert_array_equal(push.torque_at(1.7), np.zeros(5))
+
+
+def test_plant_state_validation():
+    with pytest.raises(StateError, match="finite"):
+        PlantState(0.0, PHASE_SSP, np.array([0, np.nan, 0, 0, 0]), np.zeros(5))
+    with pytest.raises(StateError, match="finite"):
+        PlantState(0.0, PHASE_SSP, np.zeros(5), np.array([0, 0, 0, np.inf, 0]))
+    with pytest.raises(StateError, match="rear_anchor"):
+        PlantState(0.0, PHASE_DSP, np.zeros(5), np.zeros(5))
+    with pytest.raises(StateError, match="phase"):
+        PlantState(0.0, 7, np.zeros(5), np.zeros(5))
+
+
+@pytest.mark.parametrize("step", [0.0, -1e-3, float("nan"), 0.5])
+def test_non_positive_or_huge_plant_step_raises(step):
+    with pytest.raises(ConfigError, match="plant step"):
+        PlantConfig(step=step)
+
+
+def test_control_period_must_be_a_multiple_of_the_step(biped):
+    state = dsp_state(biped, bm.double_support_posture(-0.15, 0.70, 0.3))
+    with pytest.raises(ConfigError, match="multiple"):
+        Plant(biped).simulate(zero_torque, state, 0.1, control_period=0.0205)
+
+
+def test_push_is_applied_in_the_plant(biped):
+    """A push on joint 1 shows in the disturbance log exactly over its window and pitches
+    the robot forward compared with the same run without it."""
+    q = bm.double_support_posture(-0.05, 0.70, 0.3)
+    reference = lambda t: q  # noqa: E731
+    state = dsp_state(biped, q)
+    push = Push(0.05, 0.05, (100.0, 0.0, 0.0, 0.0, 0.0))
+    recorder = LogRecorder()
+    Plant(biped).simulate(pd_controller(biped, reference), state, 0.12, pushes=[push], recorder=recorder)
+    log = recorder.finish()
+    active = (log.t >= 0.05) & (log.t < 0.1)
+    assert abs(active.sum() - 50) <= 1
+    np.testing.assert_array_equal(log.disturbance[active, 0], 100.0)
+    np.testing.assert_array_equal(log.disturbance[~active], 0.0)
+    assert list(log.event_kind[:2]) == ["push_start", "push_end"]
+    _, quiet = run(biped, state, 0.12, pd_controller(biped, reference))
+    assert log.com[-1, 0] > quiet.com[-1, 0] + 1e-4
+
+
+# ------------------------------------------------------------------ log round trip
+def test_log_save_load_round_trip(biped, tmp_path):
+    q = bm.double_support_posture(-0.15, 0.70, 0.3)
+    state = dsp_state(biped, q)
+    recorder = LogRecorder()
+    Plant(biped).simulate(pd_controller(biped, lambda t: q), state, 0.05,
+                          pushes=[Push(0.01, 0.01, (50.0, 0, 0, 0, 0))], recorder=recorder)
+    recorder.nmpc(nmpc_time=0.0, nmpc_phase=0, nmpc_status=0, nmpc_iterations=3, nmpc_cost=1.5,
+                  nmpc_violation=0.0, nmpc_ms=12.0)
+    meta = {"scenario": "round trip", "fall_time": None, "gains": [800.0, 80.0], "nested": {"dx": 0.02}}
+    log = recorder.finish(meta)
+    path = log.save(tmp_path / "sub" / "walk.npz")
+    with np.load(path, allow_pickle=False) as raw:  # readable without pickle
+        assert all(raw[k].dtype != object for k in raw.files)
+    loaded = WalkLog.load(path)
+    assert loaded.meta == meta
+    assert set(loaded.arrays) == set(log.arrays)
+    for key, value in log.arrays.items():
+        assert loaded.arrays[key].dtype == value.dtype, key
+        np.testing.assert_array_equal(loaded.arrays[key], value, err_msg=key)
+    assert loaded.n_samples == 50
+    np.testing.assert_array_equal(loaded.events("push_start"), [0.01])
+    assert loaded.q.shape == (50, 5) and loaded.points.shape == (50, 6, 2)
