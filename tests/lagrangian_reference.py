@@ -201,3 +201,13 @@ def angular_momentum_rate(q, v, qdd):
         a = jacobian_theta(c, theta) @ thetadd + drift_theta(c, theta, thetad)
         total += m * (p[1] * a[0] - p[0] * a[1])
     return float(total)
+
+
+def central_fd(fun, x, eps=1e-6):
+    """d fun / dx by central differences, columns per component of x (test helper)."""
+    columns = []
+    for k in range(len(x)):
+        step = np.zeros(len(x))
+        step[k] = eps
+        columns.append((np.asarray(fun(x + step)) - np.asarray(fun(x - step))) / (2 * eps))
+    return np.stack(columns, axis=-1)

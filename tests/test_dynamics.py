@@ -14,6 +14,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import lagrangian_reference as ref  # noqa: E402
+from lagrangian_reference import central_fd  # noqa: E402
 
 from biped5 import dynamics  # noqa: E402
 from biped5 import model as bm  # noqa: E402
@@ -26,13 +27,6 @@ def biped():
     return bm.load_model()
 
 
-def central_fd(fun, x, eps):
-    columns = []
-    for k in range(len(x)):
-        step = np.zeros(len(x))
-        step[k] = eps
-        columns.append((np.asarray(fun(x + step)) - np.asarray(fun(x - step))) / (2 * eps))
-    return np.stack(columns, axis=-1)
 
 
 def assert_close_relative(analytic, fd, rtol=1e-6):

@@ -12,6 +12,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import lagrangian_reference as ref  # noqa: E402
+from lagrangian_reference import central_fd  # noqa: E402
 
 from biped5 import dynamics  # noqa: E402
 from biped5 import model as bm  # noqa: E402
@@ -33,14 +34,6 @@ def random_states(seed: int, n: int = N_CONFIGS):
     return [(rng.uniform(-1.5, 1.5, 5), rng.normal(0.0, 1.5, 5)) for _ in range(n)]
 
 
-def central_fd(fun, x, eps=1e-6):
-    """d fun / dx by central differences, columns per component of x."""
-    columns = []
-    for k in range(len(x)):
-        step = np.zeros(len(x))
-        step[k] = eps
-        columns.append((np.asarray(fun(x + step)) - np.asarray(fun(x - step))) / (2 * eps))
-    return np.stack(columns, axis=-1)
 
 
 # ------------------------------------------------------------------ URDF == reference
