@@ -25,11 +25,17 @@ class NmpcConfig:
     """NMPC parameters (paper section IV defaults; deviations flagged).
 
     Attributes:
-        dt: control period Delta t [s]. n_p, n_c: prediction / control horizons [steps].
+        dt: control period Delta t [s]. n_p, n_c: prediction / control horizons [steps]
+            (n_p = 10 is deviation D4: the paper's 5 gives alternating long/short steps).
         substeps: Euler substeps per dt in the prediction model.
         desired_speed: xd_CoM^d [m/s]. liftoff_offset: dx [m].
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
-        fixed_step_length: L_fix of fixed mode [m].
+        fixed_step_length: L_fix of fixed mode [m] (default: the undisturbed adaptive
+            walk's step length, as SPEC asks); fixed_step_weight: weight of the fixed-mode
+            V=2 cost term sum |x_e - L_fix| that places the foot there [1/m].
+        max_step_length: SSP, the swing ankle stays within this distance ahead of the
+            stance ankle [m] (deviation D3: beyond ~0.435 m the next DSP cannot bring
+            the CoM over the front foot within the hip-height band).
         w1_dsp, w2_dsp, w3_dsp: DSP weights (eq. 6).
         w11, w21, w31: SSP weights while the swing ankle is behind the stance ankle (V=1).
             w21 < 0 rewards swing height (deviation D1, paper: 0).
@@ -43,13 +49,15 @@ class NmpcConfig:
     """
 
     dt: float = 0.02
-    n_p: int = 5
+    n_p: int = 10
     n_c: int = 3
     substeps: int = 2
     desired_speed: float = 0.3
     liftoff_offset: float = 0.02
     mode: str = "adaptive"
-    fixed_step_length: float = 0.43
+    fixed_step_length: float = 0.31
+    fixed_step_weight: float = 1000.0
+    max_step_length: float = 0.42
     w1_dsp: float = 0.001
     w2_dsp: float = 1000.0
     w3_dsp: float = 100.0
@@ -76,7 +84,8 @@ class NmpcConfig:
                 raise ConfigError(message)
 
         for name in ("dt", "desired_speed", "weight_h", "weight_s", "swing_height_max",
-                     "torque_limit", "constraint_penalty", "fixed_step_length", "torso_limit"):
+                     "torque_limit", "constraint_penalty", "fixed_step_length", "torso_limit",
+                     "max_step_length", "fixed_step_weight"):
             value = getattr(self, name)
             need(isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
                  f"{name} must be a finite number > 0, got {value!r}")
@@ -151,12 +160,19 @@ class HorizonProblem:
         self.w22 = self.config.w22(self.measured_com_x)
 
     @property
+    def places_foot(self) -> bool:
+        """Fixed mode, V = 2: the cost pulls the swing ankle to L_fix."""
+        return self.config.mode == "fixed" and self.state.phase == PHASE_SSP and self.swing_passed
+
+    @property
     def n_abs(self) -> int:
-        return self.config.n_p * (2 if self.state.phase == PHASE_DSP else 1)
+        """Number of absolute-value cost terms at the current state."""
+        return self.config.n_p * (2 if self.state.phase == PHASE_DSP or self.places_foot else 1)
 
     @property
     def n_constraints(self) -> int:
-        return self.config.n_p * (12 if self.state.phase == PHASE_DSP else 15)
+        """Number of constraint rows at the current state."""
+        return self.config.n_p * (12 if self.state.phase == PHASE_DSP else 16)
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vector (OUTPUTS) and its Jacobians w.r.t. q and v at one state."""
@@ -215,6 +231,10 @@ class HorizonProblem:
             w1, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
             abs_residual, abs_jac = speed_error, speed_jac
             abs_weight = np.full(n_p, w3)
+            if self.places_foot:
+                abs_residual = np.concatenate((abs_residual, Y[:, O["tip_x"]] - cfg.fixed_step_length))
+                abs_jac = np.vstack((abs_jac, dY[:, O["tip_x"]])) if d else None
+                abs_weight = np.concatenate((abs_weight, np.full(n_p, cfg.fixed_step_weight)))
             linear = w2 * Y[:, O["tip_z"]].sum()
             linear_grad = w2 * dY[:, O["tip_z"]].sum(axis=0) if d else None
         quad_weight = np.full(self.n_u, w1)
@@ -242,7 +262,9 @@ class HorizonProblem:
             rows.append((Y[:, O["tip_x"]] - Y[:, O["com_x"]],
                          (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))
             return rows
-        rows += [lower("com_x", 0.0), lower("tip_z", 0.0), upper("tip_z", cfg.swing_height_max)]
+        step_limit = cfg.fixed_step_length if cfg.mode == "fixed" else cfg.max_step_length
+        rows += [lower("com_x", 0.0), lower("tip_z", 0.0), upper("tip_z", cfg.swing_height_max),
+                 upper("tip_x", step_limit)]
         # Constraint 6: 2 xd_CoM sin(pi/2 y_e / h_m) <= xd_e.
         angle = 0.5 * math.pi * Y[:, O["tip_z"]] / cfg.swing_height_max
         pace = 2 * Y[:, O["com_vx"]] * np.sin(angle) - Y[:, O["tip_vx"]]

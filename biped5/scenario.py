@@ -137,6 +137,10 @@ def _percentiles(values: np.ndarray) -> dict:
 def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
     """The figures of a run (issue #3's summary keys); units in the key docs of the README."""
     a = log.arrays
+    if log.n_samples == 0:  # stopped before the first sample
+        return {"fell": bool(log.meta.get("fell", False)), "fall_time": log.meta.get("fall_time"),
+                "fall_reason": log.meta.get("fall_reason"), "duration": 0.0, "step_lengths": [],
+                "step_times": [], "nmpc_solves": 0, "qp_failures": int(qp_failures or 0)}
     t, phase = a["t"], a["phase"]
     theta = a["q"] @ THETA_FROM_Q.T
     ssp = phase == PHASE_SSP

@@ -34,7 +34,9 @@ class SqpSettings:
         step_tolerance: or when the accepted step is below this [N m].
         proximal: rho, the proximal weight on dU [1/(N m)^2].
         trust_radius: bound on each torque change per iteration [N m].
-        qp_eps_abs: ProxQP absolute tolerance.
+        qp_eps_abs: ProxQP absolute tolerance (1e-9 stalled at the iteration cap on 34 of
+            35 failing closed-loop QPs; 1e-7 solved all, torques within 0.01 N m).
+        max_soft_rows: size of the QP's working set of state-constraint rows (None: all).
     """
 
     max_iterations: int = 20
@@ -43,8 +45,9 @@ class SqpSettings:
     step_tolerance: float = 1e-4
     proximal: float = 1e-4
     trust_radius: float = 100.0
-    qp_eps_abs: float = 1e-9
+    qp_eps_abs: float = 1e-7
     armijo: float = 1e-4
+    max_soft_rows: int | None = 70
 
     def __post_init__(self) -> None:
         if not (isinstance(self.max_iterations, int) and 1 <= self.max_iterations <= 1000):
@@ -83,40 +86,60 @@ class SqpSolver:
     def _workspace(self, n: int, n_in: int) -> QpWorkspace:
         key = (n, n_in)
         if key not in self._workspaces:
-            self._workspaces[key] = QpWorkspace(n, n_in, eps_abs=self.settings.qp_eps_abs)
+            self._workspaces[key] = QpWorkspace(n, n_in, eps_abs=self.settings.qp_eps_abs, diagonal_hessian=True)
         return self._workspaces[key]
 
     def qp_step(self, ev: Evaluation):
-        """Solve the QP model at ev; returns (dU, predicted merit decrease, QP solution)."""
-        n_u, n_a, n_g = ev.U.size, ev.abs_residual.size, ev.constraint.size
+        """Solve the QP model at ev; returns (dU, predicted merit decrease, QP solution).
+
+        Working set: only the ``max_soft_rows`` constraint rows closest to active enter the
+        QP (a fixed size, so one ProxQP workspace serves every solve). If the step is
+        predicted to violate a row left out, the set is rebuilt from the predicted values
+        and the QP solved once more. The merit and the line search always use every row.
+        """
+        n_rows = ev.constraint.size
+        k = min(self.settings.max_soft_rows or n_rows, n_rows)
+        rows = np.argsort(-ev.constraint, kind="stable")[:k]
+        dU, solution = self._solve_qp(ev, rows)
+        predicted = ev.constraint + ev.constraint_jac @ dU
+        left_out = np.ones(n_rows, bool)
+        left_out[rows] = False
+        if np.any(predicted[left_out] > 0):
+            rows = np.argsort(-np.maximum(ev.constraint, predicted), kind="stable")[:k]
+            dU, solution = self._solve_qp(ev, rows)
+        mu = self.problem.config.constraint_penalty
+        model_merit = (ev.quad_weight @ (ev.U + dU) ** 2 + ev.linear + ev.linear_grad @ dU
+                       + ev.abs_weight @ np.abs(ev.abs_residual + ev.abs_jac @ dU)
+                       + mu * np.maximum(ev.constraint + ev.constraint_jac @ dU, 0).sum())
+        return dU, self.merit(ev) - model_merit, solution
+
+    def _solve_qp(self, ev: Evaluation, rows: np.ndarray):
+        """The QP in (dU, epigraph slacks, slacks of the given constraint rows)."""
+        n_u, n_a, n_g = ev.U.size, ev.abs_residual.size, rows.size
         n = n_u + n_a + n_g
         mu = self.problem.config.constraint_penalty
-        H = np.zeros((n, n))
-        H[np.diag_indices(n_u)] = 2 * ev.quad_weight + self.settings.proximal
-        H[np.arange(n_u, n), np.arange(n_u, n)] = 1e-9
-        g = np.concatenate((2 * ev.quad_weight * ev.U + ev.linear_grad, ev.abs_weight, np.full(n_g, mu)))
-        C = np.zeros((2 * n_a + n_g, n))
-        C[:n_a, :n_u], C[:n_a, n_u:n_u + n_a] = ev.abs_jac, -np.eye(n_a)
-        C[n_a:2 * n_a, :n_u], C[n_a:2 * n_a, n_u:n_u + n_a] = -ev.abs_jac, -np.eye(n_a)
-        C[2 * n_a:, :n_u], C[2 * n_a:, n_u + n_a:] = ev.constraint_jac, -np.eye(n_g)
-        u = np.concatenate((-ev.abs_residual, ev.abs_residual, -ev.constraint))
-        l = np.full(u.size, -1e20)
-        limit, radius = self.problem.config.torque_limit, self.settings.trust_radius
-        l_box = np.concatenate((np.maximum(-limit - ev.U, -radius), np.zeros(n_a + n_g)))
-        u_box = np.concatenate((np.minimum(limit - ev.U, radius), np.full(n_a + n_g, 1e20)))
         # Scaling for ProxQP: torques in units of TORQUE_SCALE, cost divided by mu / 100
         # (unscaled, its infeasibility detection misfires on these ill-scaled QPs).
         scale = np.ones(n)
         scale[:n_u] = TORQUE_SCALE
         cost_scale = 100.0 / mu
-        solution = self._workspace(n, u.size).solve(
-            cost_scale * H * np.outer(scale, scale), cost_scale * g * scale, C * scale, l, u,
-            l_box / scale, u_box / scale)
-        dU = TORQUE_SCALE * solution.x[:n_u]
-        model_merit = (ev.quad_weight @ (ev.U + dU) ** 2 + ev.linear + ev.linear_grad @ dU
-                       + ev.abs_weight @ np.abs(ev.abs_residual + ev.abs_jac @ dU)
-                       + mu * np.maximum(ev.constraint + ev.constraint_jac @ dU, 0).sum())
-        return dU, self.merit(ev) - model_merit, solution
+        H_diagonal = np.full(n, 1e-9)
+        H_diagonal[:n_u] = 2 * ev.quad_weight + self.settings.proximal
+        H = np.diag(cost_scale * H_diagonal * scale**2)
+        g = cost_scale * scale * np.concatenate(
+            (2 * ev.quad_weight * ev.U + ev.linear_grad, ev.abs_weight, np.full(n_g, mu)))
+        C = np.zeros((2 * n_a + n_g, n))
+        J = TORQUE_SCALE * ev.abs_jac
+        C[:n_a, :n_u], C[:n_a, n_u:n_u + n_a] = J, -np.eye(n_a)
+        C[n_a:2 * n_a, :n_u], C[n_a:2 * n_a, n_u:n_u + n_a] = -J, -np.eye(n_a)
+        C[2 * n_a:, :n_u], C[2 * n_a:, n_u + n_a:] = TORQUE_SCALE * ev.constraint_jac[rows], -np.eye(n_g)
+        u = np.concatenate((-ev.abs_residual, ev.abs_residual, -ev.constraint[rows]))
+        l = np.full(u.size, -1e20)
+        limit, radius = self.problem.config.torque_limit, self.settings.trust_radius
+        l_box = np.concatenate((np.maximum(-limit - ev.U, -radius) / TORQUE_SCALE, np.zeros(n_a + n_g)))
+        u_box = np.concatenate((np.minimum(limit - ev.U, radius) / TORQUE_SCALE, np.full(n_a + n_g, 1e20)))
+        solution = self._workspace(n, u.size).solve(H, g, C, l, u, l_box, u_box)
+        return TORQUE_SCALE * solution.x[:n_u], solution
 
     def solve(self, U0: np.ndarray) -> SolveReport:
         """Run SQP from the initial guess U0 (n_u,) [N m] on the problem's current state."""
@@ -137,19 +160,19 @@ class SqpSolver:
             if not solution.solved:
                 return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, f"QP {solution.status}")
             if s.rti:
-                ev = self.problem.evaluate(U + dU)
+                ev = self.problem.evaluate(np.clip(U + dU, -limit, limit))
                 return self._report(ev, STATUS_CONVERGED, 1, start, qp_iterations, "rti")
             if decrease <= s.tolerance * (1 + abs(phi)):
                 status, message = STATUS_CONVERGED, "merit decrease below tolerance"
                 break
             alpha = 1.0
             while True:
-                trial = self.problem.evaluate(U + alpha * dU)
+                trial = self.problem.evaluate(np.clip(U + alpha * dU, -limit, limit))  # QP tolerance
                 trial_phi = self.merit(trial)
                 if trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3:
                     break
                 alpha *= 0.5
-            U, ev, phi = U + alpha * dU, trial, trial_phi
+            U, ev, phi = trial.U, trial, trial_phi
             if alpha * np.max(np.abs(dU)) < s.step_tolerance:
                 status, message = STATUS_CONVERGED, "step below tolerance"
                 break

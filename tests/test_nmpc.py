@@ -36,16 +36,17 @@ def states(biped):
     anchor = biped.kinematics(q0, zero).swing_ankle
     dsp = PlantState(0.0, PHASE_DSP, q0, zero, 0.0, anchor, 0)
     plant, controller = Plant(biped), NmpcController(biped)
-    run = plant.simulate(controller, dsp, 0.40)
-    assert not run.fell, run.fall_reason
-    ssp_behind = run.final_state
-    run = plant.simulate(controller, ssp_behind, 0.15)
-    assert not run.fell, run.fall_reason
-    ssp_passed = run.final_state
-    for state, passed in ((ssp_behind, False), (ssp_passed, True)):
+    found = {}
+    state = dsp
+    while len(found) < 2 and state.t < 1.5:  # walk in 20 ms chunks until both are seen
+        run = plant.simulate(controller, state, 0.02)
+        assert not run.fell, run.fall_reason
+        state = run.final_state
         tip = biped.kinematics(state.q, state.v).swing_ankle
-        assert state.phase == PHASE_SSP, "the closed-loop run should be in single support here"
-        assert (tip[0] >= 0) == passed and tip[1] > 0.01, f"unexpected swing ankle {tip}"
+        if state.phase == PHASE_SSP and tip[1] > 0.01:
+            found.setdefault("ssp_passed" if tip[0] >= 0.02 else "ssp_behind", state)
+    assert len(found) == 2, "the closed-loop run should swing its foot past the stance foot"
+    ssp_behind, ssp_passed = found["ssp_behind"], found["ssp_passed"]
     return {"dsp": dsp, "ssp_behind": ssp_behind, "ssp_passed": ssp_passed}
 
 

@@ -69,7 +69,7 @@ def test_cli_walk_writes_summary_and_log(tmp_path):
 
 @pytest.mark.parametrize("argv, field", [
     (["--horizon", "0"], "n_p"),
-    (["--mode", "fixed", "--control-horizon", "9"], "n_c"),
+    (["--mode", "fixed", "--control-horizon", "11"], "n_c"),
     (["--duration", "-1"], "duration"),
     (["--push-torque", "400", "--push-duration", "-0.2"], "push duration"),
     (["--speed", "nan"], "desired_speed"),
