@@ -31,8 +31,9 @@ class NmpcConfig:
         desired_speed: xd_CoM^d [m/s]. liftoff_offset: dx [m].
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
         fixed_step_length: L_fix of fixed mode [m] (default: the undisturbed adaptive
-            walk's step length, as SPEC asks); fixed_step_weight: weight of the fixed-mode
-            V=2 cost term sum |x_e - L_fix| that places the foot there [1/m].
+            walk's step length, as SPEC asks). In fixed mode the swing ankle may not pass
+            L_fix, and once past the stance ankle it keeps above the corridor
+            y_e >= h_m (1 - x_e / L_fix), so it lands at L_fix.
         max_step_length: SSP, the swing ankle stays within this distance ahead of the
             stance ankle [m] (deviation D3: beyond ~0.435 m the next DSP cannot bring
             the CoM over the front foot within the hip-height band).
@@ -56,7 +57,6 @@ class NmpcConfig:
     liftoff_offset: float = 0.02
     mode: str = "adaptive"
     fixed_step_length: float = 0.31
-    fixed_step_weight: float = 1000.0
     max_step_length: float = 0.42
     w1_dsp: float = 0.001
     w2_dsp: float = 1000.0
@@ -85,7 +85,7 @@ class NmpcConfig:
 
         for name in ("dt", "desired_speed", "weight_h", "weight_s", "swing_height_max",
                      "torque_limit", "constraint_penalty", "fixed_step_length", "torso_limit",
-                     "max_step_length", "fixed_step_weight"):
+                     "max_step_length"):
             value = getattr(self, name)
             need(isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
                  f"{name} must be a finite number > 0, got {value!r}")
@@ -161,18 +161,20 @@ class HorizonProblem:
 
     @property
     def places_foot(self) -> bool:
-        """Fixed mode, V = 2: the cost pulls the swing ankle to L_fix."""
+        """Fixed mode, V = 2: a landing corridor puts the swing ankle down at L_fix."""
         return self.config.mode == "fixed" and self.state.phase == PHASE_SSP and self.swing_passed
 
     @property
     def n_abs(self) -> int:
         """Number of absolute-value cost terms at the current state."""
-        return self.config.n_p * (2 if self.state.phase == PHASE_DSP or self.places_foot else 1)
+        return self.config.n_p * (2 if self.state.phase == PHASE_DSP else 1)
 
     @property
     def n_constraints(self) -> int:
         """Number of constraint rows at the current state."""
-        return self.config.n_p * (12 if self.state.phase == PHASE_DSP else 16)
+        if self.state.phase == PHASE_DSP:
+            return self.config.n_p * 12
+        return self.config.n_p * (17 if self.places_foot else 16)
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vector (OUTPUTS) and its Jacobians w.r.t. q and v at one state."""
@@ -231,10 +233,6 @@ class HorizonProblem:
             w1, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
             abs_residual, abs_jac = speed_error, speed_jac
             abs_weight = np.full(n_p, w3)
-            if self.places_foot:
-                abs_residual = np.concatenate((abs_residual, Y[:, O["tip_x"]] - cfg.fixed_step_length))
-                abs_jac = np.vstack((abs_jac, dY[:, O["tip_x"]])) if d else None
-                abs_weight = np.concatenate((abs_weight, np.full(n_p, cfg.fixed_step_weight)))
             linear = w2 * Y[:, O["tip_z"]].sum()
             linear_grad = w2 * dY[:, O["tip_z"]].sum(axis=0) if d else None
         quad_weight = np.full(self.n_u, w1)
@@ -276,4 +274,8 @@ class HorizonProblem:
         rows.append((pace, pace_jac))
         # Constraint 7: the swing ankle rises while behind the stance ankle, then descends.
         rows.append(upper("tip_vz", 0.0) if self.swing_passed else lower("tip_vz", 0.0))
+        if self.places_foot:  # y_e >= h_m (1 - x_e / L_fix): no touch-down before L_fix
+            slope = cfg.swing_height_max / cfg.fixed_step_length
+            rows.append((cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],
+                         (-slope * dY[:, O["tip_x"]] - dY[:, O["tip_z"]]) if d else None))
         return rows
