@@ -45,6 +45,10 @@ class NmpcConfig:
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
         swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).
         constraint_penalty: weight of the L1 penalty on softened state constraints.
+        swing_height_backoff: the predicted swing height is held this far below h_m [m]
+            (choice C17: between the 20 ms prediction samples and through prediction error
+            the plant's foot rose 11 mm above the predicted bound).
+        torso_backoff: likewise for the torso angle [rad] (it reached 3.21 deg without).
         rear_force_min: DSP, least normal force on the rear foot [N] (deviation D2: the
             paper has no such constraint; without it the rear foot pulls on the ground).
     """
@@ -77,6 +81,8 @@ class NmpcConfig:
     torque_limit: float = 270.0
     constraint_penalty: float = 1e5
     rear_force_min: float = 20.0
+    swing_height_backoff: float = 0.012
+    torso_backoff: float = math.radians(0.3)
 
     def __post_init__(self) -> None:
         def need(ok: bool, message: str) -> None:
@@ -99,6 +105,10 @@ class NmpcConfig:
             value = getattr(self, name)
             need(isinstance(value, (int, float)) and math.isfinite(value), f"{name} must be finite, got {value!r}")
         need(0 < self.knee_min < self.knee_max, f"need 0 < knee_min < knee_max, got {self.knee_min}, {self.knee_max}")
+        need(math.isfinite(self.swing_height_backoff) and 0 <= self.swing_height_backoff < self.swing_height_max,
+             f"swing_height_backoff must be in [0, swing_height_max) m, got {self.swing_height_backoff}")
+        need(math.isfinite(self.torso_backoff) and 0 <= self.torso_backoff < self.torso_limit,
+             f"torso_backoff must be in [0, torso_limit) rad, got {self.torso_backoff}")
         need(0 < self.hip_min < self.hip_max, f"need 0 < hip_min < hip_max, got {self.hip_min}, {self.hip_max}")
         need(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
 
@@ -250,7 +260,8 @@ class HorizonProblem:
         def lower(name, bound):  # y >= bound
             return bound - Y[:, O[name]], (-dY[:, O[name]] if d else None)
 
-        rows = [upper("torso", cfg.torso_limit), lower("torso", -cfg.torso_limit),
+        torso = cfg.torso_limit - cfg.torso_backoff
+        rows = [upper("torso", torso), lower("torso", -torso),
                 lower("knee1", cfg.knee_min), upper("knee1", cfg.knee_max),
                 lower("knee2", cfg.knee_min), upper("knee2", cfg.knee_max),
                 lower("com_vx", 0.0),
@@ -261,7 +272,8 @@ class HorizonProblem:
                          (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))
             return rows
         step_limit = cfg.fixed_step_length if cfg.mode == "fixed" else cfg.max_step_length
-        rows += [lower("com_x", 0.0), lower("tip_z", 0.0), upper("tip_z", cfg.swing_height_max),
+        rows += [lower("com_x", 0.0), lower("tip_z", 0.0),
+                 upper("tip_z", cfg.swing_height_max - cfg.swing_height_backoff),
                  upper("tip_x", step_limit)]
         # Constraint 6: 2 xd_CoM sin(pi/2 y_e / h_m) <= xd_e.
         angle = 0.5 * math.pi * Y[:, O["tip_z"]] / cfg.swing_height_max

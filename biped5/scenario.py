@@ -232,3 +232,31 @@ def load_config(path: str | Path, **overrides) -> WalkConfig:
     sections = {name: _build(cls, data.pop(name, {}), f"[{name}] of {path}") for name, cls in _SECTIONS.items()}
     top = {**data, **overrides}
     return _build(WalkConfig, {**top, **sections}, str(path))
+
+
+def largest_survivable_push(config: WalkConfig, high: float = 1000.0, tolerance: float = 10.0,
+                            ) -> tuple[float, list[tuple[float, bool]]]:
+    """Bisection on the push magnitude [N m] (sign of ``config.push_torque``, default +)
+    at the config's push window: the largest one the walk survives, within ``tolerance``.
+
+    Returns:
+        (largest survived magnitude [N m], [(magnitude, fell), ...] of every run made).
+    """
+    sign = -1.0 if config.push_torque < 0 else 1.0
+    runs = []
+
+    def fell(magnitude: float) -> bool:
+        result = run_walk(dataclasses.replace(config, push_torque=sign * magnitude))
+        runs.append((magnitude, result.summary["fell"]))
+        return result.summary["fell"]
+
+    low = 0.0
+    if not fell(high):
+        return high, runs
+    while high - low > tolerance:
+        middle = 0.5 * (low + high)
+        if fell(middle):
+            high = middle
+        else:
+            low = middle
+    return low, runs
