@@ -60,6 +60,20 @@ def cmd_walk(args) -> int:
     return 0
 
 
+def cmd_push_limit(args) -> int:
+    from .nmpc import NmpcConfig
+    from .scenario import WalkConfig, largest_survivable_push
+
+    config = WalkConfig(duration=args.duration, push_torque=args.sign * 1.0, push_start=args.push_start,
+                        push_duration=args.push_duration, nmpc=NmpcConfig(mode=args.mode))
+    best, runs = largest_survivable_push(config, args.high, args.tolerance)
+    for magnitude, fell in runs:
+        print(f"  {args.sign * magnitude:8.1f} N m: {'fell' if fell else 'walked'}")
+    print(f"{args.mode}: largest survived push {args.sign * best:.1f} N m "
+          f"(onset {args.push_start} s, {args.push_duration} s long, within {args.tolerance} N m)")
+    return 0
+
+
 def cmd_plot(args) -> int:
     from .log import WalkLog
     from .plots import plot_walk
@@ -93,6 +107,15 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_argument("--plots", type=Path, metavar="DIR", help="write the paper-style figures here")
     walk.add_argument("--quiet", action="store_true", help="no progress bar")
     walk.set_defaults(func=cmd_walk)
+    limit = sub.add_parser("push-limit", help="bisection on the push magnitude a mode survives")
+    limit.add_argument("--mode", choices=("adaptive", "fixed"), default="adaptive")
+    limit.add_argument("--push-start", type=float, default=1.46, metavar="S")
+    limit.add_argument("--push-duration", type=float, default=0.2, metavar="S")
+    limit.add_argument("--duration", type=float, default=3.5, metavar="S", help="each run's simulated time")
+    limit.add_argument("--high", type=float, default=1200.0, metavar="NM", help="upper end of the bisection")
+    limit.add_argument("--tolerance", type=float, default=25.0, metavar="NM")
+    limit.add_argument("--sign", type=float, choices=(1.0, -1.0), default=1.0, help="+1 forward, -1 backward push")
+    limit.set_defaults(func=cmd_push_limit)
     plot = sub.add_parser("plot", help="replot saved logs (one, or two overlaid)")
     plot.add_argument("logs", nargs="+", metavar="LOG.npz")
     plot.add_argument("--out", type=Path, default=Path("figs"))
