@@ -85,17 +85,21 @@ class WalkResult:
     controller: NmpcController
 
 
-def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder | None = None) -> WalkResult:
+def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder | None = None,
+             plant_biped: Biped | None = None) -> WalkResult:
     """Simulate the closed loop; a fall is a result (``summary['fell']``), not an error.
 
     Args:
         config: the run. progress: show a tqdm bar on stderr.
         recorder: pass one in to keep the partial log if the run is interrupted.
+        plant_biped: the "real robot" when it differs from the controller's model
+            (model-mismatch studies); default: the same model as the controller.
     """
     biped = load_model(config.urdf)
+    plant_biped = plant_biped if plant_biped is not None else biped
     recorder = recorder if recorder is not None else LogRecorder()
     controller = NmpcController(biped, config.nmpc, config.sqp, recorder=recorder)
-    plant = Plant(biped, config.plant)
+    plant = Plant(plant_biped, config.plant)
     bar = None
     callback = None
     if progress:
@@ -106,9 +110,10 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
             done = min(round(t, 2), bar.total)
             if done > bar.n:
                 bar.update(done - bar.n)
-    meta = {"mode": config.nmpc.mode, "config": config_dict(config)}
+    meta = {"mode": config.nmpc.mode, "config": config_dict(config),
+            "plant_total_mass": plant_biped.total_mass, "controller_total_mass": biped.total_mass}
     try:
-        result = plant.simulate(controller, initial_state(biped, config), config.duration,
+        result = plant.simulate(controller, initial_state(plant_biped, config), config.duration,
                                 config.nmpc.dt, config.pushes, recorder, callback)
     except BaseException as error:  # Ctrl-C or a failing callback: keep what was recorded
         meta.update(fell=False, fall_time=None, fall_reason=None, interrupted=repr(error))
