@@ -29,7 +29,8 @@ def _require(condition: bool, message: str) -> None:
 
 def require_finite_positive(name: str, value: float, upper: float = math.inf) -> None:
     """Raise ConfigError unless 0 < value <= upper and finite."""
-    _require(isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= upper,
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+             and 0 < value <= upper,
              f"{name} must be a finite number in (0, {upper}], got {value!r}")
 
 
@@ -90,6 +91,13 @@ class PlantConfig:
                  f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
         require_finite_positive("fall_margin [m]", self.fall_margin)
         require_finite_positive("fall_hip_height [m]", self.fall_hip_height)
+        _require(isinstance(self.end_dsp_on_pull, bool), f"end_dsp_on_pull must be true or false, got {self.end_dsp_on_pull!r}")
+        _require(isinstance(self.baumgarte, dynamics.Baumgarte),
+                 f"baumgarte must be a Baumgarte(alpha, beta), got {self.baumgarte!r}")
+        for name in ("alpha", "beta"):
+            value = getattr(self.baumgarte, name)
+            _require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                     and value >= 0, f"baumgarte.{name} must be a finite number >= 0 [1/s], got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)

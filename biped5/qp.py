@@ -2,31 +2,107 @@
 
 ``QpWorkspace`` builds a dense ProxQP problem of fixed size once, then ``solve`` updates
 its matrices and warm-starts from the previous primal-dual solution.
+
+Determinism: two runs of the same closed loop must give bit-identical results, so this
+module loads ProxSuite's portable (SSE2) build and solves on one OpenMP thread; see
+``_import_proxsuite`` and ``_one_openmp_thread``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import dataclasses
+import os
+import sys
+import types
+import warnings
 
 import numpy as np
-import proxsuite
 
 from .errors import SolverError
 
 
-def _aligned(array: np.ndarray, alignment: int = 64) -> np.ndarray:
-    """A C-contiguous float copy whose data starts on an ``alignment``-byte boundary.
+def _import_proxsuite():
+    """Import proxsuite, making it load its portable build rather than the AVX2/AVX-512 one.
 
-    ProxSuite's vectorised kernels round differently depending on where the input data
-    sits in memory, so the same QP could give results differing by ~1e-16 (and a closed
-    loop amplifies that). Aligned inputs make every solve bit-for-bit repeatable.
+    Why: ProxSuite (0.8) keeps the LDLT factor of its KKT system in memory aligned to only
+    16 bytes (``SimdAlignedSystemAlloc::min_align`` is min(alignof(max_align_t), SIMD
+    width)), while the vectorised kernels of its AVX2/AVX-512 builds split their loops at
+    32/64-byte boundaries. The factor's address modulo 64, i.e. wherever malloc happens to
+    put a ~0.6 MB block (an mmap at page + 16, or a spot in the heap, which glibc picks by
+    a threshold that grows whenever a large block is freed), thus changes the rounding of
+    every solve by ~1e-16; warm starts and the closed loop grow that into different torques
+    (the second ``run_walk`` in a process differed from the first by up to 300 N m). In
+    the portable build the vector width is 16 bytes, which every allocation meets, so
+    results no longer depend on memory placement. Cost: ~7 ms per closed-loop QP on one
+    thread against ~6.5 ms for the AVX-512 build on two; a walk takes as long as before.
+
+    ``proxsuite/__init__`` picks the build from ``proxsuite.instructionset``; a stand-in
+    reporting no AVX is put in its place for the import. If proxsuite was already imported
+    by someone else, its choice stands (``DETERMINISTIC`` then says whether it is portable).
     """
-    array = np.asarray(array, dtype=float)
-    buffer = np.empty(array.nbytes + alignment, dtype=np.uint8)
-    offset = (-buffer.ctypes.data) % alignment
-    out = buffer[offset:offset + array.nbytes].view(float).reshape(array.shape)
-    out[...] = array
-    return out
+    if "proxsuite" not in sys.modules:
+        key = "proxsuite.instructionset"
+        stand_in = types.ModuleType(key)
+        stand_in.has_AVX512F = stand_in.has_AVX2 = lambda: False
+        previous = sys.modules.get(key)
+        sys.modules[key] = stand_in
+        try:
+            import proxsuite
+        finally:
+            if previous is None:
+                sys.modules.pop(key, None)
+            else:
+                sys.modules[key] = previous
+    import proxsuite
+
+    loaded = getattr(proxsuite, "_submodule", None)
+    name = getattr(loaded, "__name__", "")
+    return proxsuite, not name.endswith(("_avx2", "_avx512"))
+
+
+proxsuite, DETERMINISTIC = _import_proxsuite()
+if not DETERMINISTIC:
+    warnings.warn("proxsuite was imported before biped5 and loaded its AVX build: QP results, hence "
+                  "closed-loop runs, may differ between two runs of the same config", RuntimeWarning, stacklevel=2)
+
+
+def _openmp_runtime():
+    """The OpenMP runtime ProxSuite linked, if it is loaded (RTLD_NOLOAD: never loads one)."""
+    if not hasattr(os, "RTLD_NOLOAD"):  # not a POSIX dlopen
+        return None
+    for name in ("libgomp.so.1", "libomp.so.5", "libomp.so", "libiomp5.so", "libomp.dylib", "libiomp5.dylib"):
+        try:
+            library = ctypes.CDLL(name, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+        except OSError:
+            continue
+        if hasattr(library, "omp_set_num_threads") and hasattr(library, "omp_get_max_threads"):
+            return library
+    return None
+
+
+_OPENMP = _openmp_runtime()
+
+
+@contextlib.contextmanager
+def _one_openmp_thread():
+    """Run the block with one OpenMP thread in this thread, then restore the setting.
+
+    Eigen inside ProxSuite splits its matrix products over omp_get_max_threads() threads
+    and the split changes the rounding, so a fixed count keeps results independent of the
+    machine's core count and of OMP_NUM_THREADS; one is also the fastest for these QPs
+    (portable build on 2 cores: 8.5 ms per closed-loop QP with 2 threads, 6.9 ms with 1).
+    """
+    if _OPENMP is None:
+        yield
+        return
+    previous = _OPENMP.omp_get_max_threads()
+    _OPENMP.omp_set_num_threads(1)
+    try:
+        yield
+    finally:
+        _OPENMP.omp_set_num_threads(previous)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,22 +148,31 @@ class QpWorkspace:
         if H.shape != (self.n, self.n) or C.shape != (self.n_in, self.n):
             raise SolverError(f"QP of size ({self.n}, {self.n_in}) given H {H.shape}, C {C.shape}")
         qp = self._qp
-        H, g, C, l, u, l_box, u_box = (_aligned(x) for x in (H, g, C, l, u, l_box, u_box))
+        H, g, C, l, u, l_box, u_box = (np.asarray(x, dtype=float) for x in (H, g, C, l, u, l_box, u_box))
+        # ProxQP does not check: on a NaN it runs to max_iter x max_iter_in (1.5 million
+        # inner iterations, over a minute) and returns NaN. Bounds may be +-inf, not NaN.
+        for name, value, bound in (("H", H, False), ("g", g, False), ("C", C, False), ("l", l, True),
+                                   ("u", u, True), ("l_box", l_box, True), ("u_box", u_box, True)):
+            if not (np.all(~np.isnan(value)) if bound else np.all(np.isfinite(value))):
+                raise SolverError(f"non-finite QP data: {name} has {np.count_nonzero(~np.isfinite(value))} "
+                                  f"{'NaN' if bound else 'NaN/inf'} entries")
         guess = proxsuite.proxqp.InitialGuess
-        if not self._initialised:  # a warm start needs a previous result: none yet
-            qp.settings.initial_guess = guess.NO_INITIAL_GUESS
-            qp.init(H, g, None, None, C, l, u, l_box, u_box)
-            self._initialised = True
-        else:  # the guess must be set before update(), which acts on it
-            qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT if warm_start else guess.NO_INITIAL_GUESS
-            qp.update(H, g, None, None, C, l, u, l_box, u_box, update_preconditioner=True)
-        try:
-            qp.solve()
-            if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED and warm_start:
-                qp.settings.initial_guess = guess.NO_INITIAL_GUESS  # one cold retry
+        with _one_openmp_thread():
+            try:  # never leak the engine's exception types
+                if not self._initialised:  # a warm start needs a previous result: none yet
+                    qp.settings.initial_guess = guess.NO_INITIAL_GUESS
+                    qp.init(H, g, None, None, C, l, u, l_box, u_box)
+                    self._initialised = True
+                else:  # the guess must be set before update(), which acts on it
+                    qp.settings.initial_guess = (guess.WARM_START_WITH_PREVIOUS_RESULT if warm_start
+                                                 else guess.NO_INITIAL_GUESS)
+                    qp.update(H, g, None, None, C, l, u, l_box, u_box, update_preconditioner=True)
                 qp.solve()
-        except Exception as error:  # never leak the engine's exception types
-            raise SolverError(f"ProxQP raised: {error}") from None
+                if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED and warm_start:
+                    qp.settings.initial_guess = guess.NO_INITIAL_GUESS  # one cold retry
+                    qp.solve()
+            except Exception as error:
+                raise SolverError(f"ProxQP raised: {error}") from None
         info = qp.results.info
         status = str(info.status).split(".")[-1]
         solved = info.status == proxsuite.proxqp.PROXQP_SOLVED and np.all(np.isfinite(qp.results.x))

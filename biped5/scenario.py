@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -46,15 +47,25 @@ class WalkConfig:
     urdf: str | None = None
 
     def __post_init__(self) -> None:
+        def number(value) -> bool:
+            return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
         require_finite_positive("duration [s]", self.duration, 3600.0)
-        if not math.isfinite(self.push_torque) or abs(self.push_torque) > 5000:
-            raise ConfigError(f"push_torque must be finite in [-5000, 5000] N m, got {self.push_torque}")
-        if self.push_torque != 0:
-            Push(self.push_start, self.push_duration)  # validates the window
+        if not (number(self.push_torque) and abs(self.push_torque) <= 5000):
+            raise ConfigError(f"push_torque must be finite in [-5000, 5000] N m, got {self.push_torque!r}")
+        for name in ("push_start", "push_duration"):
+            if not number(getattr(self, name)):
+                raise ConfigError(f"{name} must be a finite number [s], got {getattr(self, name)!r}")
+        Push(self.push_start, self.push_duration)  # validates the window, even with no push
         for name, low, high in (("hip_height", 0.3, 0.82), ("feet_apart", 0.0, 0.8), ("hip_x", -0.8, 0.4)):
             value = getattr(self, name)
-            if not (math.isfinite(value) and low <= value <= high):
-                raise ConfigError(f"{name} must be in [{low}, {high}] m, got {value}")
+            if not (number(value) and low <= value <= high):
+                raise ConfigError(f"{name} must be in [{low}, {high}] m, got {value!r}")
+        for name, cls in (("nmpc", NmpcConfig), ("sqp", SqpSettings), ("plant", PlantConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(f"{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+        if self.urdf is not None and not isinstance(self.urdf, (str, os.PathLike)):
+            raise ConfigError(f"urdf must be None (the packaged model) or a path, got {self.urdf!r}")
 
     @property
     def pushes(self) -> tuple[Push, ...]:
@@ -208,12 +219,19 @@ _SECTIONS = {"nmpc": NmpcConfig, "sqp": SqpSettings, "plant": PlantConfig}
 def _build(cls, values: dict, where: str):
     import difflib
 
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where} must be a table of {cls.__name__} keys, got {values!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in values:
         if key not in fields:
             close = difflib.get_close_matches(key, fields, n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             raise ConfigError(f"unknown key '{key}' in {where}{hint}; allowed: {sorted(fields)}")
+    values = dict(values)
+    for key, value in values.items():  # a nested table, e.g. [plant.baumgarte]
+        default = fields[key].default
+        if isinstance(value, dict) and dataclasses.is_dataclass(default):
+            values[key] = _build(type(default), value, f"[{key}] of {where}")
     try:
         return cls(**values)
     except TypeError as error:
@@ -231,8 +249,8 @@ def load_config(path: str | Path, **overrides) -> WalkConfig:
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as error:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise ConfigError(f"{path}: malformed TOML ({error})") from None
     sections = {name: _build(cls, data.pop(name, {}), f"[{name}] of {path}") for name, cls in _SECTIONS.items()}
     top = {**data, **overrides}

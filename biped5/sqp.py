@@ -50,12 +50,23 @@ class SqpSettings:
     max_soft_rows: int | None = 70
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.max_iterations, int) and 1 <= self.max_iterations <= 1000):
+        def integer(value) -> bool:
+            return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+        if not (integer(self.max_iterations) and 1 <= self.max_iterations <= 1000):
             raise ConfigError(f"max_iterations must be an integer in [1, 1000], got {self.max_iterations!r}")
+        if not isinstance(self.rti, (bool, np.bool_)):
+            raise ConfigError(f"rti must be true or false, got {self.rti!r}")
         for name in ("tolerance", "step_tolerance", "proximal", "trust_radius", "qp_eps_abs"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
+            if not (isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
+                    and np.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+        if not (isinstance(self.armijo, (int, float, np.number)) and not isinstance(self.armijo, bool)
+                and 0 < self.armijo < 1):
+            raise ConfigError(f"armijo must be a number in (0, 1), got {self.armijo!r}")
+        if self.max_soft_rows is not None and not (integer(self.max_soft_rows) and self.max_soft_rows >= 1):
+            raise ConfigError(f"max_soft_rows must be None (all rows) or an integer >= 1, got {self.max_soft_rows!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,6 +81,13 @@ class SolveReport:
     wall_ms: float
     qp_iterations: int
     message: str = ""
+
+
+def _finite(ev: Evaluation) -> bool:
+    """Every value and derivative of ev is finite (else neither a QP nor the merit is meaningful)."""
+    parts = (ev.quad_weight, ev.linear_grad, ev.abs_residual, ev.abs_jac, ev.abs_weight, ev.constraint,
+             ev.constraint_jac)
+    return bool(np.isfinite(ev.linear)) and all(p is None or np.all(np.isfinite(p)) for p in parts)
 
 
 class SqpSolver:
@@ -148,6 +166,8 @@ class SqpSolver:
         limit = self.problem.config.torque_limit
         U = np.clip(np.asarray(U0, float), -limit, limit)
         ev = self.problem.evaluate(U)
+        if not _finite(ev):
+            return self._report(ev, STATUS_FAILED, 0, start, 0, "non-finite evaluation at the initial guess")
         phi = self.merit(ev)
         status, message, qp_iterations = STATUS_MAX_ITER, "iteration cap", 0
         iterations = 0
@@ -160,8 +180,10 @@ class SqpSolver:
             if not solution.solved:
                 return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, f"QP {solution.status}")
             if s.rti:
-                ev = self.problem.evaluate(np.clip(U + dU, -limit, limit))
-                return self._report(ev, STATUS_CONVERGED, 1, start, qp_iterations, "rti")
+                trial = self.problem.evaluate(np.clip(U + dU, -limit, limit))
+                if not _finite(trial):
+                    return self._report(ev, STATUS_FAILED, 1, start, qp_iterations, "non-finite evaluation after the step")
+                return self._report(trial, STATUS_CONVERGED, 1, start, qp_iterations, "rti")
             if decrease <= s.tolerance * (1 + abs(phi)):
                 status, message = STATUS_CONVERGED, "merit decrease below tolerance"
                 break
@@ -169,8 +191,12 @@ class SqpSolver:
             while True:
                 trial = self.problem.evaluate(np.clip(U + alpha * dU, -limit, limit))  # QP tolerance
                 trial_phi = self.merit(trial)
-                if trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3:
+                finite = _finite(trial)
+                if finite and (trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3):
                     break
+                if alpha < 1e-3:  # no finite point along the step: keep the current iterate
+                    return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations,
+                                        "non-finite evaluation in the line search")
                 alpha *= 0.5
             U, ev, phi = trial.U, trial, trial_phi
             if alpha * np.max(np.abs(dU)) < s.step_tolerance:
