@@ -1,0 +1,199 @@
+"""Robustness studies (issue 6): push sweep, long walk, model mismatch."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from biped5 import NmpcConfig, WalkConfig, run_walk
+from biped5 import sweep
+from biped5.cli import main
+from biped5.log import WalkLog
+from biped5.sweep import GaitCycle, PushCase
+
+
+def _events_log(events):
+    return WalkLog({"event_time": np.array([t for t, _ in events]), "event_kind": np.array([k for _, k in events]),
+                    "t": np.zeros(0), "stance_ankle_x": np.zeros(0)}, {})
+
+
+def test_gait_cycle_from_events_and_onsets():
+    log = _events_log([(0.31, "liftoff"), (0.69, "impact"), (0.70, "push_start"), (1.31, "liftoff"),
+                       (1.67, "impact"), (2.27, "liftoff")])
+    cycle = sweep.gait_cycle(log, "fixed")
+    assert (cycle.impact, cycle.liftoff, cycle.next_impact) == (0.69, 1.31, 1.67)
+    assert cycle.period == pytest.approx(0.98)
+    onsets = cycle.onsets(2, 1)
+    assert onsets == [0.845, 1.155, 1.49]
+    assert [cycle.phase(t)[1] for t in onsets] == ["DSP", "DSP", "SSP"]
+    cases = sweep.build_cases({"fixed": {**cycle.__dict__}}, [-100.0, 100.0], 2, 1, after=1.5)
+    assert len(cases) == 6
+    assert {c.duration for c in cases if c.onset == 1.49} == {round(1.49 + 0.2 + 1.5, 3)}
+    assert cases[-1].phase == pytest.approx((1.49 - 0.69) / 0.98, abs=1e-3) and cases[-1].support == "SSP"
+    with pytest.raises(sweep.ConfigError):
+        sweep.gait_cycle(_events_log([(0.31, "liftoff"), (0.69, "impact")]), "fixed")
+
+
+def _record(mode, torque, onset, fell, error=None):
+    return {"mode": mode, "torque": torque, "onset": onset, "phase_label": f"p{onset}", "fell": fell, "error": error}
+
+
+def test_max_survivable_is_the_envelope_of_consecutive_survivors():
+    records = [_record("adaptive", t, 1.0, fell) for t, fell in
+               ((-300, True), (-200, False), (-100, False), (100, False), (200, True), (300, False))]
+    records += [_record("fixed", 100, 1.0, None, error="boom"), _record("fixed", -100, 1.0, True)]
+    table = sweep.max_survivable(records)
+    assert table["adaptive"]["p1.0"] == {"positive": 100, "negative": -200}  # 300 survived past a fall: not counted
+    assert table["fixed"]["p1.0"] == {"positive": 0.0, "negative": 0.0}
+
+
+def test_sweep_markdown_compares_modes_by_onset_slot():
+    cases = [{**_record(mode, t, onset, fell), "phase": phase, "support": support, "slot": slot,
+              "phase_label": f"{phase:.2f} {support}"}
+             for mode, onset, phase, support, slot in (("adaptive", 0.8, 0.2, "DSP", "DSP 1/1"), ("adaptive", 1.4, 0.85, "SSP", "SSP 1/1"),
+                                                       ("fixed", 0.9, 0.3, "DSP", "DSP 1/1"), ("fixed", 1.5, 0.8, "SSP", "SSP 1/1"))
+             for t, fell in ((-200.0, False), (200.0, mode == "fixed"))]
+    report = sweep.sweep_report(cases, {}, len(cases))
+    lines = sweep.sweep_markdown(report).splitlines()
+    assert lines[2] == "| DSP 1/1 | 0.20 (DSP), 0.800 | -200 / +200 | 0.30 (DSP), 0.900 | -200 / +0 |"
+    assert lines[3].startswith("| SSP 1/1 | 0.85 (SSP), 1.400 |")
+    assert "| fixed | 2 | 2 | 0 |" in lines
+
+
+def test_failing_case_is_recorded_and_the_rest_still_runs():
+    bad = PushCase("no-such-mode", 100.0, 0.05, 0.1)
+    record = sweep.run_case(bad)
+    assert record["error"].startswith("ConfigError") and record["fell"] is None
+
+    def flaky(x):
+        if x == 2:
+            raise RuntimeError("worker died")
+        return {"x": x}
+
+    out = sweep.run_parallel(flaky, [1, 2, 3], None, progress=False)
+    assert [r.get("x") for r in out] == [1, None, 3] and "worker died" in out[1]["error"]
+
+
+def test_partial_results_are_written_as_cases_finish(tmp_path, monkeypatch):
+    cases = [PushCase("adaptive", t, 0.05, 0.1) for t in (100.0, 200.0, 300.0)]
+    calls = []
+    interrupt = [True]
+
+    def fake(case):
+        calls.append(case)
+        if len(calls) == 2 and interrupt and interrupt.pop():
+            raise KeyboardInterrupt
+        return {**sweep.case_record(case), "fell": False}
+
+    monkeypatch.setattr(sweep, "run_case", fake)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(cases, None, tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png", progress=False)
+    report = json.loads((tmp_path / "s.json").read_text())
+    assert report["n_done"] == 1 and not report["complete"] and report["cases"][0]["torque"] == 100.0
+    assert (tmp_path / "s.png").is_file()
+    # --resume keeps the finished case and runs the others only
+    calls.clear()
+    report = sweep.run_sweep(cases, None, tmp_path / "s.json", progress=False, done=report["cases"])
+    assert [c.torque for c in calls] == [200.0, 300.0] and report["complete"]
+
+
+def test_perturbed_biped_changes_only_what_it_says():
+    nominal = sweep.perturbed_biped()
+    heavy = sweep.perturbed_biped(torso_mass_scale=1.1)
+    soft = sweep.perturbed_biped(inertia_scale=0.8)
+    torso = nominal.model.getJointId("stance_hip")
+    assert nominal.model.names[torso] == "stance_hip" and torso == 3
+    assert heavy.model.inertias[torso].mass == pytest.approx(1.1 * nominal.model.inertias[torso].mass)
+    assert heavy.total_mass - nominal.total_mass == pytest.approx(0.1 * nominal.model.inertias[torso].mass)
+    for j in range(1, 6):
+        a, b, c = nominal.model.inertias[j], heavy.model.inertias[j], soft.model.inertias[j]
+        np.testing.assert_allclose(b.lever, a.lever)
+        np.testing.assert_allclose(b.inertia, a.inertia)
+        np.testing.assert_allclose(c.inertia, 0.8 * a.inertia)
+        assert c.mass == a.mass
+
+
+@pytest.mark.slow
+def test_nominal_models_reproduce_run_walk_and_a_mismatch_changes_the_plant():
+    config = WalkConfig(duration=0.15)
+    direct = run_walk(config).log
+    same = sweep.run_with_models(config).log
+    np.testing.assert_array_equal(direct.q, same.q)
+    heavy = sweep.run_with_models(config, plant_biped=sweep.perturbed_biped(torso_mass_scale=1.1)).log
+    assert np.abs(heavy.q - direct.q).max() > 1e-6
+
+
+TINY = [PushCase("adaptive", 600.0, 0.05, 0.3, phase=0.0, support="DSP"),
+        PushCase("fixed", 100.0, 0.05, 0.3, phase=0.0, support="DSP")]
+
+
+@pytest.fixture(scope="module")
+def direct_fell():
+    return [run_walk(WalkConfig(duration=c.duration, push_torque=c.torque, push_start=c.onset,
+                                nmpc=NmpcConfig(mode=c.mode))).summary["fell"] for c in TINY]
+
+
+def _check_outputs(tmp_path, report, direct_fell):
+    assert report["complete"] and report["n_done"] == 2
+    saved = json.loads((tmp_path / "s.json").read_text())
+    by_mode = {c["mode"]: c for c in saved["cases"]}
+    for case, fell in zip(TINY, direct_fell):
+        record = by_mode[case.mode]
+        assert record["error"] is None
+        assert {k: record[k] for k in ("torque", "onset", "phase")} == {"torque": case.torque, "onset": case.onset, "phase": 0.0}
+        assert record["fell"] is fell  # the same case gives the same outcome in a worker and here
+    assert set(saved["max_survivable"]) == {"adaptive", "fixed"}
+    rows = list(csv.DictReader((tmp_path / "s.csv").open()))
+    assert len(rows) == 2 and {r["mode"] for r in rows} == {"adaptive", "fixed"}
+    assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+def test_tiny_sweep_on_processes_matches_direct_runs(tmp_path, direct_fell):
+    assert direct_fell == [True, False]  # one fall, one recovery: the comparison means something
+    with sweep.make_executor(None, max_workers=2) as executor:
+        report = sweep.run_sweep(TINY, executor, tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png",
+                                 progress=False)
+    _check_outputs(tmp_path, report, direct_fell)
+
+
+@pytest.mark.slow
+def test_tiny_sweep_on_dask_matches_direct_runs(tmp_path, direct_fell):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        report = sweep.run_sweep(TINY, sweep.dask_executor(client), tmp_path / "s.json", tmp_path / "s.csv",
+                                 tmp_path / "s.png", progress=False)
+    _check_outputs(tmp_path, report, direct_fell)
+
+
+@pytest.mark.slow
+def test_long_walk_cli_writes_its_statistics(tmp_path, capsys):
+    path = tmp_path / "long.json"
+    assert main(["long-walk", "--duration", "0.8", "--json", str(path), "--quiet"]) == 0
+    report = json.loads(path.read_text())
+    assert report["fell"] is False and report["n_steps"] >= 1
+    assert set(report["step_length"]) == {"n", "mean", "std", "min", "max"}
+    assert report["step_length"]["n"] == report["n_steps"] and report["step_period"]["n"] == report["n_steps"] - 1
+    assert "did not fall" in capsys.readouterr().out
+
+
+def test_mismatch_markdown_table():
+    records = [{"name": "inertias +20 %", "mode": "fixed", "walks": False, "n_steps": 2, "step_length_mean": 0.3,
+                "step_lengths": [0.25, 0.35],
+                "step_period_mean": None, "mean_speed": 0.2, "fall_time": 2.5, "error": None},
+               {"name": "nominal", "mode": "adaptive", "walks": True, "n_steps": 6, "step_length_mean": 0.31,
+                "step_period_mean": 0.93, "mean_speed": 0.3, "fall_time": None, "error": None}]
+    lines = sweep.mismatch_markdown(records).splitlines()
+    assert lines[2].startswith("| nominal | adaptive | yes | 6 | 0.310 | - | 0.930 |")
+    assert lines[3].startswith("| inertias +20 % | fixed | no | 2 | 0.300 | 0.250 - 0.350 | - |")
+    assert lines[3].endswith("2.500 |")
+
+
+@pytest.mark.slow
+def test_dask_local_executor_runs_a_map():
+    pytest.importorskip("distributed")
+    with sweep.make_executor("local", max_workers=1) as executor:
+        out = sweep.run_parallel(dict, [[("x", 1)], [("x", 2)]], executor, progress=False)
+    assert sorted(r["x"] for r in out) == [1, 2]
