@@ -1,4 +1,8 @@
-"""Exception hierarchy of biped5: everything raised on purpose derives from Biped5Error."""
+"""Exception hierarchy of biped5 (everything raised on purpose derives from Biped5Error),
+and the small predicates every config dataclass validates its fields with."""
+
+import math
+import numbers
 
 
 class Biped5Error(Exception):
@@ -19,3 +23,19 @@ class StateError(Biped5Error, ValueError):
 
 class SolverError(Biped5Error):
     """An optimisation subproblem failed (wrapped, never leaked from the engine)."""
+
+
+def is_finite_number(value) -> bool:
+    """A finite real number (Python or NumPy scalar); bool is refused although it is an int."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def is_integer(value) -> bool:
+    """An integer (Python or NumPy scalar), bool refused."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def require(condition: bool, message: str) -> None:
+    """Raise ConfigError(message) unless condition holds."""
+    if not condition:
+        raise ConfigError(message)

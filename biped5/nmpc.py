@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import is_finite_number, is_integer, require
 from .log import PHASE_DSP, PHASE_SSP
 from .model import FOOT_LENGTH, THETA_FROM_Q, Biped
 from .plant import PlantState
@@ -85,41 +85,34 @@ class NmpcConfig:
     torso_backoff: float = math.radians(0.3)
 
     def __post_init__(self) -> None:
-        def need(ok: bool, message: str) -> None:
-            if not ok:
-                raise ConfigError(message)
-
-        def number(value) -> bool:  # bool is an int in Python: refuse it
-            return isinstance(value, (int, float)) and not isinstance(value, bool)
-
         for name in ("dt", "desired_speed", "weight_h", "weight_s", "swing_height_max",
                      "torque_limit", "constraint_penalty", "fixed_step_length", "torso_limit",
                      "max_step_length"):
             value = getattr(self, name)
-            need(number(value) and math.isfinite(value) and value > 0,
+            require(is_finite_number(value) and value > 0,
                  f"{name} must be a finite number > 0, got {value!r}")
-        need(self.dt <= 0.1, f"dt must be in (0, 0.1] s, got {self.dt}")
+        require(self.dt <= 0.1, f"dt must be in (0, 0.1] s, got {self.dt}")
         for name in ("n_p", "n_c", "substeps"):
             value = getattr(self, name)
-            need(isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= 200,
+            require(is_integer(value) and 1 <= value <= 200,
                  f"{name} must be an integer in [1, 200], got {value!r}")
-        need(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
-        need(self.mode in ("adaptive", "fixed"), f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
+        require(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
+        require(self.mode in ("adaptive", "fixed"), f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
         for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32", "liftoff_offset"):
             value = getattr(self, name)
-            need(number(value) and math.isfinite(value), f"{name} must be finite, got {value!r}")
-        need(0 < self.knee_min < self.knee_max, f"need 0 < knee_min < knee_max, got {self.knee_min}, {self.knee_max}")
-        need(math.isfinite(self.swing_height_backoff) and 0 <= self.swing_height_backoff < self.swing_height_max,
+            require(is_finite_number(value), f"{name} must be finite, got {value!r}")
+        require(0 < self.knee_min < self.knee_max, f"need 0 < knee_min < knee_max, got {self.knee_min}, {self.knee_max}")
+        require(math.isfinite(self.swing_height_backoff) and 0 <= self.swing_height_backoff < self.swing_height_max,
              f"swing_height_backoff must be in [0, swing_height_max) m, got {self.swing_height_backoff}")
-        need(math.isfinite(self.torso_backoff) and 0 <= self.torso_backoff < self.torso_limit,
+        require(math.isfinite(self.torso_backoff) and 0 <= self.torso_backoff < self.torso_limit,
              f"torso_backoff must be in [0, torso_limit) rad, got {self.torso_backoff}")
-        need(0 < self.hip_min < self.hip_max, f"need 0 < hip_min < hip_max, got {self.hip_min}, {self.hip_max}")
-        need(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
-        need(number(self.rear_force_min) and math.isfinite(self.rear_force_min) and self.rear_force_min >= 0,
+        require(0 < self.hip_min < self.hip_max, f"need 0 < hip_min < hip_max, got {self.hip_min}, {self.hip_max}")
+        require(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
+        require(is_finite_number(self.rear_force_min) and self.rear_force_min >= 0,
              f"rear_force_min must be a finite number >= 0 N, got {self.rear_force_min!r}")
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
             value = getattr(self, name)
-            need(number(value) and math.isfinite(value), f"{name} must be a finite number, got {value!r}")
+            require(is_finite_number(value), f"{name} must be a finite number, got {value!r}")
 
     def w22(self, com_x: float) -> float:
         """Eq. (8) as printed: h exp((F_L + s) / (F_L + s - x_CoM)), x_CoM from the stance

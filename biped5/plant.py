@@ -17,20 +17,14 @@ from typing import Callable, Sequence
 import numpy as np
 
 from . import dynamics
-from .errors import ConfigError, StateError
+from .errors import StateError, is_finite_number, require
 from .log import PHASE_DSP, PHASE_SSP, LogRecorder
 from .model import FOOT_LENGTH, Biped, check_state, relabel
 
 
-def _require(condition: bool, message: str) -> None:
-    if not condition:
-        raise ConfigError(message)
-
-
 def require_finite_positive(name: str, value: float, upper: float = math.inf) -> None:
     """Raise ConfigError unless 0 < value <= upper and finite."""
-    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-             and 0 < value <= upper,
+    require(is_finite_number(value) and 0 < value <= upper,
              f"{name} must be a finite number in (0, {upper}], got {value!r}")
 
 
@@ -48,10 +42,10 @@ class Push:
     torque: tuple[float, ...] = (400.0, 0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        _require(math.isfinite(self.start) and self.start >= 0, f"push start must be finite and >= 0 s, got {self.start}")
+        require(math.isfinite(self.start) and self.start >= 0, f"push start must be finite and >= 0 s, got {self.start}")
         require_finite_positive("push duration [s]", self.duration)
         torque = np.asarray(self.torque, dtype=float)
-        _require(torque.shape == (5,) and np.all(np.isfinite(torque)),
+        require(torque.shape == (5,) and np.all(np.isfinite(torque)),
                  f"push torque must be 5 finite values [N m], got {self.torque}")
 
     @property
@@ -87,17 +81,16 @@ class PlantConfig:
     def __post_init__(self) -> None:
         require_finite_positive("plant step [s]", self.step, 0.01)
         require_finite_positive("event_tolerance [s]", self.event_tolerance, 1e-3)
-        _require(math.isfinite(self.liftoff_offset) and 0 <= self.liftoff_offset < FOOT_LENGTH,
+        require(math.isfinite(self.liftoff_offset) and 0 <= self.liftoff_offset < FOOT_LENGTH,
                  f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
         require_finite_positive("fall_margin [m]", self.fall_margin)
         require_finite_positive("fall_hip_height [m]", self.fall_hip_height)
-        _require(isinstance(self.end_dsp_on_pull, bool), f"end_dsp_on_pull must be true or false, got {self.end_dsp_on_pull!r}")
-        _require(isinstance(self.baumgarte, dynamics.Baumgarte),
+        require(isinstance(self.end_dsp_on_pull, bool), f"end_dsp_on_pull must be true or false, got {self.end_dsp_on_pull!r}")
+        require(isinstance(self.baumgarte, dynamics.Baumgarte),
                  f"baumgarte must be a Baumgarte(alpha, beta), got {self.baumgarte!r}")
         for name in ("alpha", "beta"):
             value = getattr(self.baumgarte, name)
-            _require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-                     and value >= 0, f"baumgarte.{name} must be a finite number >= 0 [1/s], got {value!r}")
+            require(is_finite_number(value) and value >= 0, f"baumgarte.{name} must be a finite number >= 0 [1/s], got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -266,7 +259,7 @@ class Plant:
         require_finite_positive("duration [s]", duration)
         require_finite_positive("control_period [s]", control_period)
         steps_per_control = round(control_period / self.config.step)
-        _require(steps_per_control >= 1 and abs(steps_per_control * self.config.step - control_period) < 1e-12,
+        require(steps_per_control >= 1 and abs(steps_per_control * self.config.step - control_period) < 1e-12,
                  f"control_period ({control_period} s) must be a whole multiple of the plant step ({self.config.step} s)")
         recorder = recorder if recorder is not None else LogRecorder()
         h = self.config.step

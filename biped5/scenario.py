@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -11,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .controller import NmpcController
-from .errors import ConfigError
+from .errors import ConfigError, is_finite_number
 from .log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog
 from .model import FOOT_LENGTH, THETA_FROM_Q, Biped, double_support_posture, load_model
 from .nmpc import NmpcConfig
@@ -47,19 +46,16 @@ class WalkConfig:
     urdf: str | None = None
 
     def __post_init__(self) -> None:
-        def number(value) -> bool:
-            return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
         require_finite_positive("duration [s]", self.duration, 3600.0)
-        if not (number(self.push_torque) and abs(self.push_torque) <= 5000):
+        if not (is_finite_number(self.push_torque) and abs(self.push_torque) <= 5000):
             raise ConfigError(f"push_torque must be finite in [-5000, 5000] N m, got {self.push_torque!r}")
         for name in ("push_start", "push_duration"):
-            if not number(getattr(self, name)):
+            if not is_finite_number(getattr(self, name)):
                 raise ConfigError(f"{name} must be a finite number [s], got {getattr(self, name)!r}")
         Push(self.push_start, self.push_duration)  # validates the window, even with no push
         for name, low, high in (("hip_height", 0.3, 0.82), ("feet_apart", 0.0, 0.8), ("hip_x", -0.8, 0.4)):
             value = getattr(self, name)
-            if not (number(value) and low <= value <= high):
+            if not (is_finite_number(value) and low <= value <= high):
                 raise ConfigError(f"{name} must be in [{low}, {high}] m, got {value!r}")
         for name, cls in (("nmpc", NmpcConfig), ("sqp", SqpSettings), ("plant", PlantConfig)):
             if not isinstance(getattr(self, name), cls):
@@ -117,6 +113,7 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
         from tqdm import tqdm
 
         bar = tqdm(total=round(config.duration, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+
         def callback(t: float) -> None:
             done = min(round(t, 2), bar.total)
             if done > bar.n:

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from .errors import ConfigError, SolverError
+from .errors import ConfigError, SolverError, is_finite_number, is_integer
 from .nmpc import Evaluation, HorizonProblem
 from .qp import QpWorkspace
 
@@ -50,22 +50,17 @@ class SqpSettings:
     max_soft_rows: int | None = 70
 
     def __post_init__(self) -> None:
-        def integer(value) -> bool:
-            return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-        if not (integer(self.max_iterations) and 1 <= self.max_iterations <= 1000):
+        if not (is_integer(self.max_iterations) and 1 <= self.max_iterations <= 1000):
             raise ConfigError(f"max_iterations must be an integer in [1, 1000], got {self.max_iterations!r}")
         if not isinstance(self.rti, (bool, np.bool_)):
             raise ConfigError(f"rti must be true or false, got {self.rti!r}")
         for name in ("tolerance", "step_tolerance", "proximal", "trust_radius", "qp_eps_abs"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
-                    and np.isfinite(value) and value > 0):
+            if not (is_finite_number(value) and value > 0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-        if not (isinstance(self.armijo, (int, float, np.number)) and not isinstance(self.armijo, bool)
-                and 0 < self.armijo < 1):
+        if not (is_finite_number(self.armijo) and 0 < self.armijo < 1):
             raise ConfigError(f"armijo must be a number in (0, 1), got {self.armijo!r}")
-        if self.max_soft_rows is not None and not (integer(self.max_soft_rows) and self.max_soft_rows >= 1):
+        if self.max_soft_rows is not None and not (is_integer(self.max_soft_rows) and self.max_soft_rows >= 1):
             raise ConfigError(f"max_soft_rows must be None (all rows) or an integer >= 1, got {self.max_soft_rows!r}")
 
 
