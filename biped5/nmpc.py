@@ -49,8 +49,15 @@ class NmpcConfig:
             (choice C17: between the 20 ms prediction samples and through prediction error
             the plant's foot rose 11 mm above the predicted bound).
         torso_backoff: likewise for the torso angle [rad] (it reached 3.21 deg without).
-        rear_force_min: DSP, least normal force on the rear foot [N] (deviation D2: the
-            paper has no such constraint; without it the rear foot pulls on the ground).
+        rear_force_min: least normal force on every foot in contact [N] (deviation D2:
+            the paper has no such constraint; without it the feet pull on the ground).
+        friction_coefficient: mu of the ground, |F_t| <= mu F_n [-] (the plant's own mu may
+            differ: this is the controller's belief).
+        friction_margin: the predicted friction ratio is held below mu - this [-].
+        cop_margin: the predicted CoP stays this far inside [heel, toe] [m].
+        landing_speed_max: predicted swing-ankle speed (each component) allowed at the
+            ground [m/s]; the bound grows with height by ``landing_speed_slope``.
+        landing_speed_slope: [1/s], so at height y_e the bound is max + slope y_e.
     """
 
     dt: float = 0.02
@@ -81,6 +88,11 @@ class NmpcConfig:
     torque_limit: float = 270.0
     constraint_penalty: float = 1e5
     rear_force_min: float = 20.0
+    friction_coefficient: float = 0.7
+    friction_margin: float = 0.1
+    cop_margin: float = 0.01
+    landing_speed_max: float = 0.4
+    landing_speed_slope: float = 30.0
     swing_height_backoff: float = 0.012
     torso_backoff: float = math.radians(0.3)
 
@@ -110,6 +122,15 @@ class NmpcConfig:
         require(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
         require(is_finite_number(self.rear_force_min) and self.rear_force_min >= 0,
              f"rear_force_min must be a finite number >= 0 N, got {self.rear_force_min!r}")
+        require(is_finite_number(self.friction_coefficient) and 0 < self.friction_coefficient <= 2,
+                f"friction_coefficient must be in (0, 2], got {self.friction_coefficient!r}")
+        require(is_finite_number(self.friction_margin) and 0 <= self.friction_margin < self.friction_coefficient,
+                f"friction_margin must be in [0, friction_coefficient), got {self.friction_margin!r}")
+        require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
+                f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
+        for name in ("landing_speed_max", "landing_speed_slope"):
+            value = getattr(self, name)
+            require(is_finite_number(value) and value > 0, f"{name} must be a finite number > 0, got {value!r}")
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be a finite number, got {value!r}")
