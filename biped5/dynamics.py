@@ -8,6 +8,7 @@ whose swing ankle is the contact point. All torques are generalized forces on q 
 from __future__ import annotations
 
 import dataclasses
+import weakref
 
 import numpy as np
 import pinocchio as pin
@@ -38,8 +39,7 @@ def free_acceleration_derivatives(model: pin.Model, data: pin.Data, q, v, tau):
         (qdd, dqdd_dq, dqdd_dv, dqdd_dtau) with shapes (nv,), (nv, nv) x 3.
     """
     da_dq, da_dv, da_dtau = pin.computeABADerivatives(model, data, q, v, tau)
-    da_dtau = np.triu(da_dtau) + np.triu(da_dtau, 1).T
-    return data.ddq.copy(), da_dq.copy(), da_dv.copy(), da_dtau
+    return data.ddq.copy(), da_dq.copy(), da_dv.copy(), da_dtau.copy()  # Pinocchio 4 fills all of Minv
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,9 +71,80 @@ class ConstrainedAcceleration:
     rear_force_derivatives: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
+class _RearFootConstraint:
+    """Pinocchio's rigid point contact of the swing ankle with the world, for one Biped and
+    one Baumgarte setting (built once; ``set_anchor`` moves its world point).
+
+    A 3-D point contact on a planar chain: its lateral row is identically zero, which
+    Pinocchio's proximal Cholesky (mu = 1e-8, a few iterations) handles exactly (the result
+    equals the reduced 2-row KKT system to ~1e-13, tested). Baumgarte's law
+    Phi'' + 2 alpha Phi' + beta^2 Phi = 0 is Pinocchio's corrector with Kd = 2 alpha,
+    Kp = beta^2.
+    """
+
+    def __init__(self, biped: Biped, baumgarte: Baumgarte) -> None:
+        model = biped.model
+        frame = model.frames[biped.swing_ankle_frame]
+        self.constraint = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, frame.parentJoint,
+                                                   frame.placement, 0, pin.SE3.Identity(),
+                                                   pin.LOCAL_WORLD_ALIGNED)
+        gains = self.constraint.m_baumgarte_parameters
+        gains.Kp, gains.Kd = baumgarte.beta**2, 2.0 * baumgarte.alpha
+        self.constraint.setBaumgarteCorrectorParameters(gains)
+        self.models = pin.StdVec_RigidConstraintModel()
+        self.models.append(self.constraint)
+        self.datas = pin.StdVec_RigidConstraintData()
+        self.datas.append(self.constraint.createData())
+        self.settings = pin.ProximalSettings(1e-14, 1e-8, 10)
+        pin.initConstraintDynamics(model, biped.data, self.models, self.datas)
+        self._anchor = None
+
+    def set_anchor(self, anchor) -> None:
+        anchor = (float(anchor[0]), float(anchor[1]))
+        if anchor != self._anchor:
+            self.models[0].joint2_placement = pin.SE3(np.eye(3), np.array([anchor[0], 0.0, anchor[1]]))
+            self._anchor = anchor
+
+
+_REAR_FOOT_CONSTRAINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _rear_foot_constraint(biped: Biped, baumgarte: Baumgarte) -> _RearFootConstraint:
+    per_biped = _REAR_FOOT_CONSTRAINTS.setdefault(biped, {})
+    if baumgarte not in per_biped:
+        per_biped[baumgarte] = _RearFootConstraint(biped, baumgarte)
+    return per_biped[baumgarte]
+
+
 def constrained_acceleration(biped: Biped, q, v, tau, anchor, baumgarte=Baumgarte(),
                              derivatives: bool = False) -> ConstrainedAcceleration:
     """DSP dynamics: the swing ankle (rear foot) held at ``anchor`` (x, z) [m].
+
+    D qdd + h = tau + J^T lambda with the tip's acceleration following the Baumgarte law
+    (SPEC section 2), by Pinocchio's ``constraintDynamics`` and, with ``derivatives``,
+    ``computeConstraintDynamicsDerivatives`` (the analytical derivatives of qdd and lambda
+    w.r.t. q, v, tau). ``constrained_acceleration_kkt`` is the numpy reference.
+    """
+    model, data = biped.model, biped.data
+    contact = _rear_foot_constraint(biped, baumgarte)
+    contact.set_anchor(anchor)
+    qdd = pin.constraintDynamics(model, data, q, v, tau, contact.models, contact.datas, contact.settings).copy()
+    lam = data.lambda_c[[0, 2]].copy()
+    if not derivatives:
+        return ConstrainedAcceleration(qdd, lam)
+    a_dq, a_dv, a_dtau, l_dq, l_dv, l_dtau = pin.computeConstraintDynamicsDerivatives(
+        model, data, contact.models, contact.datas, contact.settings)
+    rows = [0, 2]
+    return ConstrainedAcceleration(qdd, lam, (a_dq.copy(), a_dv.copy(), a_dtau.copy()),
+                                   (l_dq[rows], l_dv[rows], l_dtau[rows]))
+
+
+def constrained_acceleration_kkt(biped: Biped, q, v, tau, anchor, baumgarte=Baumgarte(),
+                             derivatives: bool = False) -> ConstrainedAcceleration:
+    """Reference DSP dynamics (the KKT system in numpy; ``constrained_acceleration`` is the
+    fast path, Pinocchio's constraintDynamics, and the tests hold the two together).
+
+    The swing ankle (rear foot) is held at ``anchor`` (x, z) [m].
 
     Solves [D -J^T; J 0] [qdd; lambda] = [tau - h; -Jd v - 2 alpha J v - beta^2 Phi],
     i.e. D qdd + h = tau + J^T lambda with the tip's acceleration following the Baumgarte
@@ -143,3 +214,21 @@ def stance_foot_reaction(biped: Biped, q, v, qdd, ankle_torque: float, rear_forc
     force = biped.total_mass * (com_acceleration + np.array([0.0, 9.81])) - np.asarray(rear_force)
     cop_x = -ankle_torque / force[1] if abs(force[1]) > 1e-9 else np.nan
     return force, cop_x
+
+
+def ground_reaction(biped: Biped, q, v, qdd, derivatives: bool = False):
+    """Total ground reaction on the robot (x, vertical) [N]: F = m (a_CoM - g).
+
+    The whole-body momentum balance (feet massless): the rate of linear momentum minus
+    gravity, from Pinocchio's centroidal dynamics. A pure external moment (the push) adds
+    no force. With ``derivatives``, also its partials w.r.t. q, v and qdd (2 x nv each)
+    from ``computeCentroidalDynamicsDerivatives``; chain them with qdd's own partials.
+    """
+    model, data = biped.model, biped.data
+    weight = np.array([0.0, biped.total_mass * -model.gravity.linear[2]])
+    if not derivatives:
+        pin.computeCentroidalMomentumTimeVariation(model, data, q, v, qdd)
+        return data.dhg.linear[[0, 2]] + weight, None
+    _, dhdot_dq, dhdot_dv, dhdot_da = pin.computeCentroidalDynamicsDerivatives(model, data, q, v, qdd)
+    rows = [0, 2]
+    return data.dhg.linear[rows] + weight, (dhdot_dq[rows], dhdot_dv[rows], dhdot_da[rows])

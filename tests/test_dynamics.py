@@ -304,3 +304,34 @@ def test_pendulum_generic_functions(pendulum):
         assert_close_relative(dv, central_fd(lambda x: dynamics.free_acceleration(model, data, q, x, tau), v, 1e-6))
         assert_close_relative(dtau, central_fd(lambda x: dynamics.free_acceleration(model, data, q, v, x), tau, 1e-4))
         np.testing.assert_allclose(dtau, np.linalg.inv(D), rtol=1e-9)
+
+
+def test_constraint_dynamics_equals_the_kkt_reference(biped):
+    """The fast path (Pinocchio's constraintDynamics and its derivatives) against the numpy
+    KKT reference, on and off the constraint manifold, for two Baumgarte settings."""
+    for baumgarte in (dynamics.Baumgarte(), dynamics.Baumgarte(5.0, 30.0)):
+        for q, v, tau, anchor in dsp_states(biped, 8, on_manifold=False):
+            fast = dynamics.constrained_acceleration(biped, q, v, tau, anchor, baumgarte, derivatives=True)
+            slow = dynamics.constrained_acceleration_kkt(biped, q, v, tau, anchor, baumgarte, derivatives=True)
+            np.testing.assert_allclose(fast.qdd, slow.qdd, rtol=0, atol=1e-10)
+            np.testing.assert_allclose(fast.rear_force, slow.rear_force, rtol=0, atol=1e-8)
+            for a, b in zip(fast.derivatives + fast.rear_force_derivatives,
+                            slow.derivatives + slow.rear_force_derivatives):
+                assert_close_relative(a, b, rtol=1e-9)
+
+
+def test_ground_reaction_is_the_momentum_balance_and_its_derivatives_match_fd(biped):
+    for q, v, tau, anchor in dsp_states(biped, 9, on_manifold=False):
+        sol = dynamics.constrained_acceleration(biped, q, v, tau, anchor)
+        force, partials = dynamics.ground_reaction(biped, q, v, sol.qdd, derivatives=True)
+        np.testing.assert_allclose(force, ref.TOTAL_MASS * (ref.com_acceleration(q, v, sol.qdd) + [0, G]), atol=1e-8)
+        stance, _ = dynamics.stance_foot_reaction(biped, q, v, sol.qdd, tau[0], sol.rear_force)
+        np.testing.assert_allclose(force - sol.rear_force, stance, atol=1e-9)
+        dq, dv, da = partials
+
+        def f(q_, v_, a_):
+            return dynamics.ground_reaction(biped, q_, v_, a_)[0]
+
+        assert_close_relative(dq, central_fd(lambda x: f(x, v, sol.qdd), q, 1e-6))
+        assert_close_relative(dv, central_fd(lambda x: f(q, x, sol.qdd), v, 1e-6))
+        assert_close_relative(da, central_fd(lambda x: f(q, v, x), sol.qdd, 1e-3))
