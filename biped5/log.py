@@ -1,7 +1,8 @@
 """Walk log: what the plant recorded, saved and loaded as NPZ without pickle.
 
 Every array has one row per plant sample (index ``k``, time ``t[k]``) unless its name
-starts with ``event_`` (one row per event) or ``nmpc_`` (one row per control step).
+starts with ``event_`` (one row per event), ``nmpc_`` (one row per control step) or
+``impact_`` (one row per impact; absent from logs written before they existed).
 Positions are world coordinates ``(x, height)`` in the walking plane [m]: x forward, the
 second component is the paper's y (the URDF's z).
 
@@ -46,6 +47,18 @@ SAMPLE_FIELDS = {
 }
 
 EVENT_FIELDS = {"event_time": float, "event_kind": str}  # kinds: liftoff, impact, push_start, push_end, fall
+
+#: name -> (per-impact trailing shape, dtype); docs/contact.md gives the impact rules.
+IMPACT_FIELDS = {
+    "impact_time": ((), float),  # [s]
+    "impact_rule": ((), "<U3"),  # "dsp": both feet on the ground after (a); "ssp": straight to SSP (b)
+    "impact_landing_speed": ((), float),  # |swing ankle velocity| just before [m/s]
+    "impact_landing_velocity": ((2,), float),  # swing ankle velocity just before (x, vertical) [m/s]
+    "impact_landing_impulse": ((2,), float),  # ground impulse on the landing foot (x, vertical) [N s]
+    "impact_friction_ratio": ((), float),  # |P_x| / P_z of the landing impulse [-] (inf if P_z <= 0)
+    "impact_rear_impulse": ((2,), float),  # ground impulse on the old stance foot [N s] (0 for "ssp")
+    "impact_rear_velocity": ((2,), float),  # old stance ankle velocity just after [m/s] (0 for "dsp")
+}
 
 NMPC_FIELDS = {
     "nmpc_time": float,  # control instant [s]
@@ -101,6 +114,7 @@ class LogRecorder:
         self._samples: dict[str, list] = {k: [] for k in SAMPLE_FIELDS}
         self._events: list[tuple[float, str]] = []
         self._nmpc: dict[str, list] = {k: [] for k in NMPC_FIELDS}
+        self._impacts: dict[str, list] = {k: [] for k in IMPACT_FIELDS}
 
     def sample(self, **values) -> None:
         for key in SAMPLE_FIELDS:
@@ -113,6 +127,11 @@ class LogRecorder:
         for key in NMPC_FIELDS:
             self._nmpc[key].append(values[key])
 
+    def impact(self, **values) -> None:
+        """One row of the IMPACT_FIELDS (every key required)."""
+        for key in IMPACT_FIELDS:
+            self._impacts[key].append(values[key])
+
     def finish(self, meta: dict | None = None) -> WalkLog:
         arrays = {}
         for key, (shape, dtype) in SAMPLE_FIELDS.items():
@@ -122,4 +141,7 @@ class LogRecorder:
         arrays["event_kind"] = np.array([e[1] for e in self._events], dtype="<U16")
         for key, dtype in NMPC_FIELDS.items():
             arrays[key] = np.array(self._nmpc[key], dtype=dtype)
+        for key, (shape, dtype) in IMPACT_FIELDS.items():
+            rows = self._impacts[key]
+            arrays[key] = np.array(rows, dtype=dtype).reshape((len(rows),) + shape)
         return WalkLog(arrays, dict(meta or {}))

@@ -6,6 +6,13 @@ Impact (SSP -> DSP) and lift-off (DSP -> SSP) are located by bisection on the le
 the RK4 step that crosses them (to ``event_tolerance``). In DSP the rear-foot constraint
 is held by Baumgarte stabilisation and, after every step, a projection of (q, v) back onto
 the constraint manifold, so |Phi| stays at round-off level.
+
+Contact validity (``biped5.contact``, docs/contact.md): in the "physical" mode a ground
+reaction outside a foot's contact wrench cone at a sample, or an impact impulse outside
+the friction cone, ends the run as a fall; an impact whose old stance foot would pull goes
+straight to single support. The "ideal" mode (the paper's pinned ankles) only reports.
+A swing foot or a double support that makes no forward progress for ``stall_time`` is a
+fall too ("stalled").
 """
 
 from __future__ import annotations
@@ -16,10 +23,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import dynamics
+from . import contact, dynamics
 from .errors import StateError, is_finite_number, require
 from .log import PHASE_DSP, PHASE_SSP, LogRecorder
 from .model import FOOT_LENGTH, Biped, check_state, relabel
+
+#: A swing ankle (SSP) or CoM (DSP) that gains less than this in world x over
+#: ``PlantConfig.stall_time`` has stalled [m] (issue 11).
+STALL_PROGRESS = 0.005
+STALLED = "stalled"
+STALLED_IN_DSP = "stalled in double support"
 
 
 def require_finite_positive(name: str, value: float, upper: float = math.inf) -> None:
@@ -66,8 +79,17 @@ class PlantConfig:
         event_tolerance: bisection tolerance on event times [s].
         fall_margin: a fall when the CoM projection is this far outside support [m].
         fall_hip_height: a fall when the hip drops below this [m].
-        end_dsp_on_pull: lift the rear foot off early if it would pull (lambda_z < 0).
+        end_dsp_on_pull: lift the rear foot off early if it would pull (lambda_z < 0);
+            always so in the physical contact mode.
         baumgarte: drift-control gains of the DSP constraint.
+        contact: "physical" (a reaction outside the contact wrench cone is a fall, impact
+            rules of ``biped5.contact``) or "ideal" (pinned ankles, the paper's; only
+            reported).
+        friction_coefficient: mu of the ground [-], |Ft| <= mu Fn.
+        foot_length: F_L, heel (at the ankle) to toe [m]; the support area and the CoP
+            range [0, F_L].
+        stall_time: no touchdown and less than STALL_PROGRESS of forward progress (swing
+            ankle in SSP, CoM in DSP) for this long is a fall [s] (inf: never).
     """
 
     step: float = 1e-3
@@ -77,12 +99,22 @@ class PlantConfig:
     fall_hip_height: float = 0.5
     end_dsp_on_pull: bool = True
     baumgarte: dynamics.Baumgarte = dynamics.Baumgarte()
+    contact: str = "physical"
+    friction_coefficient: float = 0.7
+    foot_length: float = FOOT_LENGTH
+    stall_time: float = 0.5
 
     def __post_init__(self) -> None:
         require_finite_positive("plant step [s]", self.step, 0.01)
         require_finite_positive("event_tolerance [s]", self.event_tolerance, 1e-3)
-        require(math.isfinite(self.liftoff_offset) and 0 <= self.liftoff_offset < FOOT_LENGTH,
-                 f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
+        require(self.contact in contact.CONTACT_MODES,
+                f"contact must be one of {contact.CONTACT_MODES}, got {self.contact!r}")
+        require_finite_positive("friction_coefficient [-]", self.friction_coefficient, 2.0)
+        require_finite_positive("foot_length [m]", self.foot_length, 0.5)
+        require(is_finite_number(self.liftoff_offset) and 0 <= self.liftoff_offset < self.foot_length,
+                 f"liftoff_offset must be in [0, {self.foot_length}) m (foot_length), got {self.liftoff_offset}")
+        require(isinstance(self.stall_time, (int, float)) and not isinstance(self.stall_time, bool)
+                and self.stall_time > 0, f"stall_time must be a number in (0, inf] s, got {self.stall_time!r}")
         require_finite_positive("fall_margin [m]", self.fall_margin)
         require_finite_positive("fall_hip_height [m]", self.fall_hip_height)
         require(isinstance(self.end_dsp_on_pull, bool), f"end_dsp_on_pull must be true or false, got {self.end_dsp_on_pull!r}")
@@ -133,12 +165,47 @@ class SimulationResult:
     fall_reason: str | None
 
 
+class StallWatch:
+    """Forward progress of one point per contact phase (issue 11).
+
+    The point (the swing ankle in SSP, the CoM in DSP, world x [m]) makes progress when it
+    passes the farthest x seen in the current phase by more than ``progress``; a phase
+    (a new phase or a new stance leg restarts the watch) that makes none for
+    ``stall_time`` [s] has stalled.
+    """
+
+    def __init__(self, stall_time: float, progress: float = STALL_PROGRESS) -> None:
+        self.stall_time, self.progress = stall_time, progress
+        self.key = None
+        self.farthest = self.since = 0.0
+
+    def stalled(self, t: float, key, x: float) -> bool:
+        """Feed the point's world x [m] at time t [s] in phase ``key``; True once stalled."""
+        if key != self.key or x > self.farthest + self.progress:
+            self.key, self.farthest, self.since = key, x, t
+            return False
+        return t - self.since >= self.stall_time - 1e-12
+
+
 class Plant:
     """Hybrid SSP/DSP/impact simulator of a Biped (SPEC section 2)."""
 
     def __init__(self, biped: Biped, config: PlantConfig = PlantConfig()) -> None:
         self.biped = biped
         self.config = config
+        self._floating: contact.FloatingBiped | None = None
+
+    @property
+    def physical(self) -> bool:
+        """True in the "physical" contact mode."""
+        return self.config.contact == "physical"
+
+    @property
+    def floating(self) -> contact.FloatingBiped:
+        """The floating-base twin of the model (built on first use, for impacts)."""
+        if self._floating is None:
+            self._floating = contact.FloatingBiped(self.biped)
+        return self._floating
 
     # ------------------------------------------------------------ continuous phases
     def acceleration(self, state: PlantState, q, v, tau) -> tuple[np.ndarray, np.ndarray]:
@@ -149,10 +216,14 @@ class Plant:
                                                      self.config.baumgarte)
         return solution.qdd, solution.rear_force
 
-    def rk4(self, state: PlantState, tau: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-        """One classical RK4 step of length h [s] from state, torques held; returns (q, v)."""
+    def rk4(self, state: PlantState, tau: np.ndarray, h: float, qdd: np.ndarray | None = None,
+            ) -> tuple[np.ndarray, np.ndarray]:
+        """One classical RK4 step of length h [s] from state, torques held; returns (q, v).
+
+        ``qdd``: the acceleration at the state itself (the first stage), when known.
+        """
         q, v = state.q, state.v
-        k1q, k1v = v, self.acceleration(state, q, v, tau)[0]
+        k1q, k1v = v, qdd if qdd is not None else self.acceleration(state, q, v, tau)[0]
         k2q = v + 0.5 * h * k1v
         k2v = self.acceleration(state, q + 0.5 * h * k1q, k2q, tau)[0]
         k3q = v + 0.5 * h * k2v
@@ -179,65 +250,99 @@ class Plant:
 
     # ------------------------------------------------------------------- events
     def event_value(self, state: PlantState, q, v) -> float:
-        """Sign change marks the phase's event: SSP impact (-tip height while the tip is
-        ahead and descending), DSP lift-off (x_CoM - x_b - dx)."""
+        """Sign change marks the phase's event: SSP impact (-tip height above the ground
+        while the tip is ahead and descending), DSP lift-off (x_CoM - x_b - dx)."""
         kin = self.biped.kinematics(q, v)
         if state.phase == PHASE_SSP:
+            clearance = contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
             ahead_and_down = kin.swing_ankle[0] > 0 and kin.swing_ankle_velocity[1] < 0
-            return -kin.swing_ankle[1] if ahead_and_down else -abs(kin.swing_ankle[1]) - 1.0
+            return -clearance if ahead_and_down else -abs(clearance) - 1.0
         return kin.com[0] - self.config.liftoff_offset
 
-    def locate_event(self, state: PlantState, tau, h) -> float:
+    def locate_event(self, state: PlantState, tau, h, qdd=None) -> float:
         """Time into the step [s] at which event_value crosses zero (bisection on RK4)."""
         low, high = 0.0, h
         while high - low > self.config.event_tolerance:
             middle = 0.5 * (low + high)
-            if self.event_value(state, *self.rk4(state, tau, middle)) >= 0:
+            if self.event_value(state, *self.rk4(state, tau, middle, qdd)) >= 0:
                 high = middle
             else:
                 low = middle
         return high
 
-    def impact(self, state: PlantState, q, v, t) -> PlantState:
-        """Eq. (5) then relabelling: the old swing foot becomes the stance foot (DSP)."""
-        v_plus, _ = dynamics.impact_velocity(self.biped, q, v)
+    def impact(self, state: PlantState, q, v, t) -> tuple[PlantState, contact.ImpactOutcome]:
+        """The impact rules of ``biped5.contact`` then relabelling (new stance = old swing).
+
+        Rule (a) (always in the ideal mode) leads to DSP with the old stance ankle as the
+        rear anchor; rule (b) straight to SSP on the new foot. Returns the post-impact
+        state and the outcome (check ``outcome.violation`` in the physical mode).
+        """
+        outcome = contact.resolve_impact(self.biped, self.floating if self.physical else None, q, v,
+                                         self.config.friction_coefficient, self.physical)
         landing = self.biped.kinematics(q, v).swing_ankle
-        q_new, v_new = relabel(q, v_plus)
+        q_new, v_new = relabel(q, outcome.joint_velocity)
+        x_b = state.stance_ankle_x + landing[0]
+        if outcome.rule == contact.IMPACT_TO_SSP:
+            return PlantState(t, PHASE_SSP, q_new, v_new, x_b, None, 1 - state.stance_leg), outcome
         anchor = self.biped.kinematics(q_new, v_new).swing_ankle
-        return PlantState(t, PHASE_DSP, q_new, v_new, state.stance_ankle_x + landing[0], anchor,
-                          1 - state.stance_leg)
+        return PlantState(t, PHASE_DSP, q_new, v_new, x_b, anchor, 1 - state.stance_leg), outcome
 
     # ---------------------------------------------------------------- recording
     def support_area(self, state: PlantState) -> tuple[float, float]:
         """World x interval of the support area [m] (SPEC section 3, constraint 4)."""
         x_b = state.stance_ankle_x
         rear = x_b + state.rear_anchor[0] if state.phase == PHASE_DSP else x_b
-        return rear, x_b + FOOT_LENGTH
+        return rear, x_b + self.config.foot_length
 
-    def record(self, recorder: LogRecorder, state: PlantState, tau, disturbance) -> dict:
-        """Append one sample; returns the measurements a fall check needs."""
-        biped = self.biped
+    def measure(self, state: PlantState, tau, disturbance) -> dict:
+        """Acceleration, ground reactions and the fall measurements at a state.
+
+        Returns a dict: qdd [rad/s^2], stance_force and rear_force (x, vertical) [N] (their
+        sum is m (a_CoM + g)), cop (from the stance ankle) [m], ankle_torque T1 [N m],
+        kinematics, margin [m], hip_height [m], progress_x (world x of the swing ankle in
+        SSP, of the CoM in DSP) [m].
+        """
         qdd, rear_force = self.acceleration(state, state.q, state.v, tau + disturbance)
-        kin = biped.kinematics(state.q, state.v)
-        force, cop = dynamics.stance_foot_reaction(biped, state.q, state.v, qdd, tau[0], rear_force)
+        kin = self.biped.kinematics(state.q, state.v)
+        force, cop = dynamics.stance_foot_reaction(self.biped, state.q, state.v, qdd, tau[0], rear_force)
+        low, high = self.support_area(state)
+        com_x = kin.com[0] + state.stance_ankle_x
+        progress_x = com_x if state.phase == PHASE_DSP else kin.swing_ankle[0] + state.stance_ankle_x
+        return {"qdd": qdd, "stance_force": force, "rear_force": rear_force, "cop": cop,
+                "ankle_torque": float(tau[0]), "kinematics": kin, "margin": min(com_x - low, high - com_x),
+                "hip_height": kin.hip[1], "progress_x": progress_x}
+
+    def record(self, recorder: LogRecorder, state: PlantState, tau, disturbance,
+               measured: dict | None = None) -> dict:
+        """Append one sample (``measured``: from ``measure`` at this state, if at hand);
+        returns the measurements."""
+        biped = self.biped
+        measured = measured if measured is not None else self.measure(state, tau, disturbance)
+        kin = measured["kinematics"]
         x_b = state.stance_ankle_x
         offset = np.array([x_b, 0.0])
         low, high = self.support_area(state)
-        com_x = kin.com[0] + x_b
-        margin = min(com_x - low, high - com_x)
         error = np.linalg.norm(kin.swing_ankle - state.rear_anchor) if state.phase == PHASE_DSP else 0.0
         recorder.sample(
             t=state.t, phase=state.phase, stance_leg=state.stance_leg, q=state.q, v=state.v,
             torque=tau, disturbance=disturbance, stance_ankle_x=x_b,
             points=biped.points(state.q) + offset, com=kin.com + offset,
-            com_velocity=kin.com_velocity, stance_force=force, stance_cop_x=cop + x_b,
-            rear_force=rear_force, support_min=low, support_max=high, support_margin=margin,
-            constraint_error=error)
-        return {"margin": margin, "hip_height": kin.hip[1], "rear_force_z": rear_force[1]}
+            com_velocity=kin.com_velocity, stance_force=measured["stance_force"],
+            stance_cop_x=measured["cop"] + x_b, rear_force=measured["rear_force"], support_min=low,
+            support_max=high, support_margin=measured["margin"], constraint_error=error)
+        return measured
 
     def fall_reason(self, state: PlantState, measured: dict) -> str | None:
+        """Why the state is a fall (SPEC section 5, and the contact cone in the physical
+        mode), or None."""
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
             return "non-finite state"
+        if self.physical:
+            rear = measured["rear_force"] if state.phase == PHASE_DSP else None
+            reason = contact.cone_violation(measured["stance_force"], measured["ankle_torque"],
+                                            self.config.friction_coefficient, self.config.foot_length, rear)
+            if reason is not None:
+                return reason
         if measured["margin"] < -self.config.fall_margin:
             return f"CoM projection {-measured['margin']:.3f} m outside the support area"
         if measured["hip_height"] < self.config.fall_hip_height:
@@ -253,8 +358,9 @@ class Plant:
 
         The controller is called every ``control_period`` [s] (zero-order hold); its torque
         plus the active pushes drive the plant. Samples go to ``recorder`` at every plant step
-        (owned by the caller, so a run that raises still leaves its partial log there).
-        A fall ends the run as a result.
+        (owned by the caller, so a run that raises still leaves its partial log there), one
+        row per impact to its ``impact_*`` arrays. A fall (including a contact-cone
+        violation in the physical mode, and a stall) ends the run as a result.
         """
         require_finite_positive("duration [s]", duration)
         require_finite_positive("control_period [s]", control_period)
@@ -271,6 +377,7 @@ class Plant:
             if p.start >= state.t:
                 recorder.event(p.start, "push_start")
             recorder.event(p.end, "push_end")
+        watch = StallWatch(self.config.stall_time)
         tau = np.zeros(5)
         step_index = 0
         event_happened = False
@@ -283,17 +390,28 @@ class Plant:
                 if tau.shape != (5,) or not np.all(np.isfinite(tau)):
                     raise StateError(f"controller returned {tau!r} at t = {state.t:.3f} s; expected 5 finite torques")
             disturbance = sum((p.torque_at(state.t) for p in pushes), np.zeros(5))
-            measured = self.record(recorder, state, tau, disturbance)
+            measured = self.measure(state, tau, disturbance)
+            if (state.phase == PHASE_DSP and measured["rear_force"][1] < 0
+                    and (self.physical or self.config.end_dsp_on_pull)):
+                # the rear foot would pull: it lifts off now (the sample shows the SSP)
+                recorder.event(state.t, "liftoff")
+                state = dataclasses.replace(state, phase=PHASE_SSP, rear_anchor=None)
+                measured = self.measure(state, tau, disturbance)
+            self.record(recorder, state, tau, disturbance, measured)
             reason = self.fall_reason(state, measured)
+            if reason is None and watch.stalled(state.t, (state.phase, state.stance_leg), measured["progress_x"]):
+                reason = STALLED_IN_DSP if state.phase == PHASE_DSP else STALLED
             if reason is not None:
                 recorder.event(state.t, "fall")
                 return SimulationResult(state, True, state.t, reason)
-            if state.phase == PHASE_DSP and self.config.end_dsp_on_pull and measured["rear_force_z"] < 0:
-                recorder.event(state.t, "liftoff")
-                state = dataclasses.replace(state, phase=PHASE_SSP, rear_anchor=None)
             phase_before = (state.phase, state.stance_leg)
             next_grid = t0 + (step_index + 1) * h
-            state = self.advance(state, tau + disturbance, next_grid - state.t, push_edges, recorder)
+            state, reason = self.advance(state, tau + disturbance, next_grid - state.t, push_edges, recorder,
+                                         measured["qdd"])
+            if reason is not None:  # an impact outside the cone: the state is the pre-impact one
+                self.record(recorder, state, tau, disturbance)
+                recorder.event(state.t, "fall")
+                return SimulationResult(state, True, state.t, reason)
             event_happened = (state.phase, state.stance_leg) != phase_before
             if state.t >= next_grid - 1e-12:
                 state = dataclasses.replace(state, t=next_grid)  # no round-off drift of the grid
@@ -302,19 +420,32 @@ class Plant:
                 progress(state.t)
         return SimulationResult(state, False, None, None)
 
-    def advance(self, state: PlantState, tau, h, push_edges, recorder) -> PlantState:
-        """One plant step of length h, split at a push edge or a phase event."""
+    def advance(self, state: PlantState, tau, h, push_edges, recorder, qdd=None,
+                ) -> tuple[PlantState, str | None]:
+        """One plant step of length h, split at a push edge or a phase event.
+
+        ``qdd`` is the acceleration at ``state`` (RK4's first stage), if known. Returns the
+        new state and None, or, when an impact leaves the cone in the physical mode, the
+        pre-impact state at the impact time and the fall reason.
+        """
         edge = next((e for e in push_edges if state.t + 1e-12 < e < state.t + h - 1e-12), None)
         if edge is not None:  # the disturbance changes inside the step: stop there
             h = edge - state.t
-        q, v = self.rk4(state, tau, h)
+        q, v = self.rk4(state, tau, h, qdd)
         if self.event_value(state, q, v) < 0:
-            return dataclasses.replace(state, t=state.t + h, q=q, v=v)
-        dt = self.locate_event(state, tau, h)
-        q, v = self.rk4(state, tau, dt)
+            return dataclasses.replace(state, t=state.t + h, q=q, v=v), None
+        dt = self.locate_event(state, tau, h, qdd)
+        q, v = self.rk4(state, tau, dt, qdd)
         t = state.t + dt
-        if state.phase == PHASE_SSP:
-            recorder.event(t, "impact")
-            return self.impact(state, q, v, t)
-        recorder.event(t, "liftoff")
-        return PlantState(t, PHASE_SSP, q, v, state.stance_ankle_x, None, state.stance_leg)
+        if state.phase == PHASE_DSP:
+            recorder.event(t, "liftoff")
+            return PlantState(t, PHASE_SSP, q, v, state.stance_ankle_x, None, state.stance_leg), None
+        recorder.event(t, "impact")
+        new_state, outcome = self.impact(state, q, v, t)
+        recorder.impact(impact_time=t, impact_rule=outcome.rule, impact_landing_speed=outcome.landing_speed,
+                        impact_landing_velocity=outcome.landing_velocity, impact_landing_impulse=outcome.landing_impulse,
+                        impact_friction_ratio=outcome.friction_ratio, impact_rear_impulse=outcome.rear_impulse,
+                        impact_rear_velocity=outcome.rear_velocity)
+        if self.physical and outcome.violation is not None:
+            return dataclasses.replace(state, t=t, q=q, v=v), outcome.violation
+        return new_state, None

@@ -1,10 +1,15 @@
 """biped5.plant: energy conservation at the order of RK4, the DSP constraint under a PD
 controller, impact time against an independent bisection reference, event bookkeeping,
-lift-off, fall detection, input validation and the NPZ log round trip."""
+lift-off, fall detection, input validation and the NPZ log round trip.
+
+The PD controllers here do not keep the ground reaction in the feet's contact wrench cone
+(e.g. the ankle torque pulls the CoP behind the heel), so the tests of the pinned-ankle
+dynamics run the "ideal" contact mode; tests/test_contact.py covers the physical one."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from pathlib import Path
 
@@ -67,7 +72,8 @@ def test_ssp_zero_torque_conserves_energy_at_rk4_order(biped):
     e0 = total_energy(biped, state.q, state.v)
     drifts = {}
     for step in (2e-3, 1e-3):
-        result, log = run(biped, state, 1.0, step=step)
+        # the swing foot swings back and forth without progress: no stall check here
+        result, log = run(biped, state, 1.0, step=step, stall_time=math.inf)
         assert not result.fell and len(log.event_time) == 0, (result.fall_reason, log.event_kind)
         assert result.final_state.t == pytest.approx(1.0, abs=1e-12)
         assert np.all(log.phase == PHASE_SSP)
@@ -109,7 +115,8 @@ def test_dsp_pd_keeps_constraint(biped):
                                          0.70 + 0.04 * np.sin(1.6 * np.pi * t), 0.3)
 
     state = dsp_state(biped, reference(0.0))
-    result, log = run(biped, state, 5.0, pd_controller(biped, reference))
+    # the CoM sways back and forth: no stall check
+    result, log = run(biped, state, 5.0, pd_controller(biped, reference), contact="ideal", stall_time=math.inf)
     assert not result.fell, result.fall_reason
     assert result.final_state.t == pytest.approx(5.0)
     assert np.all(log.phase == PHASE_DSP) and len(log.event_time) == 0
@@ -179,7 +186,7 @@ def test_impact_time_events_and_relabelling(biped):
         calls.append((t, s.phase))
         return np.zeros(5)
 
-    result, log = run(biped, state, t_ref + 0.05, controller, end_dsp_on_pull=False)
+    result, log = run(biped, state, t_ref + 0.05, controller, end_dsp_on_pull=False, contact="ideal")
     assert not result.fell, result.fall_reason
     assert list(log.event_kind) == ["impact"]
     t_impact = log.events("impact")[0]
@@ -227,7 +234,7 @@ def test_liftoff_when_com_reaches_front_foot(biped, dx):
         return bm.double_support_posture(-0.08 + 0.2 * min(t / 0.6, 1.0), 0.70, 0.3)
 
     result, log = run(biped, dsp_state(biped, reference(0.0)), 1.0, pd_controller(biped, reference),
-                      liftoff_offset=dx)
+                      liftoff_offset=dx, contact="ideal")
     assert "liftoff" in list(log.event_kind)
     t_lift = log.events("liftoff")[0]
     dsp, ssp = log.t < t_lift, log.t >= t_lift
@@ -242,7 +249,7 @@ def test_liftoff_when_com_reaches_front_foot(biped, dx):
 
 def test_zero_torque_from_upright_dsp_falls(biped):
     state = dsp_state(biped, bm.double_support_posture(-0.15, 0.70, 0.3))
-    result, log = run(biped, state, 3.0)
+    result, log = run(biped, state, 3.0, contact="ideal")
     assert result.fell
     assert 0 < result.fall_time < 1.0
     assert "hip height" in result.fall_reason or "CoM projection" in result.fall_reason
@@ -310,14 +317,15 @@ def test_push_is_applied_in_the_plant(biped):
     state = dsp_state(biped, q)
     push = Push(0.05, 0.05, (100.0, 0.0, 0.0, 0.0, 0.0))
     recorder = LogRecorder()
-    Plant(biped).simulate(pd_controller(biped, reference), state, 0.12, pushes=[push], recorder=recorder)
+    Plant(biped, PlantConfig(contact="ideal")).simulate(pd_controller(biped, reference), state, 0.12,
+                                                        pushes=[push], recorder=recorder)
     log = recorder.finish()
     active = (log.t >= 0.05) & (log.t < 0.1)
     assert abs(active.sum() - 50) <= 1
     np.testing.assert_array_equal(log.disturbance[active, 0], 100.0)
     np.testing.assert_array_equal(log.disturbance[~active], 0.0)
     assert list(log.event_kind[:2]) == ["push_start", "push_end"]
-    _, quiet = run(biped, state, 0.12, pd_controller(biped, reference))
+    _, quiet = run(biped, state, 0.12, pd_controller(biped, reference), contact="ideal")
     assert log.com[-1, 0] > quiet.com[-1, 0] + 1e-4
 
 
@@ -326,7 +334,7 @@ def test_log_save_load_round_trip(biped, tmp_path):
     q = bm.double_support_posture(-0.15, 0.70, 0.3)
     state = dsp_state(biped, q)
     recorder = LogRecorder()
-    Plant(biped).simulate(pd_controller(biped, lambda t: q), state, 0.05,
+    Plant(biped, PlantConfig(contact="ideal")).simulate(pd_controller(biped, lambda t: q), state, 0.05,
                           pushes=[Push(0.01, 0.01, (50.0, 0, 0, 0, 0))], recorder=recorder)
     recorder.nmpc(nmpc_time=0.0, nmpc_phase=0, nmpc_status=0, nmpc_iterations=3, nmpc_cost=1.5,
                   nmpc_violation=0.0, nmpc_ms=12.0)
