@@ -232,3 +232,20 @@ def ground_reaction(biped: Biped, q, v, qdd, derivatives: bool = False):
     _, dhdot_dq, dhdot_dv, dhdot_da = pin.computeCentroidalDynamicsDerivatives(model, data, q, v, qdd)
     rows = [0, 2]
     return data.dhg.linear[rows] + weight, (dhdot_dq[rows], dhdot_dv[rows], dhdot_da[rows])
+
+
+def impact_impulse_maps(biped: Biped, q) -> tuple[np.ndarray, np.ndarray]:
+    """(L, R), 2 x 2 each [kg]: the ground impulses of an eq. (5) impact as linear maps of
+    the landing (swing) ankle's velocity v_land = J v [m/s]: P_land = L v_land on the
+    landing foot, P_rear = R v_land on the old stance foot (x, vertical) [N s].
+
+    Eq. (5) gives P_land = -(J D^-1 J^T)^-1 v_land and the velocity jump D^-1 J^T P_land;
+    the momentum balance over the impact, m dv_CoM = P_land + P_rear, gives
+    P_rear = (m J_CoM D^-1 J^T - I) P_land.
+    """
+    D = mass_matrix(biped.model, biped.data, q)
+    kin = biped.kinematics(q, np.zeros(biped.nv))
+    J = kin.swing_ankle_jacobian
+    Dinv_JT = np.linalg.solve(D, J.T)
+    landing = -np.linalg.inv(J @ Dinv_JT)
+    return landing, (biped.total_mass * kin.com_jacobian @ Dinv_JT - np.eye(2)) @ landing

@@ -13,11 +13,12 @@ import math
 
 import numpy as np
 
+from . import dynamics
 from .errors import is_finite_number, is_integer, require
 from .log import PHASE_DSP, PHASE_SSP
-from .model import FOOT_LENGTH, THETA_FROM_Q, Biped
+from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import PlantState
-from .prediction import Predictor
+from .prediction import Predictor, torque_index
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +59,12 @@ class NmpcConfig:
         landing_speed_max: predicted swing-ankle speed (each component) allowed at the
             ground [m/s]; the bound grows with height by ``landing_speed_slope``.
         landing_speed_slope: [1/s], so at height y_e the bound is max + slope y_e.
+        impact_friction_slope: [1/s]; SSP, V = 2: the impulse the landing foot would get if
+            it struck now, P = L v_e (``dynamics.impact_impulse_maps``, L from the measured
+            posture), lies in the friction cone |P_x| <= (mu - margin) P_z: each face
+            a . v_e <= slope y_e with a a unit row (exact at the ground).
+        position_smoothing [m], speed_smoothing [m/s]: eps of the smoothed |r| of the cost
+            (choice C20).
     """
 
     dt: float = 0.02
@@ -93,6 +100,9 @@ class NmpcConfig:
     cop_margin: float = 0.01
     landing_speed_max: float = 0.4
     landing_speed_slope: float = 30.0
+    impact_friction_slope: float = 30.0
+    position_smoothing: float = 0.005
+    speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
     torso_backoff: float = math.radians(0.3)
 
@@ -128,7 +138,8 @@ class NmpcConfig:
                 f"friction_margin must be in [0, friction_coefficient), got {self.friction_margin!r}")
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
-        for name in ("landing_speed_max", "landing_speed_slope"):
+        for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
+                     "impact_friction_slope"):
             value = getattr(self, name)
             require(is_finite_number(value) and value > 0, f"{name} must be a finite number > 0, got {value!r}")
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
@@ -153,8 +164,11 @@ O = {name: k for k, name in enumerate(OUTPUTS)}
 class Evaluation:
     """Cost pieces and constraints at U (flattened, n_u = 5 n_c), with derivatives.
 
-    cost(U) = sum(quad_weight * U^2) + linear + sum(abs_weight * |abs_residual|).
-    Constraints: constraint <= 0 (rows), all softened by the SQP.
+    cost(U) = sum(quad_weight * U^2) + linear + sum(abs_weight * huber(abs_residual)), where
+    huber(r) = sqrt(r^2 + eps^2) - eps (eps = ``abs_smoothing`` per row) is the smoothed
+    |r| of eqs. 6-7 (choice C20: a smooth cost needs no epigraph slacks in the QP).
+    Constraints: constraint <= 0 (rows, each in its own unit; contact rows are forces
+    divided by the robot's weight).
     """
 
     U: np.ndarray
@@ -164,12 +178,29 @@ class Evaluation:
     abs_residual: np.ndarray
     abs_jac: np.ndarray | None
     abs_weight: np.ndarray
+    abs_smoothing: np.ndarray
     constraint: np.ndarray
     constraint_jac: np.ndarray | None
     outputs: np.ndarray  # (n_p, len(OUTPUTS)) predicted outputs
+    contact_force: np.ndarray | None = None  # (n_p, 4) predicted ground reactions [N]
+
+    def _huber(self):
+        root = np.sqrt(self.abs_residual**2 + self.abs_smoothing**2)
+        return root - self.abs_smoothing, self.abs_residual / root, self.abs_smoothing**2 / root**3
 
     def cost(self) -> float:
-        return float(self.quad_weight @ self.U**2 + self.linear + self.abs_weight @ np.abs(self.abs_residual))
+        return float(self.quad_weight @ self.U**2 + self.linear + self.abs_weight @ self._huber()[0])
+
+    def cost_gradient(self) -> np.ndarray:
+        """d cost / dU (n_u,)."""
+        slope = self._huber()[1]
+        return 2 * self.quad_weight * self.U + self.linear_grad + self.abs_jac.T @ (self.abs_weight * slope)
+
+    def cost_hessian(self) -> np.ndarray:
+        """Gauss-Newton Hessian of the cost (n_u, n_u): the exact torque term plus
+        J^T diag(w huber'') J (the residuals' own curvature is dropped): positive semidefinite."""
+        curvature = self.abs_weight * self._huber()[2]
+        return np.diag(2 * self.quad_weight) + (self.abs_jac.T * curvature) @ self.abs_jac
 
     def violation(self) -> float:
         return float(max(0.0, self.constraint.max(initial=0.0)))
@@ -183,6 +214,12 @@ class HorizonProblem:
         self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps)
         self.state: PlantState | None = None
         self.n_u = 5 * config.n_c
+        self.weight = biped.total_mass * GRAVITY  # [N], the unit of the contact rows
+        # the ankle torque T1 acting at each force sample (every substep): its index in U
+        self._ankle_torque_index = np.array([5 * torque_index(n // config.substeps, config.n_c)
+                                             for n in range(config.n_p * config.substeps)])
+        self._ankle_torque_dU = np.zeros((self._ankle_torque_index.size, self.n_u))
+        self._ankle_torque_dU[np.arange(self._ankle_torque_index.size), self._ankle_torque_index] = 1.0
 
     def set_state(self, state: PlantState) -> None:
         """Measure: phase, V (swing ankle behind or past the stance ankle), w22 (eq. 8)."""
@@ -191,11 +228,22 @@ class HorizonProblem:
         self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
         self.measured_com_x = float(kin.com[0])
         self.w22 = self.config.w22(self.measured_com_x)
+        self.impact_friction_rows = None
+        if self.lands:  # faces of the landing impulse's friction cone, P = L v_e, as rows on v_e
+            landing, _ = dynamics.impact_impulse_maps(self.biped, state.q)
+            mu = self.config.friction_coefficient - self.config.friction_margin
+            faces = np.array([landing[0] - mu * landing[1], -landing[0] - mu * landing[1]])
+            self.impact_friction_rows = faces / np.linalg.norm(faces, axis=1, keepdims=True)
 
     @property
     def places_foot(self) -> bool:
         """Fixed mode, V = 2: a landing corridor puts the swing ankle down at L_fix."""
         return self.config.mode == "fixed" and self.state.phase == PHASE_SSP and self.swing_passed
+
+    @property
+    def lands(self) -> bool:
+        """SSP, V = 2: the gentle-touchdown rows apply."""
+        return self.state.phase == PHASE_SSP and self.swing_passed
 
     @property
     def n_abs(self) -> int:
@@ -205,9 +253,10 @@ class HorizonProblem:
     @property
     def n_constraints(self) -> int:
         """Number of constraint rows at the current state."""
+        n_p, n_f = self.config.n_p, self.config.n_p * self.config.substeps
         if self.state.phase == PHASE_DSP:
-            return self.config.n_p * 12
-        return self.config.n_p * (17 if self.places_foot else 16)
+            return n_p * 11 + n_f * 8
+        return n_p * (16 + (1 if self.places_foot else 0) + (5 if self.lands else 0)) + n_f * 5
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vector (OUTPUTS) and its Jacobians w.r.t. q and v at one state."""
@@ -242,15 +291,36 @@ class HorizonProblem:
             Y[i], dq, dv = self.outputs(rollout.q[i], rollout.v[i], derivatives)
             if derivatives:
                 dY[i] = dq @ rollout.dq_dU[i] + dv @ rollout.dv_dU[i]
-        rows = self._constraint_rows(Y, dY)
-        if state.phase == PHASE_DSP:  # the rear foot may only push: lambda_z >= min
-            rows.append((cfg.rear_force_min - rollout.rear_normal_force,
-                         -rollout.rear_normal_force_dU if derivatives else None))
+        rows = self._constraint_rows(Y, dY) + self._contact_rows(U, rollout)
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
-        return self._cost(U, Y, dY, constraint, constraint_jac)
+        return self._cost(U, Y, dY, constraint, constraint_jac, rollout.contact_force)
 
-    def _cost(self, U, Y, dY, constraint, constraint_jac) -> Evaluation:
+    def _contact_rows(self, U, rollout):
+        """The contact wrench cone at every substep (issue 9), in units of the weight:
+        normal force >= rear_force_min on each foot in contact, |F_t| <= (mu - margin) F_n,
+        and the stance foot's CoP -T1 / F_n within [cop_margin, F_L - cop_margin]."""
+        cfg, n_u = self.config, self.n_u
+        d = rollout.contact_force_dU is not None
+        F, W = rollout.contact_force, self.weight
+        dF = rollout.contact_force_dU if d else None
+        mu = cfg.friction_coefficient - cfg.friction_margin
+        T1 = U[self._ankle_torque_index]
+        dT1 = self._ankle_torque_dU
+
+        def feet(fx, fn):  # normal force floor and the two friction faces of one foot
+            return [((cfg.rear_force_min - F[:, fn]) / W, -dF[:, fn] / W if d else None),
+                    ((F[:, fx] - mu * F[:, fn]) / W, (dF[:, fx] - mu * dF[:, fn]) / W if d else None),
+                    ((-F[:, fx] - mu * F[:, fn]) / W, (-dF[:, fx] - mu * dF[:, fn]) / W if d else None)]
+
+        low, high = cfg.cop_margin, FOOT_LENGTH - cfg.cop_margin
+        rows = feet(0, 1) + [((T1 + low * F[:, 1]) / W, (dT1 + low * dF[:, 1]) / W if d else None),
+                             ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
+        if self.state.phase == PHASE_DSP:
+            rows += feet(2, 3)
+        return rows
+
+    def _cost(self, U, Y, dY, constraint, constraint_jac, contact_force) -> Evaluation:
         cfg, n_p = self.config, self.config.n_p
         d = dY is not None
         speed_error = Y[:, O["com_vx"]] - cfg.desired_speed
@@ -261,16 +331,18 @@ class HorizonProblem:
             abs_residual = np.concatenate((position_error, speed_error))
             abs_jac = np.vstack((dY[:, O["com_x"]], speed_jac)) if d else None
             abs_weight = np.concatenate((np.full(n_p, cfg.w2_dsp), np.full(n_p, cfg.w3_dsp)))
+            abs_smoothing = np.concatenate((np.full(n_p, cfg.position_smoothing), np.full(n_p, cfg.speed_smoothing)))
             linear, linear_grad = 0.0, (np.zeros(self.n_u) if d else None)
         else:
             w1, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
             abs_residual, abs_jac = speed_error, speed_jac
             abs_weight = np.full(n_p, w3)
+            abs_smoothing = np.full(n_p, cfg.speed_smoothing)
             linear = w2 * Y[:, O["tip_z"]].sum()
             linear_grad = w2 * dY[:, O["tip_z"]].sum(axis=0) if d else None
         quad_weight = np.full(self.n_u, w1)
-        return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight,
-                          constraint, constraint_jac, Y)
+        return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight, abs_smoothing,
+                          constraint, constraint_jac, Y, contact_force)
 
     def _constraint_rows(self, Y, dY):
         """List of (values, jacobian) blocks, each block one constraint over the horizon."""
@@ -313,4 +385,16 @@ class HorizonProblem:
             slope = cfg.swing_height_max / cfg.fixed_step_length
             rows.append((cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],
                          (-slope * dY[:, O["tip_x"]] - dY[:, O["tip_z"]]) if d else None))
+        if self.lands:  # gentle touchdown: |xd_e|, -yd_e <= v_max + k y_e
+            bound = cfg.landing_speed_max + cfg.landing_speed_slope * Y[:, O["tip_z"]]
+            bound_jac = cfg.landing_speed_slope * dY[:, O["tip_z"]] if d else None
+            for name, sign in (("tip_vx", 1.0), ("tip_vx", -1.0), ("tip_vz", -1.0)):
+                rows.append((sign * Y[:, O[name]] - bound, (sign * dY[:, O[name]] - bound_jac) if d else None))
+            # the landing impulse stays in the friction cone: a . v_e - slope y_e <= 0 per face
+            slope = cfg.impact_friction_slope
+            tip_v = Y[:, [O["tip_vx"], O["tip_vz"]]]
+            for a in self.impact_friction_rows:
+                rows.append((tip_v @ a - slope * Y[:, O["tip_z"]],
+                             (np.tensordot(a, dY[:, [O["tip_vx"], O["tip_vz"]]], axes=(0, 1))
+                              - slope * dY[:, O["tip_z"]]) if d else None))
         return rows

@@ -3,7 +3,12 @@
 Each control interval dt is split into ``substeps`` semi-implicit Euler steps of
 h = dt / substeps: v+ = v + h a(q, v, T), q+ = q + h v+. The state sensitivities to the
 torque sequence are propagated forward by the chain rule through Pinocchio's analytical
-derivatives of a (ABA derivatives in SSP, KKT derivatives in DSP).
+derivatives of a (ABA derivatives in SSP, constraintDynamics derivatives in DSP).
+
+At every substep (the measured state first) the rollout also returns the ground
+reactions on both feet, which the contact-cone constraints need: the
+total reaction is the whole-body momentum balance F = m (a_CoM - g) (``dynamics.
+ground_reaction``); in DSP the rear foot carries lambda and the front (stance) foot the rest.
 """
 
 from __future__ import annotations
@@ -16,6 +21,9 @@ from . import dynamics
 from .log import PHASE_SSP
 from .model import Biped
 
+#: Columns of ``Rollout.contact_force``: stance (front) foot (x, normal), rear foot (x, normal).
+CONTACT_COLUMNS = ("stance_fx", "stance_fn", "rear_fx", "rear_fn")
+
 
 @dataclasses.dataclass(frozen=True)
 class Rollout:
@@ -24,16 +32,22 @@ class Rollout:
     Attributes:
         q, v: (n_p, 5) [rad], [rad/s].
         dq_dU, dv_dU: (n_p, 5, 5 n_c) sensitivities, or None.
-        rear_normal_force: DSP, (n_p,) rear-foot lambda_z [N] at the last substep of each
-            interval (zeros in SSP); rear_normal_force_dU its (n_p, 5 n_c) derivative.
+        contact_force: (n_p substeps, 4) ground reactions [N] at the start of every
+            substep (the first at the measured state), columns CONTACT_COLUMNS (rear
+            columns zero in SSP); contact_force_dU: (n_p substeps, 4, 5 n_c), or None.
     """
 
     q: np.ndarray
     v: np.ndarray
     dq_dU: np.ndarray | None
     dv_dU: np.ndarray | None
-    rear_normal_force: np.ndarray
-    rear_normal_force_dU: np.ndarray | None
+    contact_force: np.ndarray
+    contact_force_dU: np.ndarray | None
+
+    @property
+    def rear_normal_force(self) -> np.ndarray:
+        """DSP rear-foot normal force lambda_z [N] at the start of each substep."""
+        return self.contact_force[:, 3]
 
 
 def torque_index(i: int, n_c: int) -> int:
@@ -56,51 +70,59 @@ class Predictor:
         self.substeps, self.baumgarte = substeps, baumgarte
 
     def _acceleration(self, phase, q, v, tau, anchor, derivatives):
-        """(qdd, its partials, lambda_z, its partials); partials None unless derivatives."""
+        """(qdd, its partials (dq, dv, dtau), rear force (x, z), its partials); None unless
+        derivatives; the rear force is zero in SSP."""
+        model, data = self.biped.model, self.biped.data
         if phase == PHASE_SSP:
             if not derivatives:
-                return dynamics.free_acceleration(self.biped.model, self.biped.data, q, v, tau), None, 0.0, None
-            a, da_dq, da_dv, da_dtau = dynamics.free_acceleration_derivatives(
-                self.biped.model, self.biped.data, q, v, tau)
-            return a, (da_dq, da_dv, da_dtau), 0.0, None
+                return dynamics.free_acceleration(model, data, q, v, tau), None, np.zeros(2), None
+            a, da_dq, da_dv, da_dtau = dynamics.free_acceleration_derivatives(model, data, q, v, tau)
+            return a, (da_dq, da_dv, da_dtau), np.zeros(2), None
         solution = dynamics.constrained_acceleration(self.biped, q, v, tau, anchor, self.baumgarte, derivatives)
-        force_partials = None
-        if derivatives:
-            force_partials = tuple(d[1] for d in solution.rear_force_derivatives)
-        return solution.qdd, solution.derivatives, solution.rear_force[1], force_partials
+        return solution.qdd, solution.derivatives, solution.rear_force, solution.rear_force_derivatives
 
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True) -> Rollout:
         """Predict from (q0, v0) under U (n_c, 5) [N m] held over each dt."""
-        n_u = U.size
+        n_u, n_p = U.size, self.n_p
         h = self.dt / self.substeps
         q, v = np.array(q0, float), np.array(v0, float)
-        dq = np.zeros((5, n_u))
-        dv = np.zeros((5, n_u))
-        qs, vs, dqs, dvs = [], [], [], []
-        forces = np.zeros(self.n_p)
-        forces_dU = np.zeros((self.n_p, n_u)) if derivatives else None
-        for i in range(self.n_p):
+        qs, vs = np.zeros((n_p, 5)), np.zeros((n_p, 5))
+        forces = np.zeros((n_p * self.substeps, 4))
+        if derivatives:
+            dq, dv = np.zeros((5, n_u)), np.zeros((5, n_u))
+            dqs, dvs = np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))
+            forces_dU = np.zeros((n_p * self.substeps, 4, n_u))
+        for i in range(n_p):
             j = torque_index(i, self.n_c)
             tau = U[j]
             columns = slice(5 * j, 5 * j + 5)
-            for _ in range(self.substeps):
-                a, partials, forces[i], force_partials = self._acceleration(phase, q, v, tau, anchor, derivatives)
-                if force_partials is not None:
-                    forces_dU[i] = force_partials[0] @ dq + force_partials[1] @ dv
-                    forces_dU[i, columns] += force_partials[2]
+            for k in range(self.substeps):
+                a, partials, rear, rear_partials = self._acceleration(phase, q, v, tau, anchor, derivatives)
                 if derivatives:
                     da_dq, da_dv, da_dtau = partials
                     da_dU = da_dq @ dq + da_dv @ dv
                     da_dU[:, columns] += da_dtau
+                n = i * self.substeps + k  # ground reactions at this substep
+                total, total_partials = dynamics.ground_reaction(self.biped, q, v, a, derivatives)
+                forces[n, :2], forces[n, 2:] = total - rear, rear
+                if derivatives:
+                    f_dq, f_dv, f_da = total_partials
+                    total_dU = f_dq @ dq + f_dv @ dv + f_da @ da_dU
+                    if rear_partials is None:
+                        forces_dU[n, :2] = total_dU
+                    else:
+                        l_dq, l_dv, l_dtau = rear_partials
+                        rear_dU = l_dq @ dq + l_dv @ dv
+                        rear_dU[:, columns] += l_dtau
+                        forces_dU[n, :2], forces_dU[n, 2:] = total_dU - rear_dU, rear_dU
+                if derivatives:
                     dv = dv + h * da_dU
                     dq = dq + h * dv
                 v = v + h * a
                 q = q + h * v
-            qs.append(q.copy())
-            vs.append(v.copy())
+            qs[i], vs[i] = q, v
             if derivatives:
-                dqs.append(dq.copy())
-                dvs.append(dv.copy())
+                dqs[i], dvs[i] = dq, dv
         if not derivatives:
-            return Rollout(np.array(qs), np.array(vs), None, None, forces, None)
-        return Rollout(np.array(qs), np.array(vs), np.array(dqs), np.array(dvs), forces, forces_dU)
+            return Rollout(qs, vs, None, None, forces, None)
+        return Rollout(qs, vs, dqs, dvs, forces, forces_dU)

@@ -1,7 +1,12 @@
-"""The ProxSuite adapter: the only module that imports proxsuite.
+"""The QP layer: one problem type, one solution type, and the ProxSuite adapter (the only
+module that imports proxsuite).
 
-``QpWorkspace`` builds a dense ProxQP problem of fixed size once, then ``solve`` updates
-its matrices and warm-starts from the previous primal-dual solution.
+``QpProblem`` is a plain dataclass the SQP builds; a backend is a class with
+``__init__(n, n_in, eps_abs=...)`` and ``solve_problem(problem, warm_start=True) ->
+QpSolution``, registered in ``BACKENDS`` by name. ``QpWorkspace`` (ProxQP dense) builds its
+problem once, then updates its matrices and warm-starts from the previous primal-dual
+solution; it is the default and the only backend biped5 requires. Optional backends
+(DAQP, PIQP) register themselves from ``biped5.qp_backends`` when installed, for the bench.
 
 Determinism: two runs of the same closed loop must give bit-identical results, so this
 module loads ProxSuite's portable (SSE2) build and solves on one OpenMP thread; see
@@ -106,6 +111,30 @@ def _one_openmp_thread():
 
 
 @dataclasses.dataclass(frozen=True)
+class QpProblem:
+    """min 1/2 x'Hx + g'x  s.t.  l <= C x <= u,  l_box <= x <= u_box (+-1e20: no bound)."""
+
+    H: np.ndarray
+    g: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    l_box: np.ndarray
+    u_box: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.g.size
+
+    @property
+    def n_in(self) -> int:
+        return self.u.size
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        return self.H, self.g, self.C, self.l, self.u, self.l_box, self.u_box
+
+
+@dataclasses.dataclass(frozen=True)
 class QpSolution:
     """Result of one QP: primal x, inequality multipliers z, box multipliers, status."""
 
@@ -128,7 +157,7 @@ class QpWorkspace:
     """
 
     def __init__(self, n: int, n_in: int, eps_abs: float = 1e-8, eps_rel: float = 0.0,
-                 max_iter: int = 1000, diagonal_hessian: bool = False) -> None:
+                 max_iter: int = 300, diagonal_hessian: bool = False) -> None:
         self.n, self.n_in = n, n_in
         dense = proxsuite.proxqp.dense
         hessian = dense.HessianType.Diagonal if diagonal_hessian else dense.HessianType.Dense
@@ -142,6 +171,10 @@ class QpWorkspace:
         self._qp.settings.eps_primal_inf = 1e-12
         self._qp.settings.eps_dual_inf = 1e-12
         self._initialised = False
+
+    def solve_problem(self, problem: QpProblem, warm_start: bool = True) -> QpSolution:
+        """Solve a QpProblem (the backend interface)."""
+        return self.solve(*problem.arrays(), warm_start=warm_start)
 
     def solve(self, H, g, C, l, u, l_box, u_box, warm_start: bool = True) -> QpSolution:
         """Solve (first call: init; later: update + warm start from the last result)."""
@@ -178,3 +211,7 @@ class QpWorkspace:
         solved = info.status == proxsuite.proxqp.PROXQP_SOLVED and np.all(np.isfinite(qp.results.x))
         return QpSolution(qp.results.x.copy(), qp.results.z[: self.n_in].copy(),
                           qp.results.z[self.n_in:].copy(), bool(solved), status, int(info.iter))
+
+
+#: QP backends by name; ``biped5.qp_backends`` adds the optional ones it can import.
+BACKENDS: dict[str, type] = {"proxqp": QpWorkspace}

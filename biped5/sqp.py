@@ -1,10 +1,21 @@
 """Sequential quadratic programming on ProxSuite for ``HorizonProblem``.
 
-Each iteration linearises the rollout (Gauss-Newton: the only curvature kept is the exact
-torque term plus a proximal term rho |dU|^2), turns the absolute values into epigraph
-slacks and softens every state constraint with an L1-penalised slack, so each QP is
-feasible. The step is globalised by a backtracking (Armijo) line search on the exact L1
-merit phi(U) = cost(U) + mu * sum max(0, c(U)), and limited to a trust box.
+The NLP is the exact-penalty (l-infinity elastic) form of the horizon problem
+
+    min_U  f(U) + mu max(0, max_i c_i(U)),   |U| <= torque limit,
+
+with f the smooth cost (eqs. 6-8 with smoothed |.|, ``Evaluation.cost``) and c the state
+and contact constraints. Each iteration solves one small QP in the 5 n_c torque steps dU
+and a single elastic slack t >= 0 (choice C21):
+
+    min 1/2 dU' H dU + grad f' dU + mu t   s.t.  c + A dU <= t,  box on U + dU and dU,
+
+H the Gauss-Newton Hessian of f plus a proximal term rho I. When the linearised
+constraints can be met, t = 0 and this is the plain hard-constrained SQP step; when they
+cannot, t is the smallest uniform violation, so every QP is feasible with one variable
+more instead of one slack per row. The step is globalised by a backtracking (Armijo) line
+search on the merit phi(U) = f + mu max(0, max c); trial points are evaluated without
+derivatives, and derivatives are computed only at the accepted point.
 """
 
 from __future__ import annotations
@@ -16,10 +27,11 @@ import numpy as np
 
 from .errors import ConfigError, SolverError, is_finite_number, is_integer
 from .nmpc import Evaluation, HorizonProblem
-from .qp import QpWorkspace
+from .qp import QpProblem, QpWorkspace
 
 STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_FAILED = 0, 1, 2
 TORQUE_SCALE = 100.0  # [N m]: QP torque unit
+INF = 1e20
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,24 +42,31 @@ class SqpSettings:
         max_iterations: cap on SQP iterations (1 with ``rti`` for real-time iteration).
         rti: real-time iteration: one QP, full step, no line search.
         tolerance: stop when the QP-predicted merit decrease is below
-            tolerance * (1 + |phi|) [-] (a first-order KKT measure of the L1 problem).
+            tolerance * (1 + |phi|) [-] (a first-order KKT measure of the penalty problem).
         step_tolerance: or when the accepted step is below this [N m].
         proximal: rho, the proximal weight on dU [1/(N m)^2].
         trust_radius: bound on each torque change per iteration [N m].
-        qp_eps_abs: ProxQP absolute tolerance (1e-9 stalled at the iteration cap on 34 of
-            35 failing closed-loop QPs; 1e-7 solved all, torques within 0.01 N m).
-        max_soft_rows: size of the QP's working set of state-constraint rows (None: all).
+        qp_eps_abs: ProxQP absolute tolerance, in the QP's scaled units (torques in
+            100 N m): 1e-8 keeps warm and cold solves within 1e-4 N m.
+        armijo: sufficient-decrease fraction of the line search [-].
+        qp_backend: name of the QP backend (``qp.BACKENDS``; "proxqp" is the default and
+            the only one always installed).
+        working_rows: size of the QP's working set of constraint rows (None: all). ProxQP's
+            time per iteration grows with the rows (15 us at 15 rows, 77 us at 190, measured);
+            the rows left out are checked after the solve and the set is enlarged if the
+            step would violate one (choice C18).
     """
 
     max_iterations: int = 20
     rti: bool = False
     tolerance: float = 1e-6
-    step_tolerance: float = 1e-4
+    step_tolerance: float = 1e-3
     proximal: float = 1e-4
     trust_radius: float = 100.0
-    qp_eps_abs: float = 1e-7
+    qp_eps_abs: float = 1e-8
     armijo: float = 1e-4
-    max_soft_rows: int | None = 70
+    qp_backend: str = "proxqp"
+    working_rows: int | None = 30
 
     def __post_init__(self) -> None:
         if not (is_integer(self.max_iterations) and 1 <= self.max_iterations <= 1000):
@@ -60,8 +79,12 @@ class SqpSettings:
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
         if not (is_finite_number(self.armijo) and 0 < self.armijo < 1):
             raise ConfigError(f"armijo must be a number in (0, 1), got {self.armijo!r}")
-        if self.max_soft_rows is not None and not (is_integer(self.max_soft_rows) and self.max_soft_rows >= 1):
-            raise ConfigError(f"max_soft_rows must be None (all rows) or an integer >= 1, got {self.max_soft_rows!r}")
+        from .qp import BACKENDS
+
+        if self.working_rows is not None and not (is_integer(self.working_rows) and self.working_rows >= 1):
+            raise ConfigError(f"working_rows must be None (all rows) or an integer >= 1, got {self.working_rows!r}")
+        if self.qp_backend not in BACKENDS:
+            raise ConfigError(f"qp_backend must be one of {sorted(BACKENDS)}, got {self.qp_backend!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +99,7 @@ class SolveReport:
     wall_ms: float
     qp_iterations: int
     message: str = ""
+    evaluations: int = 0
 
 
 def _finite(ev: Evaluation) -> bool:
@@ -85,74 +109,98 @@ def _finite(ev: Evaluation) -> bool:
     return bool(np.isfinite(ev.linear)) and all(p is None or np.all(np.isfinite(p)) for p in parts)
 
 
+def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: float,
+             rows: np.ndarray | None = None, elastic: bool = False) -> QpProblem:
+    """The QP of one SQP iteration at ev, in scaled units: x = dU / TORQUE_SCALE, and with
+    ``elastic`` one more variable, the slack t >= 0 of every row (price mu).
+
+    The objective is divided by mu / 100 (so the slack's price is 100) and the torques are
+    in units of TORQUE_SCALE: unscaled, ProxQP's tolerances act on very different numbers.
+    ``rows`` selects the constraint rows of the working set (default: all).
+    """
+    n_u = ev.U.size
+    rows = np.arange(ev.constraint.size) if rows is None else rows
+    cost_scale = 100.0 / mu
+    n = n_u + (1 if elastic else 0)
+    H = np.zeros((n, n))
+    H[:n_u, :n_u] = cost_scale * TORQUE_SCALE**2 * (ev.cost_hessian() + settings.proximal * np.eye(n_u))
+    g = cost_scale * TORQUE_SCALE * ev.cost_gradient()
+    C = TORQUE_SCALE * ev.constraint_jac[rows]
+    radius = settings.trust_radius
+    l_box = np.maximum(-torque_limit - ev.U, -radius) / TORQUE_SCALE
+    u_box = np.minimum(torque_limit - ev.U, radius) / TORQUE_SCALE
+    if elastic:
+        H[n_u, n_u] = 1e-6
+        g = np.append(g, 100.0)
+        C = np.hstack((C, -np.ones((rows.size, 1))))
+        l_box, u_box = np.append(l_box, 0.0), np.append(u_box, INF)
+    u = -ev.constraint[rows]
+    return QpProblem(H, g, C, np.full(u.size, -INF), u, l_box, u_box)
+
+
 class SqpSolver:
-    """SQP on one HorizonProblem; one QP workspace per problem size, reused."""
+    """SQP on one HorizonProblem; one QP workspace per problem size, reused (warm-started
+    across SQP iterations and control steps)."""
 
     def __init__(self, problem: HorizonProblem, settings: SqpSettings = SqpSettings()) -> None:
         self.problem, self.settings = problem, settings
         self._workspaces: dict[tuple[int, int], QpWorkspace] = {}
+        self.last_qp: QpProblem | None = None  # the latest QP (benchmarks replay them)
 
     def merit(self, ev: Evaluation) -> float:
-        """Exact L1 merit [-]: cost plus penalised constraint violation."""
-        return ev.cost() + self.problem.config.constraint_penalty * float(np.maximum(ev.constraint, 0).sum())
+        """Exact l-infinity merit [-]: cost plus mu times the largest constraint violation."""
+        return ev.cost() + self.problem.config.constraint_penalty * ev.violation()
 
     def _workspace(self, n: int, n_in: int) -> QpWorkspace:
         key = (n, n_in)
         if key not in self._workspaces:
-            self._workspaces[key] = QpWorkspace(n, n_in, eps_abs=self.settings.qp_eps_abs, diagonal_hessian=True)
+            from .qp import BACKENDS
+
+            self._workspaces[key] = BACKENDS[self.settings.qp_backend](n, n_in, eps_abs=self.settings.qp_eps_abs)
         return self._workspaces[key]
+
+    def _solve_rows(self, ev: Evaluation, rows: np.ndarray):
+        """Hard-constrained QP on the rows; if it cannot be solved (infeasible linearisation),
+        the elastic QP on the same rows. Returns (dU, QP solution)."""
+        cfg = self.problem.config
+        solution = None
+        for elastic in (False, True):
+            qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, elastic)
+            self.last_qp = qp
+            solution = self._workspace(qp.n, qp.n_in).solve_problem(qp)
+            if solution.solved:
+                break
+        return TORQUE_SCALE * solution.x[:ev.U.size], solution
 
     def qp_step(self, ev: Evaluation):
         """Solve the QP model at ev; returns (dU, predicted merit decrease, QP solution).
 
-        Working set: only the ``max_soft_rows`` constraint rows closest to active enter the
-        QP (a fixed size, so one ProxQP workspace serves every solve). If the step is
-        predicted to violate a row left out, the set is rebuilt from the predicted values
-        and the QP solved once more. The merit and the line search always use every row.
+        Working set: the ``working_rows`` rows closest to active (largest c) enter the QP.
+        If the step would violate a row left out, those rows join the set and the QP is
+        solved again (at most twice). The merit and the line search use every row.
         """
+        cfg = self.problem.config
         n_rows = ev.constraint.size
-        k = min(self.settings.max_soft_rows or n_rows, n_rows)
-        rows = np.argsort(-ev.constraint, kind="stable")[:k]
-        dU, solution = self._solve_qp(ev, rows)
-        predicted = ev.constraint + ev.constraint_jac @ dU
-        left_out = np.ones(n_rows, bool)
-        left_out[rows] = False
-        if np.any(predicted[left_out] > 0):
-            rows = np.argsort(-np.maximum(ev.constraint, predicted), kind="stable")[:k]
-            dU, solution = self._solve_qp(ev, rows)
-        mu = self.problem.config.constraint_penalty
-        model_merit = (ev.quad_weight @ (ev.U + dU) ** 2 + ev.linear + ev.linear_grad @ dU
-                       + ev.abs_weight @ np.abs(ev.abs_residual + ev.abs_jac @ dU)
-                       + mu * np.maximum(ev.constraint + ev.constraint_jac @ dU, 0).sum())
+        k = min(self.settings.working_rows or n_rows, n_rows)
+        order = np.argsort(-ev.constraint, kind="stable")
+        rows = np.sort(order[:k])
+        for _ in range(3):
+            dU, solution = self._solve_rows(ev, rows)
+            if not solution.solved or rows.size == n_rows:
+                break
+            predicted = ev.constraint + ev.constraint_jac @ dU
+            outside = np.setdiff1d(np.flatnonzero(predicted > 1e-9), rows)
+            if outside.size == 0:
+                break
+            # keep the set size fixed where possible (one workspace per size): the violated
+            # rows replace the least active ones of the set
+            rows = np.union1d(rows, outside)
+            k = max(k, rows.size)
+            rows = np.sort(rows[np.argsort(-np.maximum(ev.constraint, predicted)[rows], kind="stable")[:k]])
+        model_cost = ev.cost() + ev.cost_gradient() @ dU + 0.5 * dU @ (ev.cost_hessian() @ dU)
+        model_violation = max(0.0, float(np.max(ev.constraint + ev.constraint_jac @ dU, initial=0.0)))
+        model_merit = model_cost + cfg.constraint_penalty * model_violation
         return dU, self.merit(ev) - model_merit, solution
-
-    def _solve_qp(self, ev: Evaluation, rows: np.ndarray):
-        """The QP in (dU, epigraph slacks, slacks of the given constraint rows)."""
-        n_u, n_a, n_g = ev.U.size, ev.abs_residual.size, rows.size
-        n = n_u + n_a + n_g
-        mu = self.problem.config.constraint_penalty
-        # Scaling for ProxQP: torques in units of TORQUE_SCALE, cost divided by mu / 100
-        # (unscaled, its infeasibility detection misfires on these ill-scaled QPs).
-        scale = np.ones(n)
-        scale[:n_u] = TORQUE_SCALE
-        cost_scale = 100.0 / mu
-        H_diagonal = np.full(n, 1e-9)
-        H_diagonal[:n_u] = 2 * ev.quad_weight + self.settings.proximal
-        H = np.diag(cost_scale * H_diagonal * scale**2)
-        g = cost_scale * scale * np.concatenate(
-            (2 * ev.quad_weight * ev.U + ev.linear_grad, ev.abs_weight, np.full(n_g, mu)))
-        C = np.zeros((2 * n_a + n_g, n))
-        J = TORQUE_SCALE * ev.abs_jac
-        C[:n_a, :n_u], C[:n_a, n_u:n_u + n_a] = J, -np.eye(n_a)
-        C[n_a:2 * n_a, :n_u], C[n_a:2 * n_a, n_u:n_u + n_a] = -J, -np.eye(n_a)
-        C[2 * n_a:, :n_u], C[2 * n_a:, n_u + n_a:] = TORQUE_SCALE * ev.constraint_jac[rows], -np.eye(n_g)
-        u = np.concatenate((-ev.abs_residual, ev.abs_residual, -ev.constraint[rows]))
-        l = np.full(u.size, -1e20)
-        limit, radius = self.problem.config.torque_limit, self.settings.trust_radius
-        l_box = np.concatenate((np.maximum(-limit - ev.U, -radius) / TORQUE_SCALE, np.zeros(n_a + n_g)))
-        u_box = np.concatenate((np.minimum(limit - ev.U, radius) / TORQUE_SCALE, np.full(n_a + n_g, 1e20)))
-        solution = self._workspace(n, u.size).solve(H, g, C, l, u, l_box, u_box)
-        return TORQUE_SCALE * solution.x[:n_u], solution
 
     def solve(self, U0: np.ndarray) -> SolveReport:
         """Run SQP from the initial guess U0 (n_u,) [N m] on the problem's current state."""
@@ -161,8 +209,9 @@ class SqpSolver:
         limit = self.problem.config.torque_limit
         U = np.clip(np.asarray(U0, float), -limit, limit)
         ev = self.problem.evaluate(U)
+        evaluations = 1
         if not _finite(ev):
-            return self._report(ev, STATUS_FAILED, 0, start, 0, "non-finite evaluation at the initial guess")
+            return self._report(ev, STATUS_FAILED, 0, start, 0, "non-finite evaluation at the initial guess", evaluations)
         phi = self.merit(ev)
         status, message, qp_iterations = STATUS_MAX_ITER, "iteration cap", 0
         iterations = 0
@@ -170,35 +219,44 @@ class SqpSolver:
             try:
                 dU, decrease, solution = self.qp_step(ev)
             except SolverError as error:
-                return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, str(error))
+                return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, str(error), evaluations)
             qp_iterations += solution.iterations
             if not solution.solved:
-                return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, f"QP {solution.status}")
+                return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, f"QP {solution.status}",
+                                    evaluations)
             if s.rti:
-                trial = self.problem.evaluate(np.clip(U + dU, -limit, limit))
+                trial = self.problem.evaluate(np.clip(U + dU, -limit, limit), derivatives=False)
                 if not _finite(trial):
-                    return self._report(ev, STATUS_FAILED, 1, start, qp_iterations, "non-finite evaluation after the step")
-                return self._report(trial, STATUS_CONVERGED, 1, start, qp_iterations, "rti")
+                    return self._report(ev, STATUS_FAILED, 1, start, qp_iterations,
+                                        "non-finite evaluation after the step", evaluations + 1)
+                return self._report(trial, STATUS_CONVERGED, 1, start, qp_iterations, "rti", evaluations + 1)
             if decrease <= s.tolerance * (1 + abs(phi)):
                 status, message = STATUS_CONVERGED, "merit decrease below tolerance"
                 break
             alpha = 1.0
             while True:
-                trial = self.problem.evaluate(np.clip(U + alpha * dU, -limit, limit))  # QP tolerance
+                trial = self.problem.evaluate(np.clip(U + alpha * dU, -limit, limit), derivatives=False)
+                evaluations += 1
                 trial_phi = self.merit(trial)
                 finite = _finite(trial)
                 if finite and (trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3):
                     break
                 if alpha < 1e-3:  # no finite point along the step: keep the current iterate
                     return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations,
-                                        "non-finite evaluation in the line search")
+                                        "non-finite evaluation in the line search", evaluations)
                 alpha *= 0.5
-            U, ev, phi = trial.U, trial, trial_phi
+            U, phi = trial.U, trial_phi
             if alpha * np.max(np.abs(dU)) < s.step_tolerance:
+                ev = trial
                 status, message = STATUS_CONVERGED, "step below tolerance"
                 break
-        return self._report(ev, status, iterations, start, qp_iterations, message)
+            ev = self.problem.evaluate(U)  # derivatives only at the accepted point
+            evaluations += 1
+            if not _finite(ev):
+                return self._report(trial, STATUS_FAILED, iterations, start, qp_iterations,
+                                    "non-finite derivatives at the accepted point", evaluations)
+        return self._report(ev, status, iterations, start, qp_iterations, message, evaluations)
 
-    def _report(self, ev, status, iterations, start, qp_iterations, message) -> SolveReport:
+    def _report(self, ev, status, iterations, start, qp_iterations, message, evaluations) -> SolveReport:
         return SolveReport(ev.U.copy(), status, iterations, ev.cost(), ev.violation(),
-                           1e3 * (time.perf_counter() - start), qp_iterations, message)
+                           1e3 * (time.perf_counter() - start), qp_iterations, message, evaluations)

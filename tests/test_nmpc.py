@@ -101,12 +101,13 @@ def test_rollout_sensitivities_match_finite_differences(biped, states, name):
     assert_jacobian_close(rollout.dv_dU, central_difference(lambda x: run(x).v, U, eps))
     # Moves beyond the prediction's reach have no effect on the first interval.
     assert np.all(rollout.dq_dU[0][:, 5:] == 0)
+    # ground reactions on both feet (contact-cone rows) and their sensitivities
+    assert_jacobian_close(rollout.contact_force_dU, central_difference(lambda x: run(x).contact_force, U, eps))
+    assert np.all(rollout.contact_force[:, 1] > 0)  # the stance foot carries the robot
     if state.phase == PHASE_DSP:
         assert np.all(rollout.rear_normal_force > 0)  # at rest on both feet
-        assert_jacobian_close(rollout.rear_normal_force_dU,
-                              central_difference(lambda x: run(x).rear_normal_force, U, eps))
     else:
-        assert np.all(rollout.rear_normal_force == 0)
+        assert np.all(rollout.contact_force[:, 2:] == 0)
 
 
 @pytest.mark.parametrize("name", ALL_STATES)
@@ -131,6 +132,11 @@ def test_problem_jacobians_match_finite_differences(biped, states, name):
         assert np.all(ev.linear_grad == 0) and np.all(numeric[-1] == 0)
     else:
         assert_jacobian_close(ev.linear_grad, numeric[-1])
+    # the smoothed cost's gradient, and its Gauss-Newton Hessian is symmetric PSD
+    assert_jacobian_close(ev.cost_gradient(), central_difference(lambda x: problem.evaluate(x, False).cost(), U, eps))
+    hessian = ev.cost_hessian()
+    np.testing.assert_allclose(hessian, hessian.T, atol=1e-12)
+    assert np.linalg.eigvalsh(hessian).min() > 0
     # derivatives=False gives the same values
     plain = problem.evaluate(U, derivatives=False)
     np.testing.assert_allclose(plain.constraint, ev.constraint, rtol=0, atol=1e-12)
