@@ -152,12 +152,14 @@ class QpWorkspace:
     Args:
         n: number of variables; n_in: number of inequality rows.
         eps_abs: absolute tolerance (ProxSuite's default 1e-3 is too lax; we set it).
-        max_iter: iteration cap of ProxQP.
+        max_iter: iteration cap of ProxQP; max_iter_in: cap on its inner iterations.
+        eps_primal_inf: tolerance of its primal infeasibility certificate.
         diagonal_hessian: H is diagonal (ProxQP then reads only its diagonal; faster).
     """
 
     def __init__(self, n: int, n_in: int, eps_abs: float = 1e-8, eps_rel: float = 0.0,
-                 max_iter: int = 300, diagonal_hessian: bool = False) -> None:
+                 max_iter: int = 300, diagonal_hessian: bool = False, max_iter_in: int = 1500,
+                 eps_primal_inf: float = 1e-12) -> None:
         self.n, self.n_in = n, n_in
         dense = proxsuite.proxqp.dense
         hessian = dense.HessianType.Diagonal if diagonal_hessian else dense.HessianType.Dense
@@ -165,10 +167,11 @@ class QpWorkspace:
         self._qp.settings.eps_abs = eps_abs
         self._qp.settings.eps_rel = eps_rel
         self._qp.settings.max_iter = max_iter
+        self._qp.settings.max_iter_in = max_iter_in
         self._qp.settings.verbose = False
         # Our QPs are feasible by construction (every row has a slack); ProxQP's
         # infeasibility certificate misfires on them at its default 1e-4, so demand more.
-        self._qp.settings.eps_primal_inf = 1e-12
+        self._qp.settings.eps_primal_inf = eps_primal_inf
         self._qp.settings.eps_dual_inf = 1e-12
         self._initialised = False
 

@@ -146,17 +146,26 @@ class SqpSolver:
         self.problem, self.settings = problem, settings
         self._workspaces: dict[tuple[int, int], QpWorkspace] = {}
         self.last_qp: QpProblem | None = None  # the latest QP (benchmarks replay them)
+        self._elastic = False  # this solve's QPs go straight to the elastic form
 
     def merit(self, ev: Evaluation) -> float:
         """Exact l-infinity merit [-]: cost plus mu times the largest constraint violation."""
         return ev.cost() + self.problem.config.constraint_penalty * ev.violation()
 
-    def _workspace(self, n: int, n_in: int) -> QpWorkspace:
-        key = (n, n_in)
+    def _workspace(self, n: int, n_in: int, elastic: bool) -> QpWorkspace:
+        """One workspace per QP size and kind. The hard QP's iterations are capped low: an
+        infeasible linearisation ran ProxQP to 100-400 ms before it said so (measured); the
+        elastic QP, always feasible, then solves it."""
+        key = (n, n_in, elastic)
         if key not in self._workspaces:
             from .qp import BACKENDS
 
-            self._workspaces[key] = BACKENDS[self.settings.qp_backend](n, n_in, eps_abs=self.settings.qp_eps_abs)
+            options = {} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}
+            backend = BACKENDS[self.settings.qp_backend]
+            try:
+                self._workspaces[key] = backend(n, n_in, eps_abs=self.settings.qp_eps_abs, **options)
+            except TypeError:  # an optional backend without these knobs
+                self._workspaces[key] = backend(n, n_in, eps_abs=self.settings.qp_eps_abs)
         return self._workspaces[key]
 
     def _solve_rows(self, ev: Evaluation, rows: np.ndarray):
@@ -164,11 +173,12 @@ class SqpSolver:
         the elastic QP on the same rows. Returns (dU, QP solution)."""
         cfg = self.problem.config
         solution = None
-        for elastic in (False, True):
+        for elastic in ((True,) if self._elastic else (False, True)):
             qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, elastic)
             self.last_qp = qp
-            solution = self._workspace(qp.n, qp.n_in).solve_problem(qp)
+            solution = self._workspace(qp.n, qp.n_in, elastic).solve_problem(qp)
             if solution.solved:
+                self._elastic = elastic  # an infeasible linearisation tends to stay so this solve
                 break
         return TORQUE_SCALE * solution.x[:ev.U.size], solution
 
@@ -206,6 +216,7 @@ class SqpSolver:
         """Run SQP from the initial guess U0 (n_u,) [N m] on the problem's current state."""
         start = time.perf_counter()
         s = self.settings
+        self._elastic = False
         limit = self.problem.config.torque_limit
         U = np.clip(np.asarray(U0, float), -limit, limit)
         ev = self.problem.evaluate(U)
