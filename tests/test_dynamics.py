@@ -335,3 +335,15 @@ def test_ground_reaction_is_the_momentum_balance_and_its_derivatives_match_fd(bi
         assert_close_relative(dq, central_fd(lambda x: f(x, v, sol.qdd), q, 1e-6))
         assert_close_relative(dv, central_fd(lambda x: f(q, x, sol.qdd), v, 1e-6))
         assert_close_relative(da, central_fd(lambda x: f(q, v, x), sol.qdd, 1e-3))
+
+
+def test_impact_impulse_maps_equal_the_impact(biped):
+    """P_land = L v_e and P_rear = R v_e (the NMPC's landing rows) against eq. (5) and the
+    momentum balance over the impact computed from the post-impact velocity."""
+    for q, v, _ in ssp_states(21):
+        landing, rear = dynamics.impact_impulse_maps(biped, q)
+        v_plus, impulse = dynamics.impact_velocity(biped, q, v)
+        tip_velocity = biped.kinematics(q, v).swing_ankle_velocity
+        np.testing.assert_allclose(landing @ tip_velocity, impulse, rtol=1e-9, atol=1e-9)
+        momentum_jump = ref.TOTAL_MASS * (ref.com_jacobian_q(q) @ (v_plus - v))
+        np.testing.assert_allclose(rear @ tip_velocity, momentum_jump - impulse, rtol=1e-9, atol=1e-9)
