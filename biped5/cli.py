@@ -21,7 +21,11 @@ def _walk_config(args):
                               ("n_c", args.control_horizon)) if v is not None}
     if args.control_horizon is None and args.horizon is not None and args.horizon < config.nmpc.n_c:
         nmpc["n_c"] = args.horizon
-    return dataclasses.replace(config, nmpc=dataclasses.replace(config.nmpc, **nmpc), **top)
+    plant = {k: v for k, v in (("contact", args.contact), ("friction_coefficient", args.mu)) if v is not None}
+    if args.mu is not None:  # the ground's mu, known to the controller too
+        nmpc["friction_coefficient"] = args.mu
+    return dataclasses.replace(config, nmpc=dataclasses.replace(config.nmpc, **nmpc),
+                               plant=dataclasses.replace(config.plant, **plant), **top)
 
 
 def _write(result, args) -> None:
@@ -55,21 +59,24 @@ def cmd_walk(args) -> int:
     s = result.summary
     status = f"fell at {s['fall_time']:.3f} s: {s['fall_reason']}" if s["fell"] else "walked"
     steps = ", ".join(f"{x:.3f}" for x in s["step_lengths"]) or "none"
-    print(f"{config.nmpc.mode}: {status}; steps [m]: {steps}; mean speed {s['mean_speed']:.3f} m/s; "
+    print(f"{config.nmpc.mode}, {config.plant.contact} contact: {status}; steps [m]: {steps}; "
+          f"mean speed {s['mean_speed']:.3f} m/s; "
           f"NMPC median {s['nmpc_ms']['median']:.2f} ms; failed solves {s['qp_failures']}")
     return 0
 
 
 def cmd_push_limit(args) -> int:
     from .nmpc import NmpcConfig
+    from .plant import PlantConfig
     from .scenario import WalkConfig, largest_survivable_push
 
     config = WalkConfig(duration=args.duration, push_torque=args.sign * 1.0, push_start=args.push_start,
-                        push_duration=args.push_duration, nmpc=NmpcConfig(mode=args.mode))
+                        push_duration=args.push_duration, nmpc=NmpcConfig(mode=args.mode),
+                        plant=PlantConfig(contact=args.contact))
     best, runs = largest_survivable_push(config, args.high, args.tolerance)
     for magnitude, fell in runs:
         print(f"  {args.sign * magnitude:8.1f} N m: {'fell' if fell else 'walked'}")
-    print(f"{args.mode}: largest survived push {args.sign * best:.1f} N m "
+    print(f"{args.mode}, {args.contact} contact: largest survived push {args.sign * best:.1f} N m "
           f"(onset {args.push_start} s, {args.push_duration} s long, within {args.tolerance} N m)")
     return 0
 
@@ -101,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
     walk.add_argument("--horizon", type=int, metavar="N", help="prediction horizon n_p")
     walk.add_argument("--control-horizon", type=int, metavar="N", help="control horizon n_c")
+    walk.add_argument("--contact", choices=("physical", "ideal"),
+                      help="plant contact model: physical (wrench cone, impact rules; default) or ideal (pinned ankles)")
+    walk.add_argument("--mu", type=float, metavar="MU", help="ground friction coefficient (plant and NMPC)")
     walk.add_argument("--summary-json", type=Path, metavar="PATH")
     walk.add_argument("--log", type=Path, metavar="PATH.npz")
     walk.add_argument("--record", type=Path, metavar="PATH.html", help="self-contained Meshcat recording")
@@ -115,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     limit.add_argument("--high", type=float, default=1200.0, metavar="NM", help="upper end of the bisection")
     limit.add_argument("--tolerance", type=float, default=25.0, metavar="NM")
     limit.add_argument("--sign", type=float, choices=(1.0, -1.0), default=1.0, help="+1 forward, -1 backward push")
+    limit.add_argument("--contact", choices=("physical", "ideal"), default="physical", help="plant contact model")
     limit.set_defaults(func=cmd_push_limit)
     plot = sub.add_parser("plot", help="replot saved logs (one, or two overlaid)")
     plot.add_argument("logs", nargs="+", metavar="LOG.npz")

@@ -33,6 +33,10 @@ from .model import FOOT_LENGTH, Biped, check_state, relabel
 STALL_PROGRESS = 0.005
 STALLED = "stalled"
 STALLED_IN_DSP = "stalled in double support"
+#: Physical mode: a swing ankle deeper than this below the ground at a sample (away from
+#: a located impact) has gone through the floor [m]; a fall, never silent.
+GROUND_PENETRATION = 1e-3
+BELOW_GROUND = "swing foot below the ground"
 
 
 def require_finite_positive(name: str, value: float, upper: float = math.inf) -> None:
@@ -343,6 +347,10 @@ class Plant:
                                             self.config.friction_coefficient, self.config.foot_length, rear)
             if reason is not None:
                 return reason
+            kin = measured["kinematics"]
+            if (state.phase == PHASE_SSP and contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
+                    < -GROUND_PENETRATION):
+                return BELOW_GROUND
         if measured["margin"] < -self.config.fall_margin:
             return f"CoM projection {-measured['margin']:.3f} m outside the support area"
         if measured["hip_height"] < self.config.fall_hip_height:

@@ -12,7 +12,7 @@ import numpy as np
 from .controller import NmpcController
 from .errors import ConfigError, is_finite_number
 from .log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog
-from .model import FOOT_LENGTH, THETA_FROM_Q, Biped, double_support_posture, load_model
+from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped, double_support_posture, load_model
 from .nmpc import NmpcConfig
 from .plant import Plant, PlantConfig, PlantState, Push, require_finite_positive
 from .plots import step_lengths, step_times
@@ -118,7 +118,7 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
             done = min(round(t, 2), bar.total)
             if done > bar.n:
                 bar.update(done - bar.n)
-    meta = {"mode": config.nmpc.mode, "config": config_dict(config),
+    meta = {"mode": config.nmpc.mode, "contact": config.plant.contact, "config": config_dict(config),
             "plant_total_mass": plant_biped.total_mass, "controller_total_mass": biped.total_mass}
     try:
         result = plant.simulate(controller, initial_state(plant_biped, config), config.duration,
@@ -157,13 +157,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
     t, phase = a["t"], a["phase"]
     theta = a["q"] @ THETA_FROM_Q.T
     ssp = phase == PHASE_SSP
-    dsp = phase == PHASE_DSP
-    x_b = a["stance_ankle_x"]
-    cop = a["stance_cop_x"]
-    cop_margin = np.minimum(cop - x_b, x_b + FOOT_LENGTH - cop)
-    forces = np.vstack((a["stance_force"], a["rear_force"][dsp]))
-    loaded = forces[:, 1] > 1e-9
-    friction = np.abs(forces[loaded, 0] / forces[loaded, 1])
+    contact_figures = _contact_summary(log)
     duration = t[-1] - t[0] if t.size > 1 else 0.0
 
     def extreme(fn, values):
@@ -183,6 +177,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "torso_angle_min": float(theta[:, 2].min()),
         "torso_angle_max": float(theta[:, 2].max()),
         "swing_height_max": extreme(np.max, a["points"][ssp, 5, 1]),
+        "swing_height_min": extreme(np.min, a["points"][ssp, 5, 1]),
         "com_support_margin_min": float(a["support_margin"].min()),
         "dsp_constraint_error_max": float(a["constraint_error"].max()),
         "nmpc_ms": _percentiles(a["nmpc_ms"]),
@@ -191,10 +186,54 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
                                for k, name in enumerate(("converged", "iteration_cap", "failed"))},
         "qp_failures": int(qp_failures if qp_failures is not None else np.sum(a["nmpc_status"] == 2)),
         "max_constraint_violation": extreme(np.max, a["nmpc_violation"]),
-        "normal_force_min": {"stance": float(a["stance_force"][:, 1].min()),
-                             "rear": extreme(np.min, a["rear_force"][dsp, 1])},
-        "friction_ratio_max": extreme(np.max, friction),
-        "cop_margin_min": float(np.nanmin(cop_margin)),
+        **contact_figures,
+    }
+
+
+#: Ratios and margins of a foot are taken only where its normal force exceeds this
+#: fraction of the robot's weight (an unloaded foot has no meaningful CoP).
+LOADED_FRACTION = 0.01
+
+
+def _contact_summary(log: WalkLog) -> dict[str, Any]:
+    """Contact figures of a run (docs/contact.md): per foot ("stance" is the stance foot
+    in SSP and the front foot in DSP; "rear" the rear foot in DSP) the least normal force
+    [N] over every sample, and, over the samples where that foot carries more than
+    LOADED_FRACTION of the weight, the largest friction ratio |Ft|/Fn [-] and the least
+    CoP margin [m] (distance of -T1/Fn inside [0, F_L]; the rear foot is a point
+    contact at its ankle, so it has none); per impact, the landing speed [m/s], the
+    landing impulse's friction ratio [-] and the rule applied."""
+    a, meta = log.arrays, log.meta
+    plant = (meta.get("config") or {}).get("plant") or {}
+    foot_length = plant.get("foot_length", FOOT_LENGTH)
+    mass = meta.get("plant_total_mass") or load_model().total_mass
+    threshold = LOADED_FRACTION * mass * GRAVITY
+    dsp = a["phase"] == PHASE_DSP
+    stance, rear = a["stance_force"], a["rear_force"][dsp]
+    stance_loaded, rear_loaded = stance[:, 1] > threshold, rear[:, 1] > threshold
+
+    def ratio(forces):
+        return np.abs(forces[:, 0]) / forces[:, 1]
+
+    def extreme(fn, values):
+        return float(fn(values)) if values.size else None
+
+    cop = (a["stance_cop_x"] - a["stance_ankle_x"])[stance_loaded]
+    cop_margin = np.minimum(cop, foot_length - cop)
+    friction = {"stance": extreme(np.max, ratio(stance[stance_loaded])),
+                "rear": extreme(np.max, ratio(rear[rear_loaded]))}
+    by_foot = [value for value in friction.values() if value is not None]
+    rules = a.get("impact_rule", np.array([], dtype="<U3"))
+    return {
+        "contact": meta.get("contact", plant.get("contact")),
+        "normal_force_min": {"stance": extreme(np.min, stance[:, 1]), "rear": extreme(np.min, rear[:, 1])},
+        "friction_ratio_max": max(by_foot) if by_foot else None,
+        "friction_ratio_max_by_foot": friction,
+        "cop_margin_min": extreme(np.min, cop_margin),
+        "cop_margin_min_by_foot": {"stance": extreme(np.min, cop_margin)},
+        "landing_speed_max": extreme(np.max, a.get("impact_landing_speed", np.array([]))),
+        "impact_friction_ratio_max": extreme(np.max, a.get("impact_friction_ratio", np.array([]))),
+        "impacts_to_ssp": int(np.sum(rules == "ssp")),
     }
 
 

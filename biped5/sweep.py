@@ -23,6 +23,7 @@ import concurrent.futures as cf
 import contextlib
 import csv
 import dataclasses
+import functools
 import itertools
 import json
 import math
@@ -103,12 +104,13 @@ def gait_cycle(log, mode: str, first: int = 0) -> GaitCycle:
     return GaitCycle(mode, float(start), float(between[0]), float(end), length)
 
 
-def measure_gait(mode: str, duration: float = REFERENCE_DURATION) -> dict:
+def measure_gait(mode: str, duration: float = REFERENCE_DURATION, contact: str = "physical") -> dict:
     """Run the undisturbed walk and return its 1st-to-2nd-impact cycle (JSON-able)."""
     from .nmpc import NmpcConfig
+    from .plant import PlantConfig
     from .scenario import WalkConfig, run_walk
 
-    result = run_walk(WalkConfig(duration=duration, nmpc=NmpcConfig(mode=mode)))
+    result = run_walk(WalkConfig(duration=duration, nmpc=NmpcConfig(mode=mode), plant=PlantConfig(contact=contact)))
     if result.summary["fell"]:
         raise ConfigError(f"the undisturbed {mode} walk fell at {result.summary['fall_time']:.3f} s")
     return dataclasses.asdict(gait_cycle(result.log, mode))
@@ -127,6 +129,7 @@ class PushCase:
     phase: float | None = None  # fraction of the reference cycle
     support: str | None = None  # "DSP" or "SSP" in the reference cycle
     slot: str | None = None  # "DSP 2/5": the onset's place in its support phase (compares modes)
+    contact: str = "physical"  # the plant's contact mode (PlantConfig.contact)
 
     @property
     def phase_label(self) -> str:
@@ -140,14 +143,17 @@ class PushCase:
 
     def walk_config(self):
         from .nmpc import NmpcConfig
+        from .plant import PlantConfig
         from .scenario import WalkConfig
 
         return WalkConfig(duration=self.duration, push_torque=float(self.torque), push_start=float(self.onset),
-                          push_duration=self.push_duration, nmpc=NmpcConfig(mode=self.mode))
+                          push_duration=self.push_duration, nmpc=NmpcConfig(mode=self.mode),
+                          plant=PlantConfig(contact=self.contact))
 
 
 def build_cases(gaits: dict[str, dict], torques: Sequence[float], n_dsp: int, n_ssp: int,
-                after: float = AFTER_PUSH, push_duration: float = PUSH_DURATION) -> list[PushCase]:
+                after: float = AFTER_PUSH, push_duration: float = PUSH_DURATION,
+                contact: str = "physical") -> list[PushCase]:
     """The grid: for each mode's cycle, n_dsp + n_ssp onsets x torques; run to push end + after."""
     per_mode = []
     for mode, gait in gaits.items():
@@ -159,7 +165,7 @@ def build_cases(gaits: dict[str, dict], torques: Sequence[float], n_dsp: int, n_
             fraction, support = cycle.phase(onset)
             for torque in torques:
                 cases.append(PushCase(mode, float(torque), onset, round(onset + push_duration + after, 3),
-                                      push_duration, round(fraction, 3), support, slot))
+                                      push_duration, round(fraction, 3), support, slot, contact))
     # modes interleaved (same slot and torque side by side): a partial sweep still compares them
     return [case for group in itertools.zip_longest(*per_mode) for case in group if case is not None]
 
@@ -186,6 +192,7 @@ def run_case(case: PushCase) -> dict:
 def case_record(case: PushCase) -> dict:
     return {"mode": case.mode, "torque": float(case.torque), "onset": float(case.onset), "phase": case.phase,
             "support": case.support, "slot": case.slot, "phase_label": case.phase_label, "duration": case.duration,
+            "contact": case.contact,
             "push_duration": case.push_duration, "fell": None, "fall_time": None, "fall_reason": None,
             "n_steps": None, "mean_speed": None, "error": None}
 
@@ -512,24 +519,27 @@ class MismatchCase:
     torso_mass_scale: float
     inertia_scale: float
     duration: float
+    contact: str = "physical"
 
 
 def mismatch_record(case: MismatchCase) -> dict:
     return {"name": case.name, "mode": case.mode, "torso_mass_scale": case.torso_mass_scale,
-            "inertia_scale": case.inertia_scale, "duration": case.duration, "fell": None, "walks": None,
-            "error": None}
+            "inertia_scale": case.inertia_scale, "duration": case.duration, "contact": case.contact,
+            "fell": None, "walks": None, "error": None}
 
 
 def run_mismatch_case(case: MismatchCase) -> dict:
     """One mismatch run (plant perturbed, controller nominal); never raises."""
     from .nmpc import NmpcConfig
+    from .plant import PlantConfig
     from .scenario import WalkConfig
 
     record = mismatch_record(case)
     start = time.perf_counter()
     try:
         plant = perturbed_biped(case.torso_mass_scale, case.inertia_scale)
-        config = WalkConfig(duration=case.duration, nmpc=NmpcConfig(mode=case.mode))
+        config = WalkConfig(duration=case.duration, nmpc=NmpcConfig(mode=case.mode),
+                            plant=PlantConfig(contact=case.contact))
         s = run_with_models(config, plant_biped=plant).summary
     except Exception as error:
         record.update(error=f"{type(error).__name__}: {error}", wall_s=time.perf_counter() - start)
@@ -619,6 +629,11 @@ def _add_parallel_options(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_contact_option(parser) -> None:
+    parser.add_argument("--contact", choices=("physical", "ideal"), default="physical",
+                        help="plant contact model (docs/contact.md; default physical)")
+
+
 def _check_workers(args) -> None:
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
@@ -639,12 +654,16 @@ def cmd_sweep(args) -> int:
     gaits = None
     if args.resume and Path(json_path).is_file():
         previous = json.loads(Path(json_path).read_text())
+        earlier = previous.get("meta", {}).get("contact", "ideal")  # sweeps before contact modes: ideal
+        if earlier != args.contact:
+            raise ConfigError(f"--resume: {json_path} holds a '{earlier}' contact sweep, not '{args.contact}'")
         done = [r for r in previous.get("cases", []) if not r.get("error")]
         gaits = previous.get("gait")
     with make_executor(args.dask, args.workers) as executor:
         if not gaits or any(m not in gaits for m in args.modes):
             print(f"measuring the undisturbed gait cycle ({', '.join(args.modes)}) ...", file=sys.stderr)
-            cycles = run_parallel(_gait_or_error, list(args.modes), executor, progress=False)
+            cycles = run_parallel(functools.partial(_gait_or_error, contact=args.contact), list(args.modes),
+                                  executor, progress=False)
             errors = [c["error"] for c in cycles if c.get("error")]
             if errors:
                 raise ConfigError("; ".join(errors))
@@ -654,8 +673,8 @@ def cmd_sweep(args) -> int:
             cycle = GaitCycle(**g)
             print(f"{mode}: cycle {cycle.impact:.3f} -> {cycle.next_impact:.3f} s (period {cycle.period:.3f} s, "
                   f"DSP {cycle.dsp_fraction:.0%}), onsets {cycle.onsets(n_dsp, n_ssp)}", file=sys.stderr)
-        cases = build_cases(gaits, torques, n_dsp, n_ssp, args.after, args.push_duration)
-        meta = {"kind": "biped5 push sweep", "grid": args.grid, "torques": torques, "dsp_onsets": n_dsp,
+        cases = build_cases(gaits, torques, n_dsp, n_ssp, args.after, args.push_duration, args.contact)
+        meta = {"kind": "biped5 push sweep", "contact": args.contact, "grid": args.grid, "torques": torques, "dsp_onsets": n_dsp,
                 "ssp_onsets": n_ssp, "push_duration": args.push_duration, "after_push": args.after,
                 "gait": gaits, "executor": "dask " + args.dask if args.dask else f"processes x{args.workers}"}
         start = time.perf_counter()
@@ -675,9 +694,9 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _gait_or_error(mode: str) -> dict:
+def _gait_or_error(mode: str, contact: str = "physical") -> dict:
     try:
-        return measure_gait(mode)
+        return measure_gait(mode, contact=contact)
     except Exception as error:
         return {"mode": mode, "error": f"{mode}: {type(error).__name__}: {error}"}
 
@@ -686,10 +705,12 @@ def cmd_long_walk(args) -> int:
     from .nmpc import NmpcConfig
     from .scenario import WalkConfig, run_walk
 
-    config = WalkConfig(duration=args.duration, nmpc=NmpcConfig(mode=args.mode))
+    from .plant import PlantConfig
+
+    config = WalkConfig(duration=args.duration, nmpc=NmpcConfig(mode=args.mode), plant=PlantConfig(contact=args.contact))
     start = time.perf_counter()
     result = run_walk(config, progress=not args.quiet)
-    report = {"kind": "biped5 long walk", "mode": args.mode, **long_walk_report(result.summary, result.log, args.skip_steps),
+    report = {"kind": "biped5 long walk", "mode": args.mode, "contact": args.contact, **long_walk_report(result.summary, result.log, args.skip_steps),
               "wall_s": time.perf_counter() - start}
     if args.json:
         write_json(Path(args.json), report)
@@ -708,7 +729,7 @@ def cmd_long_walk(args) -> int:
 
 def cmd_mismatch(args) -> int:
     _check_workers(args)
-    cases = [MismatchCase(name, mode, mass, inertia, args.duration)
+    cases = [MismatchCase(name, mode, mass, inertia, args.duration, args.contact)
              for name, mass, inertia in MISMATCH_CASES for mode in args.modes]
     records: list[dict] = []
 
@@ -756,6 +777,7 @@ def add_subcommand(sub) -> None:
     sweep.add_argument("--png", type=Path, metavar="PATH")
     sweep.add_argument("--markdown", type=Path, metavar="PATH", help="largest survivable push per onset (markdown table)")
     sweep.add_argument("--resume", action="store_true", help="keep the finished cases of an existing --json file")
+    _add_contact_option(sweep)
     _add_parallel_options(sweep)
     sweep.set_defaults(func=cmd_sweep)
 
@@ -766,6 +788,7 @@ def add_subcommand(sub) -> None:
     long.add_argument("--json", type=Path, metavar="PATH")
     long.add_argument("--log", type=Path, metavar="PATH.npz")
     long.add_argument("--quiet", action="store_true")
+    _add_contact_option(long)
     long.set_defaults(func=cmd_long_walk)
 
     mismatch = sub.add_parser("mismatch", help="plant model != controller model (torso mass, inertias)")
@@ -773,5 +796,6 @@ def add_subcommand(sub) -> None:
     mismatch.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2")
     mismatch.add_argument("--json", type=Path, metavar="PATH")
     mismatch.add_argument("--markdown", type=Path, metavar="PATH")
+    _add_contact_option(mismatch)
     _add_parallel_options(mismatch)
     mismatch.set_defaults(func=cmd_mismatch)
