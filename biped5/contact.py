@@ -226,7 +226,7 @@ def single_support_impact(floating: FloatingBiped, q, v):
 
 
 def resolve_impact(biped: Biped, floating: FloatingBiped | None, q, v, friction_coefficient: float,
-                   physical: bool = True) -> ImpactOutcome:
+                   physical: bool = True, rear_preload=(0.0, 0.0)) -> ImpactOutcome:
     """Apply the impact rules (a)-(c) at the instant the swing ankle touches the ground.
 
     Args:
@@ -235,6 +235,11 @@ def resolve_impact(biped: Biped, floating: FloatingBiped | None, q, v, friction_
         q [rad], v [rad/s]: the pre-impact state, pre-impact labels.
         friction_coefficient: mu [-].
         physical: False for the "ideal" plant: always rule (a), nothing is a violation.
+        rear_preload: the old stance foot's finite ground reaction just before the impact
+            times the impact's duration (x, normal) [N s] (``PlantConfig.impact_duration``).
+            Over a contact lasting tau the foot receives P_rear + F_pre tau; rule (a) holds
+            while that total pushes and lies in the friction cone. tau = 0 is the rigid
+            5-link model, in which the rear foot leaves at any pulling impulse.
     """
     landing_velocity = biped.kinematics(q, v).swing_ankle_velocity
     v_plus, landing, rear = double_support_impact(biped, q, v)
@@ -242,7 +247,8 @@ def resolve_impact(biped: Biped, floating: FloatingBiped | None, q, v, friction_
     if not physical:
         return ImpactOutcome(IMPACT_TO_DSP, v_plus, landing_velocity, landing, rear, zero)
     rule, rear_velocity = IMPACT_TO_DSP, zero
-    if rear[1] < -ROUND_OFF * np.linalg.norm(rear):  # (b): the old stance foot would pull
+    rear_total = rear + np.asarray(rear_preload, float)  # what the rear foot receives over the impact
+    if rear_total[1] < -ROUND_OFF * np.linalg.norm(rear):  # (b): the old stance foot would pull
         rule = IMPACT_TO_SSP
         v_plus, landing, rear_velocity = single_support_impact(floating, q, v)
         rear = zero
@@ -253,6 +259,7 @@ def resolve_impact(biped: Biped, floating: FloatingBiped | None, q, v, friction_
         violation = BOUNCES_AT_IMPACT
     elif abs(landing[0]) > friction_coefficient * landing[1] + ROUND_OFF * np.linalg.norm(landing):
         violation = SLIPS_AT_IMPACT  # (c)
-    elif rule == IMPACT_TO_DSP and abs(rear[0]) > friction_coefficient * rear[1] + ROUND_OFF * np.linalg.norm(rear):
+    elif rule == IMPACT_TO_DSP and (abs(rear_total[0]) > friction_coefficient * rear_total[1]
+                                    + ROUND_OFF * np.linalg.norm(rear_total)):
         violation = REAR_SLIPS_AT_IMPACT
     return ImpactOutcome(rule, v_plus, landing_velocity, landing, rear, rear_velocity, violation)

@@ -92,6 +92,9 @@ class PlantConfig:
         friction_coefficient: mu of the ground [-], |Ft| <= mu Fn.
         foot_length: F_L, heel (at the ankle) to toe [m]; the support area and the CoP
             range [0, F_L].
+        impact_duration: tau, how long an impact lasts [s]: over it the old stance foot
+            keeps its pre-impact ground reaction F_pre, so it stays down while
+            P_rear + F_pre tau pushes (0: the rigid 5-link rule, docs/contact.md).
         stall_time: no touchdown and less than STALL_PROGRESS of forward progress (swing
             ankle in SSP, CoM in DSP) for this long is a fall [s] (inf: never).
     """
@@ -107,6 +110,7 @@ class PlantConfig:
     friction_coefficient: float = 0.7
     foot_length: float = FOOT_LENGTH
     stall_time: float = 0.5
+    impact_duration: float = 0.01
 
     def __post_init__(self) -> None:
         require_finite_positive("plant step [s]", self.step, 0.01)
@@ -117,6 +121,8 @@ class PlantConfig:
         require_finite_positive("foot_length [m]", self.foot_length, 0.5)
         require(is_finite_number(self.liftoff_offset) and 0 <= self.liftoff_offset < self.foot_length,
                  f"liftoff_offset must be in [0, {self.foot_length}) m (foot_length), got {self.liftoff_offset}")
+        require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
+                f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         require(isinstance(self.stall_time, (int, float)) and not isinstance(self.stall_time, bool)
                 and self.stall_time > 0, f"stall_time must be a number in (0, inf] s, got {self.stall_time!r}")
         require_finite_positive("fall_margin [m]", self.fall_margin)
@@ -274,15 +280,18 @@ class Plant:
                 low = middle
         return high
 
-    def impact(self, state: PlantState, q, v, t) -> tuple[PlantState, contact.ImpactOutcome]:
+    def impact(self, state: PlantState, q, v, t, tau=np.zeros(5)) -> tuple[PlantState, contact.ImpactOutcome]:
         """The impact rules of ``biped5.contact`` then relabelling (new stance = old swing).
 
         Rule (a) (always in the ideal mode) leads to DSP with the old stance ankle as the
         rear anchor; rule (b) straight to SSP on the new foot. Returns the post-impact
         state and the outcome (check ``outcome.violation`` in the physical mode).
         """
+        # the stance foot's finite reaction just before the impact acts over impact_duration
+        preload = self.config.impact_duration * self.measure(dataclasses.replace(state, q=q, v=v), tau,
+                                                             np.zeros(5))["stance_force"]
         outcome = contact.resolve_impact(self.biped, self.floating if self.physical else None, q, v,
-                                         self.config.friction_coefficient, self.physical)
+                                         self.config.friction_coefficient, self.physical, preload)
         landing = self.biped.kinematics(q, v).swing_ankle
         q_new, v_new = relabel(q, outcome.joint_velocity)
         x_b = state.stance_ankle_x + landing[0]
@@ -449,7 +458,7 @@ class Plant:
             recorder.event(t, "liftoff")
             return PlantState(t, PHASE_SSP, q, v, state.stance_ankle_x, None, state.stance_leg), None
         recorder.event(t, "impact")
-        new_state, outcome = self.impact(state, q, v, t)
+        new_state, outcome = self.impact(state, q, v, t, tau)
         recorder.impact(impact_time=t, impact_rule=outcome.rule, impact_landing_speed=outcome.landing_speed,
                         impact_landing_velocity=outcome.landing_velocity, impact_landing_impulse=outcome.landing_impulse,
                         impact_friction_ratio=outcome.friction_ratio, impact_rear_impulse=outcome.rear_impulse,

@@ -261,6 +261,23 @@ def test_impact_whose_rear_foot_would_pull_goes_straight_to_ssp(biped, floating)
     assert out.landing_impulse[1] > 0 and out.friction_ratio < MU
 
 
+def test_preloaded_rear_foot_stays_down_while_its_total_impulse_pushes(biped, floating):
+    """A finite impact (PlantConfig.impact_duration): the old stance foot keeps its load F_pre
+    over tau, so rule (a) holds while P_rear + F_pre tau pushes, and (b) once it would pull."""
+    q, v = touchdown_state(biped, -0.10, -60)
+    _, _, rear = contact.double_support_impact(biped, q, v)
+    assert rear[1] < -0.1
+    enough = np.array([0.0, -rear[1] + abs(rear[0]) / MU + 0.05])  # outweighs the pull, within friction [N s]
+    out = contact.resolve_impact(biped, floating, q, v, MU, rear_preload=enough)
+    assert out.rule == contact.IMPACT_TO_DSP and out.violation is None
+    np.testing.assert_allclose(out.rear_impulse, rear)  # eq. 5's impulses are unchanged
+    short = np.array([0.0, -rear[1] - 0.05])
+    assert contact.resolve_impact(biped, floating, q, v, MU, rear_preload=short).rule == contact.IMPACT_TO_SSP
+    # a sideways preload beyond friction makes the rear foot slip
+    sideways = enough + np.array([MU * (enough[1] + rear[1]) + abs(rear[0]) + 1.0, 0.0])
+    assert contact.resolve_impact(biped, floating, q, v, MU, rear_preload=sideways).violation == contact.REAR_SLIPS_AT_IMPACT
+
+
 def test_impact_whose_rear_foot_pushes_keeps_both_feet(biped, floating):
     q, v = crouched_touchdown(biped)
     assert abs(biped.kinematics(q, v).swing_ankle[1]) < 1e-12
@@ -336,7 +353,7 @@ def test_plant_lands_straight_in_single_support_and_logs_the_impact(biped, tmp_p
     q_back, v_back = back_from(biped, *touchdown_state(biped, -0.10, -60))
     state = PlantState(0.0, PHASE_SSP, q_back, v_back, 0.5, None, 0)
     assert biped.kinematics(q_back, v_back).swing_ankle[1] > 1e-3
-    result, log = run(biped, state, 0.02, lambda t, s: np.zeros(5), fall_margin=1.0)
+    result, log = run(biped, state, 0.02, lambda t, s: np.zeros(5), fall_margin=1.0, impact_duration=0.0)
     assert not result.fell, result.fall_reason
     assert list(log.event_kind) == ["impact"] and list(log.impact_rule) == ["ssp"]
     t_impact = log.impact_time[0]
