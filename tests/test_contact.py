@@ -11,7 +11,6 @@ support is a stall.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -29,7 +28,7 @@ from biped5 import model as bm  # noqa: E402
 from biped5.errors import ConfigError  # noqa: E402
 from biped5.log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog  # noqa: E402
 from biped5.plant import BELOW_GROUND, STALLED, STALLED_IN_DSP, Plant, PlantConfig, PlantState  # noqa: E402
-from biped5.scenario import summarize  # noqa: E402
+from biped5.scenario import load_config, summarize  # noqa: E402
 
 MU = 0.7
 F_L = bm.FOOT_LENGTH
@@ -525,3 +524,13 @@ def test_summary_of_a_log_without_impact_rows(biped, tmp_path):
     s = summarize(WalkLog.load(old.save(tmp_path / "old.npz")))
     assert s["landing_speed_max"] is None and s["impacts_to_ssp"] == 0 and s["contact"] is None
     assert s["cop_margin_min"] == pytest.approx(0.05)
+
+
+def test_toml_plant_table_sets_the_contact_fields(tmp_path):
+    path = tmp_path / "walk.toml"
+    path.write_text('[plant]\ncontact = "ideal"\nfriction_coefficient = 0.5\nfoot_length = 0.2\nstall_time = inf\n')
+    plant = load_config(path).plant
+    assert (plant.contact, plant.friction_coefficient, plant.foot_length, plant.stall_time) == ("ideal", 0.5, 0.2, math.inf)
+    path.write_text('[plant]\nfriction_coefficient = 5.0\n')
+    with pytest.raises(ConfigError, match="friction_coefficient"):
+        load_config(path)
