@@ -1,0 +1,114 @@
+"""Closed-form kinematics of a planar chain of parallel revolute joints, vectorised over
+many states at once (the horizon kernel's outputs; ``Biped.kinematics`` on Pinocchio is
+the reference the tests hold it to, to ~1e-15).
+
+Every joint of the chain turns about +y and every joint placement is a pure translation
+in the x-z plane, so the absolute angle of link k is theta_k = q_1 + ... + q_k and a point
+fixed on link k is p = sum_{j <= k} R(theta_j) r_j, with r_j constant vectors read from the
+Pinocchio model and R(theta) (x, z) = (x cos + z sin, -x sin + z cos) the rotation about
++y. Velocities, accelerations and their partial derivatives follow by differentiating
+R: R' r = (-x sin + z cos, -x cos - z sin), R'' = -R.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ModelError
+from .model import PLANE_ROWS
+
+
+@dataclasses.dataclass(frozen=True)
+class ChainPoints:
+    """Positions, velocities and accelerations of P points at N states (walking plane).
+
+    Attributes:
+        position, velocity, acceleration: (N, P, 2) [m], [m/s], [m/s^2].
+        position_dq: (N, P, 2, nv) [m/rad]; velocity_dq, velocity_dv: d velocity / d(q, v);
+        acceleration_dq, acceleration_dv, acceleration_da: d acceleration / d(q, v, qdd).
+        Derivatives are None unless asked for; accelerations are None without qdd.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray | None = None
+    position_dq: np.ndarray | None = None
+    velocity_dq: np.ndarray | None = None
+    velocity_dv: np.ndarray | None = None
+    acceleration_dq: np.ndarray | None = None
+    acceleration_dv: np.ndarray | None = None
+    acceleration_da: np.ndarray | None = None
+
+
+class PlanarChain:
+    """Named points of a planar RY chain (and its centre of mass, "com").
+
+    Args:
+        model: a fixed-base Pinocchio model whose joints are all revolute about +y, with
+            translation-only placements in the x-z plane.
+        frames: names of frames whose origins are wanted (e.g. "hip", "swing_ankle").
+    """
+
+    def __init__(self, model: pin.Model, frames: tuple[str, ...]) -> None:
+        nv = model.nv
+        for j in range(1, model.njoints):
+            placement = model.jointPlacements[j]
+            if (model.joints[j].shortname() != "JointModelRY" or not np.allclose(placement.rotation, np.eye(3))
+                    or abs(placement.translation[1]) > 0):
+                raise ModelError("PlanarChain needs revolute-y joints with x-z translations only")
+        rows = list(PLANE_ROWS)
+        steps = [model.jointPlacements[j].translation[rows] for j in range(1, model.njoints)]
+
+        def coefficients(joint: int, offset: np.ndarray) -> np.ndarray:
+            r = np.zeros((nv, 2))  # r_j for j = 1..nv (index j - 1)
+            for j in range(1, joint):
+                r[j - 1] += steps[j]  # joint j+1's origin in link j
+            r[joint - 1] += offset
+            return r
+
+        self.names = tuple(frames) + ("com",)
+        self.root = steps[0]  # first joint's origin in the world
+        points = []
+        for name in frames:
+            frame = model.frames[model.getFrameId(name)]
+            points.append(coefficients(frame.parentJoint, frame.placement.translation[rows]))
+        mass = sum(model.inertias[j].mass for j in range(1, model.njoints))
+        com = sum(model.inertias[j].mass * coefficients(j, model.inertias[j].lever[rows])
+                  for j in range(1, model.njoints)) / mass
+        points.append(com)
+        self.total_mass = float(mass)
+        self._r = np.array(points)  # (P, nv, 2)
+        self._theta_from_q = np.tril(np.ones((nv, nv)))
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def evaluate(self, q, v, qdd=None, derivatives: bool = False) -> ChainPoints:
+        """Points at N states: q, v (N, nv) [rad], [rad/s]; qdd (N, nv) [rad/s^2] or None."""
+        S = self._theta_from_q
+        theta, omega = np.asarray(q) @ S.T, np.asarray(v) @ S.T  # (N, nv)
+        c, s = np.cos(theta)[:, None, :], np.sin(theta)[:, None, :]
+        rx, rz = self._r[None, :, :, 0], self._r[None, :, :, 1]
+        Rr = np.stack((rx * c + rz * s, -rx * s + rz * c), axis=-1)  # (N, P, nv, 2)
+        dRr = np.stack((-rx * s + rz * c, -rx * c - rz * s), axis=-1)
+        w = omega[:, None, :, None]
+        position = Rr.sum(axis=2) + self.root
+        velocity = (dRr * w).sum(axis=2)
+        acceleration = None
+        if qdd is not None:
+            alpha = (np.asarray(qdd) @ S.T)[:, None, :, None]
+            acceleration = (dRr * alpha - Rr * w**2).sum(axis=2)
+        if not derivatives:
+            return ChainPoints(position, velocity, acceleration)
+
+        def to_q(d_theta):  # (N, P, nv, 2) per theta_k -> (N, P, 2, nv) per q_j
+            return np.einsum("npkc,kj->npcj", d_theta, S)
+
+        out = dict(position_dq=to_q(dRr), velocity_dq=to_q(-Rr * w), velocity_dv=to_q(dRr))
+        if qdd is not None:
+            out.update(acceleration_dq=to_q(-Rr * alpha - dRr * w**2), acceleration_dv=to_q(-2 * Rr * w),
+                       acceleration_da=out["velocity_dv"])
+        return ChainPoints(position, velocity, acceleration, **out)
