@@ -259,25 +259,29 @@ class HorizonProblem:
         return n_p * (16 + (1 if self.places_foot else 0) + (5 if self.lands else 0)) + n_f * 5
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
-        """Output vector (OUTPUTS) and its Jacobians w.r.t. q and v at one state."""
-        kin = self.biped.kinematics(q, v, derivatives)
-        theta = THETA_FROM_Q @ q
-        y = np.array([kin.com[0], kin.com_velocity[0], kin.hip[1], kin.swing_ankle[0], kin.swing_ankle[1],
-                      kin.swing_ankle_velocity[0], kin.swing_ankle_velocity[1],
-                      theta[2], theta[0] - theta[1], theta[4] - theta[3]])
+        """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
+        v (N, 10, 5) each (closed-form chain kinematics, vectorised over the states)."""
+        chain = self.predictor.chain
+        points = chain.evaluate(q, v, None, derivatives)
+        com, hip, tip = chain.index("com"), chain.index("hip"), chain.index("swing_ankle")
+        theta = q @ THETA_FROM_Q.T
+        Y = np.column_stack((points.position[:, com, 0], points.velocity[:, com, 0], points.position[:, hip, 1],
+                             points.position[:, tip, 0], points.position[:, tip, 1],
+                             points.velocity[:, tip, 0], points.velocity[:, tip, 1],
+                             theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3]))
         if not derivatives:
-            return y, None, None
-        dq = np.zeros((10, 5))
-        dv = np.zeros((10, 5))
-        dq[0] = kin.com_jacobian[0]
-        dq[1], dv[1] = kin.com_velocity_dq[0], kin.com_jacobian[0]
-        dq[2] = kin.hip_jacobian[1]
-        dq[3:5] = kin.swing_ankle_jacobian
-        dq[5:7], dv[5:7] = kin.swing_ankle_velocity_dq, kin.swing_ankle_jacobian
-        dq[7] = THETA_FROM_Q[2]
-        dq[8] = THETA_FROM_Q[0] - THETA_FROM_Q[1]
-        dq[9] = THETA_FROM_Q[4] - THETA_FROM_Q[3]
-        return y, dq, dv
+            return Y, None, None
+        n = q.shape[0]
+        dq, dv = np.zeros((n, 10, 5)), np.zeros((n, 10, 5))
+        dq[:, 0] = points.position_dq[:, com, 0]
+        dq[:, 1], dv[:, 1] = points.velocity_dq[:, com, 0], points.velocity_dv[:, com, 0]
+        dq[:, 2] = points.position_dq[:, hip, 1]
+        dq[:, 3:5] = points.position_dq[:, tip]
+        dq[:, 5:7], dv[:, 5:7] = points.velocity_dq[:, tip], points.velocity_dv[:, tip]
+        dq[:, 7] = THETA_FROM_Q[2]
+        dq[:, 8] = THETA_FROM_Q[0] - THETA_FROM_Q[1]
+        dq[:, 9] = THETA_FROM_Q[4] - THETA_FROM_Q[3]
+        return Y, dq, dv
 
     def evaluate(self, U: np.ndarray, derivatives: bool = True) -> Evaluation:
         """Cost pieces and constraints at U (n_u,) [N m]."""
@@ -285,12 +289,9 @@ class HorizonProblem:
         U = np.asarray(U, float)
         rollout = self.predictor.rollout(state.phase, state.q, state.v, U.reshape(cfg.n_c, 5),
                                          state.rear_anchor, derivatives)
-        Y = np.zeros((cfg.n_p, len(OUTPUTS)))
-        dY = np.zeros((cfg.n_p, len(OUTPUTS), self.n_u)) if derivatives else None
-        for i in range(cfg.n_p):
-            Y[i], dq, dv = self.outputs(rollout.q[i], rollout.v[i], derivatives)
-            if derivatives:
-                dY[i] = dq @ rollout.dq_dU[i] + dv @ rollout.dv_dU[i]
+        Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
+        dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
+              if derivatives else None)
         rows = self._constraint_rows(Y, dY) + self._contact_rows(U, rollout)
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None

@@ -7,8 +7,8 @@ derivatives of a (ABA derivatives in SSP, constraintDynamics derivatives in DSP)
 
 At every substep (the measured state first) the rollout also returns the ground
 reactions on both feet, which the contact-cone constraints need: the
-total reaction is the whole-body momentum balance F = m (a_CoM - g) (``dynamics.
-ground_reaction``); in DSP the rear foot carries lambda and the front (stance) foot the rest.
+total reaction is the whole-body momentum balance F = m (a_CoM - g) (closed form,
+``chain``; ``dynamics.ground_reaction`` is its Pinocchio reference); in DSP the rear foot carries lambda and the front (stance) foot the rest.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import dataclasses
 import numpy as np
 
 from . import dynamics
+from .chain import PlanarChain
 from .log import PHASE_SSP
 from .model import Biped
 
@@ -68,6 +69,8 @@ class Predictor:
                  baumgarte: dynamics.Baumgarte = dynamics.Baumgarte()) -> None:
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte = substeps, baumgarte
+        self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
+        self._gravity = np.array([0.0, -biped.model.gravity.linear[2]])  # m (a - g) = m a + (0, m g)
 
     def _acceleration(self, phase, q, v, tau, anchor, derivatives):
         """(qdd, its partials (dq, dv, dtau), rear force (x, z), its partials); None unless
@@ -82,40 +85,41 @@ class Predictor:
         return solution.qdd, solution.derivatives, solution.rear_force, solution.rear_force_derivatives
 
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True) -> Rollout:
-        """Predict from (q0, v0) under U (n_c, 5) [N m] held over each dt."""
-        n_u, n_p = U.size, self.n_p
-        h = self.dt / self.substeps
+        """Predict from (q0, v0) under U (n_c, 5) [N m] held over each dt.
+
+        The loop over substeps holds only what must be sequential (one Pinocchio call and
+        the sensitivity recursion per substep); the ground reactions at every substep are
+        then computed for all substeps at once from the closed-form CoM acceleration
+        (``chain.PlanarChain``): F = m (a_CoM + g), minus the rear-foot lambda in DSP.
+        """
+        n_u, n_p, n_sub = U.size, self.n_p, self.substeps
+        n_s = n_p * n_sub
+        h = self.dt / n_sub
         q, v = np.array(q0, float), np.array(v0, float)
         qs, vs = np.zeros((n_p, 5)), np.zeros((n_p, 5))
-        forces = np.zeros((n_p * self.substeps, 4))
+        Q, V, A, rear = np.zeros((n_s, 5)), np.zeros((n_s, 5)), np.zeros((n_s, 5)), np.zeros((n_s, 2))
         if derivatives:
             dq, dv = np.zeros((5, n_u)), np.zeros((5, n_u))
             dqs, dvs = np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))
-            forces_dU = np.zeros((n_p * self.substeps, 4, n_u))
+            dQ, dV, dA, d_rear = (np.zeros((n_s, 5, n_u)), np.zeros((n_s, 5, n_u)), np.zeros((n_s, 5, n_u)),
+                                  np.zeros((n_s, 2, n_u)))
         for i in range(n_p):
             j = torque_index(i, self.n_c)
             tau = U[j]
             columns = slice(5 * j, 5 * j + 5)
-            for k in range(self.substeps):
-                a, partials, rear, rear_partials = self._acceleration(phase, q, v, tau, anchor, derivatives)
+            for k in range(n_sub):
+                n = i * n_sub + k
+                a, partials, rear[n], rear_partials = self._acceleration(phase, q, v, tau, anchor, derivatives)
+                Q[n], V[n], A[n] = q, v, a
                 if derivatives:
                     da_dq, da_dv, da_dtau = partials
                     da_dU = da_dq @ dq + da_dv @ dv
                     da_dU[:, columns] += da_dtau
-                n = i * self.substeps + k  # ground reactions at this substep
-                total, total_partials = dynamics.ground_reaction(self.biped, q, v, a, derivatives)
-                forces[n, :2], forces[n, 2:] = total - rear, rear
-                if derivatives:
-                    f_dq, f_dv, f_da = total_partials
-                    total_dU = f_dq @ dq + f_dv @ dv + f_da @ da_dU
-                    if rear_partials is None:
-                        forces_dU[n, :2] = total_dU
-                    else:
+                    dQ[n], dV[n], dA[n] = dq, dv, da_dU
+                    if rear_partials is not None:
                         l_dq, l_dv, l_dtau = rear_partials
-                        rear_dU = l_dq @ dq + l_dv @ dv
-                        rear_dU[:, columns] += l_dtau
-                        forces_dU[n, :2], forces_dU[n, 2:] = total_dU - rear_dU, rear_dU
-                if derivatives:
+                        d_rear[n] = l_dq @ dq + l_dv @ dv
+                        d_rear[n][:, columns] += l_dtau
                     dv = dv + h * da_dU
                     dq = dq + h * dv
                 v = v + h * a
@@ -123,6 +127,16 @@ class Predictor:
             qs[i], vs[i] = q, v
             if derivatives:
                 dqs[i], dvs[i] = dq, dv
+        points = self.chain.evaluate(Q, V, A, derivatives)
+        com = self.chain.index("com")
+        mass = self.chain.total_mass
+        forces = np.zeros((n_s, 4))
+        forces[:, :2] = mass * (points.acceleration[:, com] + self._gravity) - rear
+        forces[:, 2:] = rear
         if not derivatives:
             return Rollout(qs, vs, None, None, forces, None)
+        total_dU = mass * (np.einsum("ncj,nju->ncu", points.acceleration_dq[:, com], dQ)
+                           + np.einsum("ncj,nju->ncu", points.acceleration_dv[:, com], dV)
+                           + np.einsum("ncj,nju->ncu", points.acceleration_da[:, com], dA))
+        forces_dU = np.concatenate((total_dU - d_rear, d_rear), axis=1)
         return Rollout(qs, vs, dqs, dvs, forces, forces_dU)
