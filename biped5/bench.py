@@ -1,26 +1,32 @@
-"""Benchmarks: NMPC speed against SLSQP and against real time (issue 5).
+"""Benchmarks: NMPC speed against SLSQP and against real time (issues 5 and 10).
 
 ``biped5 bench`` (``run_benchmark``) measures, in one process and one run:
 
 1. the solve time per control step on states recorded from a closed-loop walk (both
    phases), each solver starting from the warm start the controller used there (the
    previous plan shifted by one move): full-convergence SQP on ProxQP, real-time
-   iteration (one QP, full step) and SciPy SLSQP on the same NLP with the same analytical
-   derivatives and the same termination tolerance (SQP's relative merit tolerance mapped
-   into SLSQP's objective units at the warm start); the optima are compared on the exact
-   L1 merit;
-2. the closed-loop wall time of the paper scenario and its real-time factor;
-3. the SQP time per solve against the horizon (n_p in {5, 10, 20, 40}, n_c = 3 and
-   n_c = n_p), with the split of each solve into NLP evaluation, QP assembly and QP solve;
-4. a cProfile split of a batch of SQP solves into dynamics, sensitivities, QP assembly,
-   QP solve and the rest.
+   iteration (one QP, full step) and SciPy SLSQP on the same penalty NLP with the same
+   analytical derivatives and the same termination tolerance (SQP's relative merit
+   tolerance mapped into SLSQP's objective units at the warm start); the optima are
+   compared on the exact l-infinity merit;
+2. the QPs of every SQP iteration of those solves (``SqpSolver.last_qp``), replayed on
+   ProxQP cold (a new workspace per QP), ProxQP warm (one workspace per QP size reused
+   along the sequence, as in the controller) and on each backend named with ``--qp``
+   (``biped5.qp_backends``: DAQP, PIQP when installed): time, iterations, failures and
+   the torque difference to ProxQP cold [N m];
+3. the closed-loop wall time of the paper scenario and its real-time factor;
+4. the SQP time per solve against the horizon (n_p in {5, 10, 20, 40}, n_c = 3 and
+   n_c = n_p), with the split of each solve (from a second, profiled pass);
+5. a cProfile split of a batch of SQP solves into dynamics, rollout and sensitivities,
+   outputs and constraints, QP assembly, QP solve and the rest.
 
-Nothing here is asserted against a time: speed is measured, not tested.
+Nothing here is asserted against a time: speed is measured, not tested. Only public API
+is used: the QPs are collected by a subclass of ``SqpSolver`` that keeps ``last_qp`` after
+each ``qp_step``, and the time split comes from cProfile, grouped by module file.
 """
 
 from __future__ import annotations
 
-import contextlib
 import cProfile
 import dataclasses
 import json
@@ -29,6 +35,7 @@ import platform
 import pstats
 import sys
 import time
+from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +44,8 @@ import numpy as np
 from .log import PHASE_DSP, PHASE_SSP
 from .nmpc import HorizonProblem, NmpcConfig
 from .plant import PlantState
-from .sqp import STATUS_FAILED, SqpSettings, SqpSolver
+from .qp import BACKENDS, QpProblem, QpSolution, QpWorkspace
+from .sqp import STATUS_FAILED, TORQUE_SCALE, SqpSettings, SqpSolver
 
 PHASE_NAMES = {PHASE_DSP: "DSP", PHASE_SSP: "SSP"}
 HORIZONS = (5, 10, 20, 40)
@@ -144,6 +152,155 @@ def slsqp_tolerance(solver: SqpSolver, phi: float) -> float:
     return solver.settings.tolerance * (1.0 + abs(phi)) * 100.0 / mu
 
 
+# ------------------------------------------------------------------ 2. QP replay
+@dataclasses.dataclass(frozen=True)
+class RecordedQp:
+    """The QP of one SQP iteration (``SqpSolver.last_qp``) and the solution the solve used
+    (warm-started, with the solver's own workspace options)."""
+
+    problem: QpProblem
+    solution: QpSolution
+    state_index: int  # RecordedState.index of the solve
+    phase: int
+    n_u: int  # torque variables: x[:n_u] * TORQUE_SCALE [N m]
+
+
+class RecordingSqpSolver(SqpSolver):
+    """An SqpSolver that keeps every SQP iteration's QP: ``last_qp`` after each ``qp_step``
+    (the QP whose solution gave the step), with the QP solution, in ``recorded``."""
+
+    def __init__(self, problem: HorizonProblem, settings: SqpSettings = SqpSettings()) -> None:
+        super().__init__(problem, settings)
+        self.recorded: list[tuple[QpProblem, QpSolution]] = []
+
+    def qp_step(self, ev):
+        dU, decrease, solution = super().qp_step(ev)
+        self.recorded.append((self.last_qp, solution))
+        return dU, decrease, solution
+
+
+def record_qps(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig(),
+               settings: SqpSettings = SqpSettings()) -> list[RecordedQp]:
+    """Solve the states in order with one (recording) SQP solver, as the controller would
+    (workspaces warm across SQP iterations and states); return every iteration's QP."""
+    problem = HorizonProblem(biped, nmpc)
+    solver = RecordingSqpSolver(problem, settings)
+    out = []
+    for rec in states:
+        problem.set_state(rec.state)
+        solver.recorded.clear()
+        solver.solve(rec.guess)
+        out += [RecordedQp(qp, solution, rec.index, rec.state.phase, problem.n_u) for qp, solution in solver.recorded]
+    return out
+
+
+def known_qp_backends() -> dict[str, str]:
+    """Every QP backend name ``--qp`` accepts, with "installed" or why not."""
+    from . import qp_backends  # registers the optional backends that import
+
+    names = {name: "installed" for name in BACKENDS}
+    for name, package in qp_backends.OPTIONAL.items():
+        names.setdefault(name, f"not installed (pip install {package}, or biped5[bench])")
+    return dict(sorted(names.items()))
+
+
+def check_qp_backends(names) -> list[str]:
+    """The backend names, deduplicated in order; ValueError naming the bad one otherwise."""
+    known = known_qp_backends()
+    out = []
+    for name in names:
+        if name not in known:
+            raise ValueError(f"unknown QP backend {name!r}; known: {', '.join(known)}")
+        if known[name] != "installed":
+            raise ValueError(f"QP backend {name!r} is {known[name]}")
+        if name not in out:
+            out.append(name)
+    return out
+
+
+#: The cold reference is checked against a cold solve at this times its tolerance.
+REFERENCE_TIGHTENING = 1e-2
+
+
+def _torque_diff(a: QpSolution, b: QpSolution, n_u: int) -> float:
+    """max |x_a - x_b| over the torque variables [N m]."""
+    return float(TORQUE_SCALE * np.max(np.abs(a.x[:n_u] - b.x[:n_u])))
+
+
+def _timed_solve(backend, problem: QpProblem, warm_start: bool = True):
+    start = time.perf_counter()
+    solution = backend.solve_problem(problem, warm_start=warm_start)
+    return solution, 1e3 * (time.perf_counter() - start)
+
+
+def replay_qps(records: list[RecordedQp], backends=(), eps_abs: float = SqpSettings().qp_eps_abs,
+               progress: bool = False) -> dict[str, Any]:
+    """The recorded QPs on ProxQP cold, ProxQP warm and each named backend.
+
+    ProxQP cold: a new workspace per QP (construction not timed); the reference.
+    ProxQP warm: one workspace per QP size (n, n_in), reused along the recorded sequence
+    and warm-started from its previous solution, as the controller's solver does (but
+    with ``QpWorkspace``'s default iteration caps). A named backend: one instance per QP
+    size, reused, ``warm_start=True`` (what that means is the backend's: DAQP keeps its
+    working set, PIQP ignores it). Every backend gets ``eps_abs``. The QPs of one record
+    are solved by all backends one after the other (machine noise hits them alike).
+
+    Returns per backend: solve_ms stats [ms], iterations (median, max), failures, and
+    torque_diff (max, p95) [N m] = max |x[:n_u] - x_cold[:n_u]| * TORQUE_SCALE over the
+    QPs both solved; ``in_solver``: the same difference for the solutions the SQP used;
+    ``cold_reference_error``: ProxQP cold at eps_abs against ProxQP cold at
+    REFERENCE_TIGHTENING * eps_abs, the resolution of every torque_diff [N m].
+    """
+    names = ["proxqp_cold", "proxqp_warm"] + [name for name in check_qp_backends(backends) if name != "proxqp"]
+    instances: dict[str, dict[tuple[int, int], Any]] = {name: {} for name in names[1:]}
+    factories = {"proxqp_warm": QpWorkspace, **{name: BACKENDS[name] for name in names[2:]}}
+    times = {name: [] for name in names}
+    iterations = {name: [] for name in names}
+    failures = {name: 0 for name in names}
+    diffs = {name: [] for name in names}
+    in_solver, reference_error = [], []
+    for rec in _bar(records, progress, "QP replay"):
+        qp = rec.problem
+        cold, ms = _timed_solve(QpWorkspace(qp.n, qp.n_in, eps_abs=eps_abs), qp)
+        times["proxqp_cold"].append(ms)
+        solutions = {"proxqp_cold": cold}
+        for name in names[1:]:
+            key = (qp.n, qp.n_in)
+            if key not in instances[name]:
+                instances[name][key] = factories[name](qp.n, qp.n_in, eps_abs=eps_abs)
+            solutions[name], ms = _timed_solve(instances[name][key], qp)
+            times[name].append(ms)
+        if rec.solution.solved and cold.solved:
+            in_solver.append(_torque_diff(rec.solution, cold, rec.n_u))
+        tight = QpWorkspace(qp.n, qp.n_in, eps_abs=REFERENCE_TIGHTENING * eps_abs).solve_problem(qp)
+        if tight.solved and cold.solved:
+            reference_error.append(_torque_diff(cold, tight, rec.n_u))
+        for name, solution in solutions.items():
+            if not solution.solved:
+                failures[name] += 1
+                continue
+            iterations[name].append(solution.iterations)
+            if cold.solved:
+                diffs[name].append(_torque_diff(solution, cold, rec.n_u))
+
+    def summary(values):
+        return {"max": float(np.max(values)), "p95": float(np.percentile(values, 95))} if values else None
+
+    sizes = sorted({(r.problem.n, r.problem.n_in) for r in records})
+    return {
+        "qps": len(records), "eps_abs": eps_abs,
+        "variables": sorted({n for n, _ in sizes}), "rows": [min(m for _, m in sizes), max(m for _, m in sizes)],
+        "elastic": int(sum(r.problem.n > r.n_u for r in records)),
+        "backends": {name: {"solve_ms": stats_ms(times[name]), "failures": failures[name],
+                            "iterations": ({"median": float(np.median(iterations[name])),
+                                            "max": int(np.max(iterations[name]))} if iterations[name] else None),
+                            "torque_diff": summary(diffs[name])}
+                     for name in names},
+        "in_solver": {"torque_diff": summary(in_solver), "failures": int(sum(not r.solution.solved for r in records))},
+        "cold_reference_error": summary(reference_error),
+    }
+
+
 # ------------------------------------------------------------------ 1. solvers
 def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig(),
                     slsqp_tol: float | None = None, progress: bool = False) -> dict[str, Any]:
@@ -177,7 +334,8 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
         rows.append({
             "phase": rec.state.phase, "t": rec.state.t,
             "sqp_ms": 1e3 * (t1 - t0), "rti_ms": 1e3 * (t2 - t1), "slsqp_ms": 1e3 * (t3 - t2),
-            "sqp_iterations": a.iterations, "sqp_qp_iterations": a.qp_iterations, "sqp_status": a.status, "slsqp_status": c.status,
+            "sqp_iterations": a.iterations, "sqp_qp_iterations": a.qp_iterations, "sqp_evaluations": a.evaluations,
+            "sqp_status": a.status, "slsqp_status": c.status,
             "slsqp_iterations": c.iterations, "merit_sqp": merit_sqp, "merit_slsqp": merit_slsqp,
             "merit_rti": merit_rti, "merit_start": phi0,
             "rel_diff": abs(merit_sqp - merit_slsqp) / max(1.0, abs(merit_slsqp)),
@@ -194,7 +352,8 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
     rti_gap = (col["merit_rti"] - col["merit_sqp"]) / np.maximum(1.0, np.abs(col["merit_sqp"]))
     out["rti_merit_gap"] = {"median": float(np.median(rti_gap)), "max": float(rti_gap.max())}
     out["sqp_iterations"] = {"median": float(np.median(col["sqp_iterations"])), "max": int(col["sqp_iterations"].max())}
-    out["proxqp_iterations_per_sqp_iteration"] = float(np.median(col["sqp_qp_iterations"] / col["sqp_iterations"]))
+    out["sqp_evaluations"] = {"median": float(np.median(col["sqp_evaluations"])), "max": int(col["sqp_evaluations"].max())}
+    out["proxqp_iterations_per_sqp_iteration"] = float(np.median(col["sqp_qp_iterations"] / np.maximum(1, col["sqp_iterations"])))
     out["sqp_status_counts"] = {name: int(np.sum(col["sqp_status"] == k)) for k, name in enumerate(STATUS_NAMES)}
     out["slsqp_failed"] = int(np.sum(col["slsqp_status"] == STATUS_FAILED))
     out["by_phase"] = {}
@@ -209,7 +368,7 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
     return out
 
 
-# ------------------------------------------------------------------ 2. scenario
+# ------------------------------------------------------------------ 3. scenario
 def measure_scenario(duration: float | None = None, progress: bool = False) -> dict[str, Any]:
     """Wall time of ``run_walk(paper_scenario('adaptive'))`` (duration overridden if given)."""
     from .scenario import paper_scenario, run_walk
@@ -227,46 +386,121 @@ def measure_scenario(duration: float | None = None, progress: bool = False) -> d
             "fall_time": result.summary["fall_time"], "push_torque": config.push_torque,
             "nmpc_solves": int(result.summary["nmpc_solves"]),
             "nmpc_ms_total": float(np.sum(log.nmpc_ms)),
-            "nmpc_ms_median": float(np.median(log.nmpc_ms)) if log.nmpc_ms.size else None}
+            "nmpc_ms_median": float(np.median(log.nmpc_ms)) if log.nmpc_ms.size else None,
+            "nmpc_ms": stats_ms(log.nmpc_ms) if log.nmpc_ms.size else None}
 
 
-# ------------------------------------------------------------------ timers
-class _Timers:
-    """Wall time accumulated in HorizonProblem.evaluate, SqpSolver.qp_step and
-    QpWorkspace.solve while active (class methods wrapped, restored on exit)."""
-
-    def __init__(self) -> None:
-        self.total = {"evaluate": 0.0, "qp_step": 0.0, "qp_solve": 0.0}
-        self.calls = {"evaluate": 0, "qp_step": 0, "qp_solve": 0}
-
-    @contextlib.contextmanager
-    def active(self):
-        from . import nmpc, qp, sqp
-
-        targets = {"evaluate": (nmpc.HorizonProblem, "evaluate"), "qp_step": (sqp.SqpSolver, "qp_step"),
-                   "qp_solve": (qp.QpWorkspace, "solve")}
-        originals = {}
-        for key, (cls, name) in targets.items():
-            original = cls.__dict__[name]
-            originals[key] = original
-
-            def wrapped(*args, _original=original, _key=key, **kwargs):
-                start = time.perf_counter()
-                try:
-                    return _original(*args, **kwargs)
-                finally:
-                    self.total[_key] += time.perf_counter() - start
-                    self.calls[_key] += 1
-
-            setattr(cls, name, wrapped)
-        try:
-            yield self
-        finally:
-            for key, (cls, name) in targets.items():
-                setattr(cls, name, originals[key])
+# ------------------------------------------------------------------ profile split
+PROFILE_GROUPS = ("dynamics", "rollout_and_sensitivities", "outputs_and_constraints", "qp_assembly", "qp_solve",
+                  "rest")
+#: biped5 module file -> the profile group its code (and what it calls outside biped5)
+#: counts in; the other modules' time inside ``HorizonProblem.evaluate``/``set_state``
+#: counts as outputs_and_constraints (nmpc.py, chain.py, ...).
+PROFILE_MODULES = {"dynamics.py": "dynamics", "model.py": "dynamics", "prediction.py": "rollout_and_sensitivities",
+                   "qp.py": "qp_solve", "qp_backends.py": "qp_solve"}
+OUTSIDE = "(outside biped5)"
 
 
-# ------------------------------------------------------------------ 3. horizon
+def _module(func) -> str | None:
+    """The biped5 module file of a profiled function, or None (library, builtin)."""
+    path = func[0].replace("\\", "/").split("/")
+    return path[-1] if len(path) >= 2 and path[-2] == "biped5" and path[-1].endswith(".py") else None
+
+
+def time_by_module(stats: pstats.Stats) -> dict[str, float]:
+    """Seconds of self time per biped5 module file, the self time of library and C
+    functions (numpy, Pinocchio, ProxSuite) charged to the biped5 modules that called them
+    (through any depth of library calls, in proportion to the time per call edge)."""
+    raw = stats.stats
+    owners: dict[Any, dict[str, float]] = {}
+
+    def owner(func) -> dict[str, float]:
+        if func in owners:
+            return owners[func]
+        module = _module(func)
+        if module is not None:
+            owners[func] = {module: 1.0}
+            return owners[func]
+        owners[func] = {OUTSIDE: 1.0}  # cycle guard (and the answer for a root)
+        callers = {c: edge for c, edge in raw[func][4].items() if c in raw}
+        weights = {c: edge[2] for c, edge in callers.items()}
+        total = sum(weights.values())
+        if total <= 0:  # no measurable self time on any edge: by call count
+            weights = {c: float(edge[1]) for c, edge in callers.items()}
+            total = sum(weights.values())
+        if total > 0:
+            share: dict[str, float] = defaultdict(float)
+            for caller, weight in weights.items():
+                for name, fraction in owner(caller).items():
+                    share[name] += fraction * weight / total
+            owners[func] = dict(share)
+        return owners[func]
+
+    seconds: dict[str, float] = defaultdict(float)
+    for func, (_, _, tottime, _, _) in raw.items():
+        for name, fraction in owner(func).items():
+            seconds[name] += fraction * tottime
+    return dict(seconds)
+
+
+def _cumulative(stats: pstats.Stats, module: str, name: str) -> float:
+    """Cumulative seconds of the functions ``name`` defined in biped5 module ``module``."""
+    return sum(v[3] for f, v in stats.stats.items() if f[2] == name and _module(f) == module)
+
+
+def profile_split(stats: pstats.Stats, total: float | None = None) -> dict[str, float]:
+    """Group a cProfile of SQP solves into fractions of ``total`` (default: every profiled second).
+
+    dynamics: dynamics.py and model.py (the Pinocchio calls and their Python wrappers);
+    rollout_and_sensitivities: prediction.py (the rollout and its sensitivity chain);
+    outputs_and_constraints: the rest of ``HorizonProblem.evaluate`` and ``set_state``
+    (outputs, chain kinematics, costs, constraint rows); qp_assembly: ``SqpSolver.qp_step``
+    minus the QP solve (``build_qp``, the cost Hessian and gradient, the working set);
+    qp_solve: qp.py and qp_backends.py (the backend, ProxQP, its input checks and copies);
+    rest: the remainder (SQP loop, merit, line search logic). Library and C time is
+    charged to the biped5 module that called it (``time_by_module``). Only public names
+    are matched (evaluate, set_state, qp_step); the rest is by module file, so renamed
+    internals stay counted.
+    """
+    by_module = time_by_module(stats)
+    total = sum(by_module.values()) if total is None else total
+    groups: dict[str, float] = defaultdict(float)
+    for module, seconds in by_module.items():
+        if module in PROFILE_MODULES:
+            groups[PROFILE_MODULES[module]] += seconds
+    evaluation = _cumulative(stats, "nmpc.py", "evaluate") + _cumulative(stats, "nmpc.py", "set_state")
+    qp_step = _cumulative(stats, "sqp.py", "qp_step")
+    split = {"dynamics": groups["dynamics"], "rollout_and_sensitivities": groups["rollout_and_sensitivities"]}
+    split["outputs_and_constraints"] = max(0.0, evaluation - split["dynamics"] - split["rollout_and_sensitivities"])
+    split["qp_solve"] = groups["qp_solve"]
+    split["qp_assembly"] = max(0.0, qp_step - split["qp_solve"])
+    split["rest"] = max(0.0, total - sum(split.values()))
+    norm = sum(split.values()) or 1.0
+    return {key: split[key] / norm for key in PROFILE_GROUPS}
+
+
+def _profiled(solver: SqpSolver, states, n_c: int | None = None, progress: bool = False, desc: str = "profile"):
+    """cProfile of set_state + solve on each state; (stats, profiled seconds, wall seconds)."""
+    problem = solver.problem
+    profiler = cProfile.Profile()
+    start = time.perf_counter()
+    for rec in _bar(states, progress, desc):
+        guess = rec.guess if n_c is None else adapt_guess(rec.guess, n_c)
+        profiler.enable()
+        problem.set_state(rec.state)
+        solver.solve(guess)
+        profiler.disable()
+    wall = time.perf_counter() - start
+    stats = pstats.Stats(profiler)
+    return stats, sum(v[2] for v in stats.stats.values()), wall
+
+
+def _qp_solve_calls(stats: pstats.Stats) -> int:
+    """Number of QP solves (``solve_problem`` of the backend interface, in qp.py)."""
+    return sum(v[1] for f, v in stats.stats.items() if f[2] == "solve_problem" and _module(f) == "qp.py")
+
+
+# ------------------------------------------------------------------ 4. horizon
 def horizon_configs(quick: bool) -> list[tuple[int, int]]:
     configs = [(n_p, min(3, n_p)) for n_p in HORIZONS] + [(n_p, n_p) for n_p in HORIZONS if n_p != 3]
     if quick:  # skip n_p = 40 and n_c = n_p beyond 10
@@ -281,8 +515,9 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
 
     Every configuration solves the same ``per_config`` states (both phases); the largest
     problems (n_c = n_p >= 20) only the first ``long_horizon_states`` of them, and with
-    ``long_horizon_iterations`` as SQP iteration cap if given. Each row has the time
-    split (NLP evaluation with derivatives, QP assembly, QP solve, rest) and QP sizes.
+    ``long_horizon_iterations`` as SQP iteration cap if given. The times come from a plain
+    pass; the split (``profile_split`` groups, and its old evaluate / qp_assembly /
+    qp_solve / rest view) and the QP counts from a second, profiled pass of the same solves.
     """
     base = pick_states(states, per_config)
     rows = []
@@ -295,110 +530,107 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
             settings = dataclasses.replace(settings, max_iterations=long_horizon_iterations)
         chosen = pick_states(base, long_horizon_states) if large else base
         problem = HorizonProblem(biped, config)
-        solver = SqpSolver(problem, settings)
+        solver = RecordingSqpSolver(problem, settings)
         problem.set_state(chosen[0].state)  # warm-up: ProxQP workspace creation, untimed
         solver.solve(adapt_guess(chosen[0].guess, n_c))
-        timers = _Timers()
+        solver.recorded.clear()
         times, iterations, qp_iterations, statuses = [], [], 0, []
-        with timers.active():
-            for rec in chosen:
-                problem.set_state(rec.state)
-                start = time.perf_counter()
-                report = solver.solve(adapt_guess(rec.guess, n_c))
-                times.append(1e3 * (time.perf_counter() - start))
-                iterations.append(report.iterations)
-                qp_iterations += report.qp_iterations
-                statuses.append(report.status)
-        qp_sizes = sorted(solver._workspaces)  # (variables, inequality rows) of the QPs used
+        for rec in chosen:
+            problem.set_state(rec.state)
+            start = time.perf_counter()
+            report = solver.solve(adapt_guess(rec.guess, n_c))
+            times.append(1e3 * (time.perf_counter() - start))
+            iterations.append(report.iterations)
+            qp_iterations += report.qp_iterations
+            statuses.append(report.status)
+        qp_sizes = sorted({(qp.n, qp.n_in) for qp, _ in solver.recorded})  # (variables, rows) of the QPs used
+        stats, _, _ = _profiled(solver, chosen, n_c)
+        groups = profile_split(stats)
+        qp_solves = max(1, _qp_solve_calls(stats))
         total = 1e-3 * sum(times)
-        t = timers.total
-        split = {"evaluate": t["evaluate"] / total, "qp_assembly": (t["qp_step"] - t["qp_solve"]) / total,
-                 "qp_solve": t["qp_solve"] / total}
-        split["rest"] = max(0.0, 1.0 - sum(split.values()))
+        split = {"evaluate": groups["dynamics"] + groups["rollout_and_sensitivities"] + groups["outputs_and_constraints"],
+                 "qp_assembly": groups["qp_assembly"], "qp_solve": groups["qp_solve"], "rest": groups["rest"]}
         rows.append({"n_p": n_p, "n_c": n_c, "median_ms": float(np.median(times)), "max_ms": float(np.max(times)),
                      "states": len(chosen), "iterations_median": float(np.median(iterations)),
                      "ms_per_iteration": 1e3 * total / max(1, sum(iterations)),
                      "max_iterations": settings.max_iterations, "capped": bool(large and long_horizon_iterations),
-                     "qp_sizes": [list(s) for s in qp_sizes], "qp_solves": timers.calls["qp_solve"],
+                     "qp_sizes": [list(size) for size in qp_sizes], "qp_solves": qp_solves,
                      "status_counts": {name: statuses.count(k) for k, name in enumerate(STATUS_NAMES)},
-                     "proxqp_iterations_per_qp": qp_iterations / max(1, timers.calls["qp_solve"]),
-                     "ms_per_qp": 1e3 * t["qp_solve"] / max(1, timers.calls["qp_solve"]), "split": split})
+                     # ProxQP iterations of the QP each SQP iteration's step came from
+                     "proxqp_iterations_per_qp": qp_iterations / max(1, sum(iterations)),
+                     "ms_per_qp": 1e3 * groups["qp_solve"] * total / qp_solves, "split": split, "groups": groups})
     return rows
 
 
-# ------------------------------------------------------------------ 4. profile
-PROFILE_GROUPS = ("dynamics_and_derivatives", "sensitivities_and_problem", "qp_assembly", "qp_solve", "rest")
-
-
-def _is_model_code(func) -> bool:
-    path = func[0].replace("\\", "/")
-    return path.endswith("biped5/dynamics.py") or path.endswith("biped5/model.py")
-
-
-def _function(stats, path_end: str, name: str):
-    for func in stats:
-        if func[0].replace("\\", "/").endswith(path_end) and func[2] == name:
-            return func
-    return None
-
-
-def profile_split(stats: pstats.Stats, total: float) -> dict[str, float]:
-    """Group a cProfile of SQP solves (``total`` seconds inside them) into fractions.
-
-    dynamics_and_derivatives: time inside biped5.dynamics and biped5.model (Pinocchio
-    calls, KKT assembly, kinematics and their derivatives) entered from elsewhere;
-    sensitivities_and_problem: the rest of HorizonProblem.evaluate/set_state (the rollout's
-    chain rule, outputs, costs, constraints); qp_assembly: SqpSolver.qp_step minus
-    QpWorkspace.solve; qp_solve: QpWorkspace.solve (ProxQP and its input copies); rest:
-    the remainder (SQP loop, merit, line search logic, Python overhead).
-    """
-    raw = stats.stats
-    dynamics = 0.0
-    for func, (_, _, _, _, callers) in raw.items():
-        if _is_model_code(func):
-            dynamics += sum(edge[3] for caller, edge in callers.items() if not _is_model_code(caller))
-
-    def cumulative(path_end, name):
-        func = _function(raw, path_end, name)
-        return raw[func][3] if func is not None else 0.0
-
-    evaluate = cumulative("biped5/nmpc.py", "evaluate") + cumulative("biped5/nmpc.py", "set_state")
-    qp_step = cumulative("biped5/sqp.py", "qp_step")
-    qp_solve = cumulative("biped5/qp.py", "solve")
-    split = {"dynamics_and_derivatives": dynamics, "sensitivities_and_problem": max(0.0, evaluate - dynamics),
-             "qp_assembly": max(0.0, qp_step - qp_solve), "qp_solve": qp_solve}
-    split["rest"] = max(0.0, total - sum(split.values()))
-    norm = sum(split.values())
-    return {key: value / norm for key, value in split.items()}
-
-
+# ------------------------------------------------------------------ 5. profile
 def measure_profile(biped, states: list[RecordedState], progress: bool = False) -> dict[str, Any]:
     """cProfile over a batch of default-SQP solves (set_state + solve on each state)."""
     problem = HorizonProblem(biped, NmpcConfig())
     solver = SqpSolver(problem)
     problem.set_state(states[0].state)
     solver.solve(states[0].guess)  # workspace creation outside the profile
-    profiler = cProfile.Profile()
-    start = time.perf_counter()
-    for rec in _bar(states, progress, "profile"):
-        profiler.enable()
-        problem.set_state(rec.state)
-        solver.solve(rec.guess)
-        profiler.disable()
-    wall = time.perf_counter() - start
-    stats = pstats.Stats(profiler)
-    total = sum(v[2] for v in stats.stats.values())  # every profiled second, once
+    stats, total, wall = _profiled(solver, states, progress=progress)
     split = profile_split(stats, total)
+    by_module = time_by_module(stats)
     top = sorted(stats.stats.items(), key=lambda item: -item[1][2])[:8]
-    return {**split, "solves": len(states), "profiled_s": total, "wall_s": wall,
+    return {**split,
+            # issue 5's groups, kept for continuity
+            "dynamics_and_derivatives": split["dynamics"],
+            "sensitivities_and_problem": split["rollout_and_sensitivities"] + split["outputs_and_constraints"],
+            "solves": len(states), "profiled_s": total, "wall_s": wall, "qp_solves": _qp_solve_calls(stats),
+            "by_module": {name: seconds / total for name, seconds in sorted(by_module.items(), key=lambda kv: -kv[1])},
             "top_self_time": [{"function": f"{Path(f[0]).name}:{f[1]}:{f[2]}", "fraction": v[2] / total}
                               for f, v in top]}
 
 
 # ------------------------------------------------------------------ driver
+def code_version() -> dict[str, Any]:
+    """The git commit of the biped5 checkout and whether it has uncommitted changes
+    (None outside a git checkout)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10,
+                              check=True).stdout.strip()
+
+    try:
+        return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain", "--", "biped5"))}
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+
+
+#: Issue 10's "done when": (key, JSON path, bound, "<=" or ">=", unit).
+GOALS = (
+    ("sqp_median", ("sqp_ms", "median"), 1.0, "<=", "ms"),
+    ("sqp_p99", ("sqp_ms", "p99"), 5.0, "<=", "ms"),
+    ("rti_median", ("rti_ms", "median"), 0.3, "<=", "ms"),
+    ("speedup_vs_slsqp", ("speedup_vs_slsqp",), 50.0, ">=", "x"),
+    ("optimum_rel_diff_max", ("optimum_rel_diff_max",), 0.01, "<=", ""),
+    ("scenario_wall", ("scenario_wall_s",), 1.0, "<=", "s"),
+    ("scenario_nmpc_median", ("scenario", "nmpc_ms", "median"), 1.0, "<=", "ms"),
+    ("qp_warm_cold", ("qp_warm_cold_max_torque_diff",), 0.01, "<=", "N m"),
+    ("qp_warm_cold_in_solver", ("qp_warm_cold_in_solver_max_torque_diff",), 0.01, "<=", "N m"),
+)
+
+
+def goals(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Each goal of GOALS with its measured value and whether it is met (a report, not a test)."""
+    out = {}
+    for key, path, bound, sense, unit in GOALS:
+        value = result
+        for part in path:
+            value = value.get(part) if isinstance(value, dict) else None
+        met = None if value is None else bool(value <= bound if sense == "<=" else value >= bound)
+        out[key] = {"value": value, "bound": bound, "sense": sense, "unit": unit, "met": met}
+    return out
+
+
 def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
-                  record_duration: float | None = None, slsqp_tol: float | None = None) -> dict[str, Any]:
-    """Run the four measurements and return the results (JSON-able; times in ms or s).
+                  record_duration: float | None = None, slsqp_tol: float | None = None,
+                  qp_backends=()) -> dict[str, Any]:
+    """Run the five measurements and return the results (JSON-able; times in ms or s).
 
     Args:
         states: number of recorded states for the solver comparison (split between phases).
@@ -406,12 +638,15 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
             no n_p = 40 and no n_c = n_p beyond 10.
         progress: tqdm bars on stderr. record_duration: simulated time of the recording walk
             [s] (default 3 s, quick 0.5 s). slsqp_tol: SLSQP ftol (default: the SQP's
-            tolerance mapped per state, see ``slsqp_tolerance``).
+            tolerance mapped per state, see ``slsqp_tolerance``). qp_backends: names of
+            the QP backends to replay the recorded QPs on besides ProxQP cold and warm
+            (``known_qp_backends``; "daqp", "piqp" when installed).
     """
     from .model import load_model
 
     if not (isinstance(states, int) and states >= 1):
         raise ValueError(f"states must be an integer >= 1, got {states!r}")
+    qp_backends = check_qp_backends(qp_backends)  # fail before minutes of work
     started = time.perf_counter()
     if quick:
         states = min(states, 4)
@@ -425,6 +660,7 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
         "quick": quick,
         "machine": {"python": platform.python_version(), "platform": platform.platform(),
                     "processor": platform.processor() or platform.machine()},
+        "code": code_version(),
         "recording": {"duration_s": record_duration, "control_steps": len(recording.states),
                       "wall_s": recording.wall_s, "simulated_s": recording.simulated_s,
                       "realtime_factor": recording.simulated_s / recording.wall_s, "fell": recording.fell,
@@ -434,6 +670,12 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
     solvers = measure_solvers(biped, chosen, slsqp_tol=slsqp_tol, progress=progress)
     result.update(solvers)
     result["slsqp_tolerance"] = "SQP tolerance mapped per state" if slsqp_tol is None else slsqp_tol
+    replay = replay_qps(record_qps(biped, chosen), qp_backends, progress=progress)
+    result["qp_replay"] = replay
+    warm = replay["backends"]["proxqp_warm"]["torque_diff"]
+    in_solver = replay["in_solver"]["torque_diff"]
+    result["qp_warm_cold_max_torque_diff"] = warm["max"] if warm else None
+    result["qp_warm_cold_in_solver_max_torque_diff"] = in_solver["max"] if in_solver else None
     scenario = measure_scenario(0.3 if quick else None, progress)
     result["scenario"] = scenario
     result["scenario_wall_s"] = scenario["wall_s"]
@@ -442,8 +684,18 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
         biped, recording.states, quick, per_config=2 if quick else 4, long_horizon_states=1 if quick else 2,
         long_horizon_iterations=None if quick else LONG_HORIZON_ITERATIONS, progress=progress)
     result["profile"] = measure_profile(biped, chosen[: (2 if quick else 12)], progress)
+    result["goals"] = goals(result)
     result["runtime_s"] = time.perf_counter() - started
     return result
+
+
+def _size_range(values) -> str:
+    lo, hi = min(values), max(values)
+    return f"{lo}" if lo == hi else f"{lo}-{hi}"
+
+
+def _fmt(value, spec: str, missing: str = "-") -> str:
+    return missing if value is None else format(value, spec)
 
 
 def format_table(r: dict[str, Any]) -> str:
@@ -457,52 +709,90 @@ def format_table(r: dict[str, Any]) -> str:
     for key, label in names:
         s = r[key]
         ratio = r["slsqp_ms"]["median"] / s["median"]
-        lines.append(f"{label:<22s} {s['median']:9.2f} {s['p95']:9.2f} {s['p99']:9.2f} {s['max']:9.2f}  {ratio:11.1f}x")
+        lines.append(f"{label:<22s} {s['median']:9.3f} {s['p95']:9.3f} {s['p99']:9.3f} {s['max']:9.3f}  {ratio:11.1f}x")
     for name, p in r["by_phase"].items():
-        lines.append(f"  {name} ({p['states']} states): SQP {p['sqp_ms']:.2f} ms ({p['sqp_iterations']:.0f} it), "
-                     f"RTI {p['rti_ms']:.2f} ms, SLSQP {p['slsqp_ms']:.2f} ms")
+        lines.append(f"  {name} ({p['states']} states): SQP {p['sqp_ms']:.3f} ms ({p['sqp_iterations']:.0f} it), "
+                     f"RTI {p['rti_ms']:.3f} ms, SLSQP {p['slsqp_ms']:.2f} ms")
     lines.append(f"speedup SQP vs SLSQP (median/median): {r['speedup_vs_slsqp']:.1f}x; "
                  f"optimum relative merit difference: median {r['optimum_rel_diff']:.1e}, "
                  f"max {r['optimum_rel_diff_max']:.1e} (SQP lower or equal on {100 * r['sqp_lower_merit_fraction']:.0f}%)")
     lines.append(f"SQP: median {r['sqp_iterations']['median']:.0f} iterations (max {r['sqp_iterations']['max']}), "
+                 f"{r['sqp_evaluations']['median']:.0f} evaluations (max {r['sqp_evaluations']['max']}), "
                  f"{r['proxqp_iterations_per_sqp_iteration']:.0f} ProxQP iterations per SQP iteration (median); "
-                 f"status converged/cap/failed {'/'.join(str(v) for v in r['sqp_status_counts'].values())}; SLSQP failed on {r['slsqp_failed']}")
+                 f"status converged/cap/failed {'/'.join(str(v) for v in r['sqp_status_counts'].values())}; "
+                 f"SLSQP failed on {r['slsqp_failed']}")
     lines.append(f"RTI merit above the SQP optimum: median {r['rti_merit_gap']['median']:.1e}, "
                  f"max {r['rti_merit_gap']['max']:.1e} (relative); SQP within the "
                  f"20 ms control period on {100 * r['sqp_within_control_period']:.0f}% of states")
+    q = r["qp_replay"]
+    lines += ["", f"the SQP's QPs replayed ({q['qps']} QPs of those solves, one per SQP iteration; "
+              f"{_size_range(q['variables'])} variables x {q['rows'][0]}-{q['rows'][1]} rows, {q['elastic']} elastic; "
+              f"eps_abs {q['eps_abs']:g}; diff = max |torques - ProxQP cold| [N m])"]
+    lines.append(f"{'backend':<14s} {'median':>8s} {'p95':>8s} {'p99':>8s} {'max':>8s} [ms] {'iter':>5s} {'max it':>6s} "
+                 f"{'fail':>5s} {'diff max':>9s} {'diff p95':>9s}")
+    for name, b in q["backends"].items():
+        t, it, d = b["solve_ms"], b["iterations"], b["torque_diff"]
+        lines.append(f"{name:<14s} {t['median']:8.3f} {t['p95']:8.3f} {t['p99']:8.3f} {t['max']:8.3f}      "
+                     f"{_fmt(it and it['median'], '5.0f'):>5s} {_fmt(it and it['max'], '6d'):>6s} {b['failures']:5d} "
+                     f"{_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s}")
+    d = q["in_solver"]["torque_diff"]
+    lines.append(f"{'in the solve':<14s} (the warm solutions the SQP used, its own ProxQP caps){'':>11s}"
+                 f"{q['in_solver']['failures']:5d} {_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s}")
+    d = q["cold_reference_error"]
+    lines.append(f"{'cold, eps/100':<14s} (resolution of the diffs: ProxQP cold at eps_abs vs at eps_abs/100){'':>5s}"
+                 f"{_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s}")
     s = r["scenario"]
     fell = f", fell at {s['fall_time']:.3f} s" if s["fell"] else ""
+    nmpc = s.get("nmpc_ms")
+    nmpc_text = (f"; NMPC per step median {nmpc['median']:.3f} ms, p99 {nmpc['p99']:.3f} ms, max {nmpc['max']:.2f} ms"
+                 if nmpc else "")
     lines += ["", f"closed loop, paper_scenario('adaptive') (push {s['push_torque']:.0f} N m{fell}): "
               f"{s['simulated_s']:.3f} s simulated in {s['wall_s']:.2f} s wall, real-time factor "
-              f"{s['realtime_factor']:.2f} ({s['nmpc_solves']} solves, {s['nmpc_ms_total'] / 1e3:.2f} s in the NMPC)",
+              f"{s['realtime_factor']:.2f} ({s['nmpc_solves']} solves, {s['nmpc_ms_total'] / 1e3:.2f} s in the NMPC"
+              f"{nmpc_text})",
               f"recording walk (no push): {rec['simulated_s']:.3f} s simulated in {rec['wall_s']:.2f} s wall, "
               f"real-time factor {rec['realtime_factor']:.2f}", ""]
-    lines.append("horizon scaling (SQP, same states; fractions of solve time: eval = NLP evaluation with derivatives, "
-                 "asm = QP assembly, qp = QpWorkspace.solve; PQP it = ProxQP iterations per QP; "
-                 "c/cap/f = solves converged / at the SQP iteration cap / failed)")
+    lines.append("horizon scaling (SQP, same states; fractions of solve time from a profiled pass: dyn = dynamics, "
+                 "roll = rollout + sensitivities, out = outputs + constraints, asm = QP assembly, qp = QP solve; "
+                 "PQP it = ProxQP iterations per SQP iteration; c/cap/f = solves converged / at the SQP iteration "
+                 "cap / failed)")
     lines.append(f"{'n_p':>4s} {'n_c':>4s} {'states':>6s} {'median ms':>10s} {'iter':>5s} {'ms/iter':>8s} "
-                 f"{'eval':>5s} {'asm':>5s} {'qp':>5s} {'ms/QP':>7s} {'PQP it':>7s} {'c/cap/f':>7s}  QP (vars x rows)")
+                 f"{'dyn':>5s} {'roll':>5s} {'out':>5s} {'asm':>5s} {'qp':>5s} {'ms/QP':>7s} {'PQP it':>7s} "
+                 f"{'c/cap/f':>7s}  QP (vars x rows)")
     for h in r["horizon_scaling"]:
-        sp = h["split"]
-        sizes = ", ".join(f"{n}x{m}" for n, m in h["qp_sizes"])
+        g = h["groups"]
+        sizes = h["qp_sizes"] or [[0, 0]]
+        shape = f"{_size_range([n for n, _ in sizes])} x {_size_range([m for _, m in sizes])}"
         cap = f"  (cap {h['max_iterations']} it)" if h["capped"] else ""
-        lines.append(f"{h['n_p']:4d} {h['n_c']:4d} {h['states']:6d} {h['median_ms']:10.2f} {h['iterations_median']:5.0f} "
-                     f"{h['ms_per_iteration']:8.2f} {sp['evaluate']:5.2f} {sp['qp_assembly']:5.2f} {sp['qp_solve']:5.2f} "
-                     f"{h['ms_per_qp']:7.2f} {h['proxqp_iterations_per_qp']:7.0f} "
-                     f"{'/'.join(str(v) for v in h['status_counts'].values()):>7s}  "
-                     f"{sizes}{cap}")
+        lines.append(f"{h['n_p']:4d} {h['n_c']:4d} {h['states']:6d} {h['median_ms']:10.3f} {h['iterations_median']:5.0f} "
+                     f"{h['ms_per_iteration']:8.3f} {g['dynamics']:5.2f} {g['rollout_and_sensitivities']:5.2f} "
+                     f"{g['outputs_and_constraints']:5.2f} {g['qp_assembly']:5.2f} {g['qp_solve']:5.2f} "
+                     f"{h['ms_per_qp']:7.3f} {h['proxqp_iterations_per_qp']:7.0f} "
+                     f"{'/'.join(str(v) for v in h['status_counts'].values()):>7s}  {shape}{cap}")
     p = r["profile"]
-    lines += ["", f"where the time goes (cProfile, {p['solves']} SQP solves, {p['profiled_s']:.2f} s profiled; "
-              "fractions):"]
-    labels = {"dynamics_and_derivatives": "dynamics + derivatives (dynamics.py, model.py, Pinocchio)",
-              "sensitivities_and_problem": "sensitivities, outputs, costs, constraints (prediction, nmpc)",
-              "qp_assembly": "QP assembly (qp_step/_solve_qp minus QP solve)",
-              "qp_solve": "QP solve (QpWorkspace.solve, ProxQP)",
+    lines += ["", f"where the time goes (cProfile, {p['solves']} SQP solves, {p['qp_solves']} QP solves, "
+              f"{p['profiled_s']:.2f} s profiled; fractions; library and C time counted to the biped5 module "
+              "that called it):"]
+    labels = {"dynamics": "dynamics (dynamics.py, model.py: Pinocchio calls and their wrappers)",
+              "rollout_and_sensitivities": "rollout and sensitivity chain (prediction.py)",
+              "outputs_and_constraints": "outputs, costs, constraint rows (rest of evaluate/set_state: nmpc.py, chain.py)",
+              "qp_assembly": "QP assembly (qp_step minus the QP solve: build_qp, Hessian, working set)",
+              "qp_solve": "QP solve (qp.py: ProxQP and its input checks)",
               "rest": "rest (SQP loop, merit, line search, Python)"}
     for key in PROFILE_GROUPS:
         lines.append(f"  {p[key]:5.2f}  {labels[key]}")
+    lines.append("  by module: " + ", ".join(f"{name} {fraction:.2f}" for name, fraction in p["by_module"].items()
+                                             if fraction >= 0.005))
     lines.append("  top self time: " + ", ".join(f"{t['function']} {t['fraction']:.2f}" for t in p["top_self_time"][:5]))
-    lines.append(f"\nbenchmark runtime {r['runtime_s']:.1f} s")
+    if "goals" in r:
+        lines += ["", "issue 10 goals" + (" (quick run: not comparable)" if r.get("quick") else "") + ":"]
+        for key, goal in r["goals"].items():
+            mark = {True: "met", False: "MISSED", None: "n/a"}[goal["met"]]
+            lines.append(f"  {key:<22s} {_fmt(goal['value'], '.4g'):>10s} {goal['sense']} {goal['bound']:g} "
+                         f"{goal['unit']:<4s} {mark}")
+    code = r.get("code") or {}
+    commit = (code.get("commit") or "unknown")[:10] + (" + uncommitted changes" if code.get("dirty") else "")
+    lines.append(f"\nbenchmark runtime {r['runtime_s']:.1f} s (code {commit})")
     return "\n".join(lines)
 
 
@@ -523,7 +813,8 @@ def write_json(result: dict[str, Any], path: str | Path) -> Path:
 
 def cmd_bench(args) -> int:
     result = run_benchmark(states=args.states, quick=args.quick, progress=not args.quiet,
-                           record_duration=args.record_duration, slsqp_tol=args.slsqp_tol)
+                           record_duration=args.record_duration, slsqp_tol=args.slsqp_tol,
+                           qp_backends=args.qp or ())
     print(format_table(result))
     if args.json is not None:
         print(f"wrote {write_json(result, args.json)}")
@@ -554,9 +845,20 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _qp_backend(text: str) -> str:
+    """An installed QP backend name (argparse type of --qp)."""
+    import argparse
+
+    try:
+        return check_qp_backends([text])[0]
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def add_subcommand(sub) -> None:
     """Register ``biped5 bench`` on the CLI's subparsers."""
-    bench = sub.add_parser("bench", help="NMPC speed: SQP, RTI vs SLSQP, real time, horizon scaling, profile",
+    bench = sub.add_parser("bench", help="NMPC speed: SQP, RTI vs SLSQP, QP backends, real time, horizon "
+                                         "scaling, profile",
                            description=__doc__.split("\n\n")[0])
     bench.add_argument("--states", type=_positive_int, default=30, metavar="N",
                        help="number of recorded states for the solver comparison (default 30)")
@@ -567,5 +869,8 @@ def add_subcommand(sub) -> None:
                        help="simulated time of the walk the states are recorded from (default 3 s, quick 0.5 s)")
     bench.add_argument("--slsqp-tol", type=_positive_float, metavar="FTOL",
                        help="SLSQP ftol (default: the SQP's tolerance mapped into SLSQP's units per state)")
+    bench.add_argument("--qp", nargs="+", type=_qp_backend, metavar="NAME",
+                       help="also replay the SQP's recorded QPs on these backends (proxqp, and daqp, piqp when "
+                            "installed: pip install biped5[bench]); ProxQP cold and warm always run")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
     bench.set_defaults(func=cmd_bench)
