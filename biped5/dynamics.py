@@ -249,3 +249,42 @@ def impact_impulse_maps(biped: Biped, q) -> tuple[np.ndarray, np.ndarray]:
     Dinv_JT = np.linalg.solve(D, J.T)
     landing = -np.linalg.inv(J @ Dinv_JT)
     return landing, (biped.total_mass * kin.com_jacobian @ Dinv_JT - np.eye(2)) @ landing
+
+
+@dataclasses.dataclass(frozen=True)
+class ImpactMap:
+    """Eq. (5) at one state by Pinocchio's impulse dynamics, with its derivatives.
+
+    Attributes:
+        v_plus: post-impact joint velocities [rad/s] (pre-impact labels).
+        impulse: ground impulse on the striking foot (x, vertical) [N s].
+        v_plus_dq, v_plus_dv: d v_plus / d(q, v) (nv x nv) or None.
+        impulse_dq, impulse_dv: d impulse / d(q, v) (2 x nv) or None.
+    """
+
+    v_plus: np.ndarray
+    impulse: np.ndarray
+    v_plus_dq: np.ndarray | None = None
+    v_plus_dv: np.ndarray | None = None
+    impulse_dq: np.ndarray | None = None
+    impulse_dv: np.ndarray | None = None
+
+
+_IMPULSE_SETTINGS = pin.ProximalSettings(1e-14, 1e-12, 1)  # mu: exact to ~1e-11 (tested)
+
+
+def impact_map(biped: Biped, q, v, derivatives: bool = False) -> ImpactMap:
+    """Eq. (5), qd+ = qd- - D^-1 J^T (J D^-1 J^T)^-1 J qd-, and its analytical derivatives
+    (``pin.impulseDynamics`` / ``computeImpulseDynamicsDerivatives`` on the swing-ankle
+    point contact); ``impact_velocity`` is the numpy reference."""
+    model, data = biped.model, biped.data
+    contact = _rear_foot_constraint(biped, Baumgarte(0.0, 0.0))
+    v_plus = pin.impulseDynamics(model, data, q, v, contact.models, contact.datas, 0.0, _IMPULSE_SETTINGS).copy()
+    impulse = data.impulse_c[[0, 2]].copy()
+    if not derivatives:
+        return ImpactMap(v_plus, impulse)
+    pin.computeImpulseDynamicsDerivatives(model, data, contact.models, contact.datas, 0.0, _IMPULSE_SETTINGS)
+    rows = [0, 2]
+    # Pinocchio's ddq_dv is d(v+ - v)/dv
+    return ImpactMap(v_plus, impulse, data.ddq_dq.copy(), data.ddq_dv + np.eye(biped.nv),
+                     data.dlambda_dq[rows].copy(), data.dlambda_dv[rows].copy())

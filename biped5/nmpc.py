@@ -18,7 +18,7 @@ from .errors import is_finite_number, is_integer, require
 from .log import PHASE_DSP, PHASE_SSP
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import PlantState
-from .prediction import Predictor, torque_index
+from .prediction import Predictor
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,10 +59,17 @@ class NmpcConfig:
         landing_speed_max: predicted swing-ankle speed (each component) allowed at the
             ground [m/s]; the bound grows with height by ``landing_speed_slope``.
         landing_speed_slope: [1/s], so at height y_e the bound is max + slope y_e.
-        impact_friction_slope: [1/s]; SSP, V = 2: the impulse the landing foot would get if
-            it struck now, P = L v_e (``dynamics.impact_impulse_maps``, L from the measured
-            posture), lies in the friction cone |P_x| <= (mu - margin) P_z: each face
-            a . v_e <= slope y_e with a a unit row (exact at the ground).
+        approach_slope: [1/s]; SSP, V = 2: the impulse the landing foot would get if it
+            struck now, P = L v_e (``dynamics.impact_impulse_maps``, L from the measured
+            posture), lies in the friction cone: each face a . v_e <= slope y_e with a a
+            unit row, so the foot approaches the ground in a direction it can land in
+            (exact at the ground; a foot skimming the ground flat would slip when it lands).
+        predict_touchdown: from SSP the horizon crosses a predicted impact (issue 11):
+            the landing is then constrained exactly where it happens (speed, impulse in the
+            friction cone, the rear foot keeping contact) and the next DSP is predicted.
+        impact_duration: tau [s] the controller assumes for an impact (the plant's
+            ``PlantConfig.impact_duration``): the old stance foot stays down while
+            P_rear + F_pre tau pushes.
         position_smoothing [m], speed_smoothing [m/s]: eps of the smoothed |r| of the cost
             (choice C20).
     """
@@ -100,7 +107,9 @@ class NmpcConfig:
     cop_margin: float = 0.01
     landing_speed_max: float = 0.4
     landing_speed_slope: float = 30.0
-    impact_friction_slope: float = 30.0
+    approach_slope: float = 30.0
+    predict_touchdown: bool = True
+    impact_duration: float = 0.01
     position_smoothing: float = 0.005
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
@@ -138,8 +147,11 @@ class NmpcConfig:
                 f"friction_margin must be in [0, friction_coefficient), got {self.friction_margin!r}")
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
+        require(isinstance(self.predict_touchdown, bool), f"predict_touchdown must be true or false, got {self.predict_touchdown!r}")
+        require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
+                f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
-                     "impact_friction_slope"):
+                     "approach_slope"):
             value = getattr(self, name)
             require(is_finite_number(value) and value > 0, f"{name} must be a finite number > 0, got {value!r}")
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
@@ -213,13 +225,10 @@ class HorizonProblem:
         self.biped, self.config = biped, config
         self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps)
         self.state: PlantState | None = None
-        self.n_u = 5 * config.n_c
-        self.weight = biped.total_mass * GRAVITY  # [N], the unit of the contact rows
-        # the ankle torque T1 acting at each force sample (every substep): its index in U
-        self._ankle_torque_index = np.array([5 * torque_index(n // config.substeps, config.n_c)
-                                             for n in range(config.n_p * config.substeps)])
-        self._ankle_torque_dU = np.zeros((self._ankle_torque_index.size, self.n_u))
-        self._ankle_torque_dU[np.arange(self._ankle_torque_index.size), self._ankle_torque_index] = 1.0
+        self.n_u = self.predictor.n_u  # 5 n_c moves + the new stance ankle's torque after an impact
+        # [N], the unit of the contact rows: 1 % of the weight, so that in the elastic QP a
+        # violation of the contact cone (a fall in the plant) costs 100 times one of a state row
+        self.weight = 0.01 * biped.total_mass * GRAVITY
 
     def set_state(self, state: PlantState) -> None:
         """Measure: phase, V (swing ankle behind or past the stance ankle), w22 (eq. 8)."""
@@ -228,12 +237,12 @@ class HorizonProblem:
         self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
         self.measured_com_x = float(kin.com[0])
         self.w22 = self.config.w22(self.measured_com_x)
-        self.impact_friction_rows = None
+        self.approach_rows = None
         if self.lands:  # faces of the landing impulse's friction cone, P = L v_e, as rows on v_e
             landing, _ = dynamics.impact_impulse_maps(self.biped, state.q)
             mu = self.config.friction_coefficient - self.config.friction_margin
             faces = np.array([landing[0] - mu * landing[1], -landing[0] - mu * landing[1]])
-            self.impact_friction_rows = faces / np.linalg.norm(faces, axis=1, keepdims=True)
+            self.approach_rows = faces / np.linalg.norm(faces, axis=1, keepdims=True)
 
     @property
     def places_foot(self) -> bool:
@@ -244,19 +253,6 @@ class HorizonProblem:
     def lands(self) -> bool:
         """SSP, V = 2: the gentle-touchdown rows apply."""
         return self.state.phase == PHASE_SSP and self.swing_passed
-
-    @property
-    def n_abs(self) -> int:
-        """Number of absolute-value cost terms at the current state."""
-        return self.config.n_p * (2 if self.state.phase == PHASE_DSP else 1)
-
-    @property
-    def n_constraints(self) -> int:
-        """Number of constraint rows at the current state."""
-        n_p, n_f = self.config.n_p, self.config.n_p * self.config.substeps
-        if self.state.phase == PHASE_DSP:
-            return n_p * 11 + n_f * 8
-        return n_p * (16 + (1 if self.places_foot else 0) + (5 if self.lands else 0)) + n_f * 5
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
@@ -284,18 +280,60 @@ class HorizonProblem:
         return Y, dq, dv
 
     def evaluate(self, U: np.ndarray, derivatives: bool = True) -> Evaluation:
-        """Cost pieces and constraints at U (n_u,) [N m]."""
+        """Cost pieces and constraints at U (n_u,) [N m].
+
+        Each predicted sample is costed and constrained by the phase it is predicted in:
+        from SSP, the samples after a predicted touchdown are the next DSP (issue 11).
+        """
         cfg, state = self.config, self.state
         U = np.asarray(U, float)
-        rollout = self.predictor.rollout(state.phase, state.q, state.v, U.reshape(cfg.n_c, 5),
-                                         state.rear_anchor, derivatives)
+        rollout = self.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives,
+                                         cfg.predict_touchdown)
         Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
-        rows = self._constraint_rows(Y, dY) + self._contact_rows(U, rollout)
+        ssp = rollout.phase == PHASE_SSP
+        rows = []
+        for phase, mask in ((PHASE_SSP, ssp), (PHASE_DSP, ~ssp)):
+            if mask.any():
+                rows += self._constraint_rows(Y[mask], dY[mask] if derivatives else None, phase)
+        rows += self._contact_rows(U, rollout)
+        if rollout.impact is not None:
+            rows += self._impact_rows(rollout)
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
-        return self._cost(U, Y, dY, constraint, constraint_jac, rollout.contact_force)
+        return self._cost(U, Y, dY, ssp, constraint, constraint_jac, rollout.contact_force)
+
+    def _impact_rows(self, rollout):
+        """At a predicted touchdown (issue 9's gentle landing, exact where it happens):
+        landing speed components <= landing_speed_max; the landing impulse inside the
+        friction cone (with the margin); the old stance foot's impulse over the impact,
+        P_rear + F_pre tau, pushing and inside the cone (it stays down: the DSP follows);
+        the step no longer than the step limit. Impulses in units of m x 1 cm/s."""
+        cfg, impact = self.config, rollout.impact
+        d = impact.landing_dU is not None
+        unit = 0.01 * self.biped.total_mass  # [kg] x 1 cm/s: contact rows weigh 100 times more (see weight)
+        mu = cfg.friction_coefficient - cfg.friction_margin
+        pre = cfg.impact_duration * rollout.contact_force[impact.substep, :2]
+        rear = impact.rear_impulse + pre
+        rear_dU = (impact.rear_impulse_dU + cfg.impact_duration * rollout.contact_force_dU[impact.substep, :2]
+                   if d else None)
+        v, v_dU = impact.landing_velocity, impact.landing_velocity_dU
+        P, P_dU = impact.landing_impulse, impact.landing_impulse_dU
+
+        def row(value, jac):
+            return np.atleast_1d(value), (np.atleast_2d(jac) if d else None)
+
+        step_limit = cfg.fixed_step_length if cfg.mode == "fixed" else cfg.max_step_length
+        rows = [row(v[0] - cfg.landing_speed_max, v_dU[0] if d else None),
+                row(-v[0] - cfg.landing_speed_max, -v_dU[0] if d else None),
+                row(-v[1] - cfg.landing_speed_max, -v_dU[1] if d else None),
+                row(impact.landing[0] - step_limit, impact.landing_dU[0] if d else None)]
+        for impulse, jac in ((P, P_dU), (rear, rear_dU)):
+            for sign in (1.0, -1.0):
+                rows.append(row((sign * impulse[0] - mu * impulse[1]) / unit,
+                                (sign * jac[0] - mu * jac[1]) / unit if d else None))
+        return rows
 
     def _contact_rows(self, U, rollout):
         """The contact wrench cone at every substep (issue 9), in units of the weight:
@@ -306,8 +344,8 @@ class HorizonProblem:
         F, W = rollout.contact_force, self.weight
         dF = rollout.contact_force_dU if d else None
         mu = cfg.friction_coefficient - cfg.friction_margin
-        T1 = U[self._ankle_torque_index]
-        dT1 = self._ankle_torque_dU
+        T1, dT1 = rollout.ankle_torque, rollout.ankle_torque_dU
+        dsp = rollout.force_phase == PHASE_DSP
 
         def feet(fx, fn):  # normal force floor and the two friction faces of one foot
             return [((cfg.rear_force_min - F[:, fn]) / W, -dF[:, fn] / W if d else None),
@@ -317,36 +355,35 @@ class HorizonProblem:
         low, high = cfg.cop_margin, FOOT_LENGTH - cfg.cop_margin
         rows = feet(0, 1) + [((T1 + low * F[:, 1]) / W, (dT1 + low * dF[:, 1]) / W if d else None),
                              ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
-        if self.state.phase == PHASE_DSP:
-            rows += feet(2, 3)
+        if dsp.any():  # the rear foot, at the DSP samples only
+            rows += [(value[dsp], jac[dsp] if d else None) for value, jac in feet(2, 3)]
         return rows
 
-    def _cost(self, U, Y, dY, constraint, constraint_jac, contact_force) -> Evaluation:
-        cfg, n_p = self.config, self.config.n_p
+    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, contact_force) -> Evaluation:
+        """Eq. 6 on the samples predicted in DSP, eq. 7 on those in SSP; w1 of the measured
+        phase on the torques."""
+        cfg = self.config
         d = dY is not None
+        dsp = ~ssp
         speed_error = Y[:, O["com_vx"]] - cfg.desired_speed
         speed_jac = dY[:, O["com_vx"]] if d else None
-        if self.state.phase == PHASE_DSP:
-            w1 = cfg.w1_dsp
-            position_error = Y[:, O["com_x"]] - cfg.liftoff_offset
-            abs_residual = np.concatenate((position_error, speed_error))
-            abs_jac = np.vstack((dY[:, O["com_x"]], speed_jac)) if d else None
-            abs_weight = np.concatenate((np.full(n_p, cfg.w2_dsp), np.full(n_p, cfg.w3_dsp)))
-            abs_smoothing = np.concatenate((np.full(n_p, cfg.position_smoothing), np.full(n_p, cfg.speed_smoothing)))
-            linear, linear_grad = 0.0, (np.zeros(self.n_u) if d else None)
-        else:
-            w1, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
-            abs_residual, abs_jac = speed_error, speed_jac
-            abs_weight = np.full(n_p, w3)
-            abs_smoothing = np.full(n_p, cfg.speed_smoothing)
-            linear = w2 * Y[:, O["tip_z"]].sum()
-            linear_grad = w2 * dY[:, O["tip_z"]].sum(axis=0) if d else None
+        w1_ssp, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
+        w1 = cfg.w1_dsp if self.state.phase == PHASE_DSP else w1_ssp
+        position_error = Y[dsp, O["com_x"]] - cfg.liftoff_offset
+        abs_residual = np.concatenate((position_error, speed_error))
+        abs_jac = np.vstack((dY[dsp, O["com_x"]], speed_jac)) if d else None
+        abs_weight = np.concatenate((np.full(dsp.sum(), cfg.w2_dsp), np.where(dsp, cfg.w3_dsp, w3)))
+        abs_smoothing = np.concatenate((np.full(dsp.sum(), cfg.position_smoothing),
+                                        np.full(Y.shape[0], cfg.speed_smoothing)))
+        linear = w2 * Y[ssp, O["tip_z"]].sum()
+        linear_grad = (w2 * dY[ssp, O["tip_z"]].sum(axis=0)) if d else None
         quad_weight = np.full(self.n_u, w1)
         return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight, abs_smoothing,
                           constraint, constraint_jac, Y, contact_force)
 
-    def _constraint_rows(self, Y, dY):
-        """List of (values, jacobian) blocks, each block one constraint over the horizon."""
+    def _constraint_rows(self, Y, dY, phase):
+        """List of (values, jacobian) blocks, each block one constraint over the samples
+        Y (outputs) predicted in ``phase``."""
         cfg = self.config
         d = dY is not None
 
@@ -363,7 +400,7 @@ class HorizonProblem:
                 lower("com_vx", 0.0),
                 lower("hip_z", cfg.hip_min), upper("hip_z", cfg.hip_max),
                 upper("com_x", FOOT_LENGTH)]
-        if self.state.phase == PHASE_DSP:  # CoM ahead of the rear ankle
+        if phase == PHASE_DSP:  # CoM ahead of the rear ankle
             rows.append((Y[:, O["tip_x"]] - Y[:, O["com_x"]],
                          (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))
             return rows
@@ -391,11 +428,10 @@ class HorizonProblem:
             bound_jac = cfg.landing_speed_slope * dY[:, O["tip_z"]] if d else None
             for name, sign in (("tip_vx", 1.0), ("tip_vx", -1.0), ("tip_vz", -1.0)):
                 rows.append((sign * Y[:, O[name]] - bound, (sign * dY[:, O[name]] - bound_jac) if d else None))
-            # the landing impulse stays in the friction cone: a . v_e - slope y_e <= 0 per face
-            slope = cfg.impact_friction_slope
+            # the approach direction keeps the landing impulse in the friction cone
             tip_v = Y[:, [O["tip_vx"], O["tip_vz"]]]
-            for a in self.impact_friction_rows:
-                rows.append((tip_v @ a - slope * Y[:, O["tip_z"]],
+            for a in self.approach_rows:
+                rows.append((tip_v @ a - cfg.approach_slope * Y[:, O["tip_z"]],
                              (np.tensordot(a, dY[:, [O["tip_vx"], O["tip_vz"]]], axes=(0, 1))
-                              - slope * dY[:, O["tip_z"]]) if d else None))
+                              - cfg.approach_slope * dY[:, O["tip_z"]]) if d else None))
         return rows

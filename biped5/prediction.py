@@ -1,4 +1,4 @@
-"""The controller's prediction model: one phase's dynamics, discretised, with sensitivities.
+"""The controller's prediction model: the hybrid dynamics, discretised, with sensitivities.
 
 Each control interval dt is split into ``substeps`` semi-implicit Euler steps of
 h = dt / substeps: v+ = v + h a(q, v, T), q+ = q + h v+. The state sensitivities to the
@@ -8,7 +8,19 @@ derivatives of a (ABA derivatives in SSP, constraintDynamics derivatives in DSP)
 At every substep (the measured state first) the rollout also returns the ground
 reactions on both feet, which the contact-cone constraints need: the
 total reaction is the whole-body momentum balance F = m (a_CoM - g) (closed form,
-``chain``; ``dynamics.ground_reaction`` is its Pinocchio reference); in DSP the rear foot carries lambda and the front (stance) foot the rest.
+``chain``; ``dynamics.ground_reaction`` is its Pinocchio reference); in DSP the rear
+foot carries lambda and the front (stance) foot the rest.
+
+Prediction through touchdown (issue 11): from single support the horizon may cross the
+impact. After each substep the swing ankle's height g = y_e is checked; when it turns
+negative with the ankle ahead and descending, the impact is placed where the linear
+interpolation of g over the substep crosses zero (fraction sigma = g_a / (g_a - g_b)),
+the state is interpolated there, eq. (5) is applied (Pinocchio's impulse dynamics) with
+the relabelling, and the rest (1 - sigma) h of the substep and the remaining horizon are
+integrated in double support on the new foot (no Baumgarte: the predicted DSP starts on
+its constraint). Every piece is differentiable, including sigma (the event-time
+sensitivity), so the sensitivities carry the saltation through the impact; the moves of
+U act in the labels current at each instant (after the impact, the new stance leg's).
 """
 
 from __future__ import annotations
@@ -19,11 +31,36 @@ import numpy as np
 
 from . import dynamics
 from .chain import PlanarChain
-from .log import PHASE_SSP
-from .model import Biped
+from .log import PHASE_DSP, PHASE_SSP
+from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
 
 #: Columns of ``Rollout.contact_force``: stance (front) foot (x, normal), rear foot (x, normal).
 CONTACT_COLUMNS = ("stance_fx", "stance_fn", "rear_fx", "rear_fn")
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictedImpact:
+    """The touchdown inside the horizon (pre-impact labels), each value with its dU.
+
+    Attributes:
+        substep: global index of the substep it falls in; fraction: sigma in [0, 1].
+        landing: swing ankle at the impact, from the stance ankle (x, height) [m].
+        landing_velocity: its velocity just before [m/s].
+        landing_impulse: eq. (5) impulse on the landing foot (x, vertical) [N s].
+        rear_impulse: on the old stance foot, from the momentum balance [N s].
+        *_dU: (2, n_u) derivatives, or None.
+    """
+
+    substep: int
+    fraction: float
+    landing: np.ndarray
+    landing_velocity: np.ndarray
+    landing_impulse: np.ndarray
+    rear_impulse: np.ndarray
+    landing_dU: np.ndarray | None = None
+    landing_velocity_dU: np.ndarray | None = None
+    landing_impulse_dU: np.ndarray | None = None
+    rear_impulse_dU: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,11 +68,16 @@ class Rollout:
     """Predicted states x_i = (q_i, v_i), i = 1..n_p, and dx_i/dU (when asked for).
 
     Attributes:
-        q, v: (n_p, 5) [rad], [rad/s].
-        dq_dU, dv_dU: (n_p, 5, 5 n_c) sensitivities, or None.
-        contact_force: (n_p substeps, 4) ground reactions [N] at the start of every
-            substep (the first at the measured state), columns CONTACT_COLUMNS (rear
-            columns zero in SSP); contact_force_dU: (n_p substeps, 4, 5 n_c), or None.
+        q, v: (n_p, 5) [rad], [rad/s], in the labels of ``phase`` (after a predicted
+            impact: the new stance leg's).
+        dq_dU, dv_dU: (n_p, 5, n_u) sensitivities, or None.
+        phase: (n_p,) PHASE_SSP / PHASE_DSP of each predicted state.
+        contact_force: (n_f, 4) ground reactions [N] at the start of every substep (the
+            first at the measured state; one more right after a predicted impact), columns
+            CONTACT_COLUMNS (rear columns zero in SSP); contact_force_dU: (n_f, 4, n_u).
+        force_phase: (n_f,) phase of each force sample; ankle_torque: (n_f,) the stance
+            ankle's torque T1 acting there [N m]; ankle_torque_dU: (n_f, n_u).
+        impact: the predicted touchdown, or None.
     """
 
     q: np.ndarray
@@ -44,11 +86,27 @@ class Rollout:
     dv_dU: np.ndarray | None
     contact_force: np.ndarray
     contact_force_dU: np.ndarray | None
+    phase: np.ndarray | None = None
+    force_phase: np.ndarray | None = None
+    ankle_torque: np.ndarray | None = None
+    ankle_torque_dU: np.ndarray | None = None
+    impact: PredictedImpact | None = None
 
     @property
     def rear_normal_force(self) -> np.ndarray:
-        """DSP rear-foot normal force lambda_z [N] at the start of each substep."""
+        """DSP rear-foot normal force lambda_z [N] at each force sample."""
         return self.contact_force[:, 3]
+
+
+#: q' = RELABEL q (and v' = RELABEL v): the leg relabelling of SPEC section 1 as a matrix.
+RELABEL = Q_FROM_THETA @ np.eye(5)[::-1] @ THETA_FROM_Q
+
+#: tau' = MOTORS_AFTER_IMPACT tau: the knee and hip motors keep their torques through an
+#: impact, seen in the new labels (generalized forces map by RELABEL^-T; the old stance
+#: ankle's torque vanishes, its foot becoming the rear point contact). Row 0, the new
+#: stance ankle, was the unactuated swing ankle: its torque is a decision variable of its own.
+MOTORS_AFTER_IMPACT = np.linalg.inv(RELABEL).T @ np.diag([0.0, 1, 1, 1, 1])
+MOTORS_AFTER_IMPACT[0] = 0.0
 
 
 def torque_index(i: int, n_c: int) -> int:
@@ -57,7 +115,11 @@ def torque_index(i: int, n_c: int) -> int:
 
 
 class Predictor:
-    """Rolls one phase's model forward over the horizon.
+    """Rolls the hybrid model forward over the horizon.
+
+    The decision vector U has n_u = 5 n_c + 1 entries [N m]: the moves T(t), ...,
+    T(t + (n_c - 1) dt), each held over its interval (the last to the horizon's end), then
+    the new stance ankle's torque after a predicted impact (no effect without one).
 
     Args:
         biped: the controller's model. dt: control period [s]. n_p, n_c: horizons.
@@ -70,9 +132,19 @@ class Predictor:
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte = substeps, baumgarte
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
+        self.n_u = 5 * n_c + 1
+        # d tau / dU of move j before and after an impact
+        self._selection, self._selection_after = [], []
+        for j in range(n_c):
+            before = np.zeros((5, self.n_u))
+            before[:, 5 * j:5 * j + 5] = np.eye(5)
+            after = MOTORS_AFTER_IMPACT @ before
+            after[0, -1] = 1.0
+            self._selection.append(before)
+            self._selection_after.append(after)
         self._gravity = np.array([0.0, -biped.model.gravity.linear[2]])  # m (a - g) = m a + (0, m g)
 
-    def _acceleration(self, phase, q, v, tau, anchor, derivatives):
+    def _acceleration(self, phase, q, v, tau, anchor, derivatives, baumgarte=None):
         """(qdd, its partials (dq, dv, dtau), rear force (x, z), its partials); None unless
         derivatives; the rear force is zero in SSP."""
         model, data = self.biped.model, self.biped.data
@@ -81,62 +153,167 @@ class Predictor:
                 return dynamics.free_acceleration(model, data, q, v, tau), None, np.zeros(2), None
             a, da_dq, da_dv, da_dtau = dynamics.free_acceleration_derivatives(model, data, q, v, tau)
             return a, (da_dq, da_dv, da_dtau), np.zeros(2), None
-        solution = dynamics.constrained_acceleration(self.biped, q, v, tau, anchor, self.baumgarte, derivatives)
+        solution = dynamics.constrained_acceleration(self.biped, q, v, tau, anchor, baumgarte or self.baumgarte,
+                                                     derivatives)
         return solution.qdd, solution.derivatives, solution.rear_force, solution.rear_force_derivatives
 
-    def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True) -> Rollout:
-        """Predict from (q0, v0) under U (n_c, 5) [N m] held over each dt.
+    def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True,
+                through_impact: bool = True) -> Rollout:
+        """Predict from (q0, v0) under U (n_u,) [N m] (see the class).
 
         The loop over substeps holds only what must be sequential (one Pinocchio call and
-        the sensitivity recursion per substep); the ground reactions at every substep are
-        then computed for all substeps at once from the closed-form CoM acceleration
-        (``chain.PlanarChain``): F = m (a_CoM + g), minus the rear-foot lambda in DSP.
+        the sensitivity recursion per substep); the ground reactions of every force sample
+        are then computed at once from the closed-form CoM acceleration (``chain``):
+        F = m (a_CoM + g), minus the rear-foot lambda in DSP. From SSP, the horizon crosses
+        a predicted touchdown unless ``through_impact`` is False.
         """
-        n_u, n_p, n_sub = U.size, self.n_p, self.substeps
-        n_s = n_p * n_sub
+        U = np.asarray(U, float)
+        if U.shape != (self.n_u,):
+            raise ValueError(f"U must have shape ({self.n_u},) (5 n_c moves + 1), got {U.shape}")
+        n_u, n_p, n_sub = self.n_u, self.n_p, self.substeps
         h = self.dt / n_sub
         q, v = np.array(q0, float), np.array(v0, float)
-        qs, vs = np.zeros((n_p, 5)), np.zeros((n_p, 5))
-        Q, V, A, rear = np.zeros((n_s, 5)), np.zeros((n_s, 5)), np.zeros((n_s, 5)), np.zeros((n_s, 2))
-        if derivatives:
-            dq, dv = np.zeros((5, n_u)), np.zeros((5, n_u))
-            dqs, dvs = np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))
-            dQ, dV, dA, d_rear = (np.zeros((n_s, 5, n_u)), np.zeros((n_s, 5, n_u)), np.zeros((n_s, 5, n_u)),
-                                  np.zeros((n_s, 2, n_u)))
+        dq, dv = (np.zeros((5, n_u)), np.zeros((5, n_u))) if derivatives else (None, None)
+        qs, vs, phases = np.zeros((n_p, 5)), np.zeros((n_p, 5)), np.zeros(n_p, dtype=int)
+        dqs, dvs = (np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))) if derivatives else (None, None)
+        samples = _ForceSamples(n_u, derivatives)
+        impact, baumgarte = None, None
         for i in range(n_p):
             j = torque_index(i, self.n_c)
-            tau = U[j]
-            columns = slice(5 * j, 5 * j + 5)
             for k in range(n_sub):
-                n = i * n_sub + k
-                a, partials, rear[n], rear_partials = self._acceleration(phase, q, v, tau, anchor, derivatives)
-                Q[n], V[n], A[n] = q, v, a
+                selection = self._selection[j] if impact is None else self._selection_after[j]
+                a, da_dU = self._sample(samples, phase, q, v, dq, dv, selection @ U, selection, anchor, baumgarte)
+                v_b = v + h * a
+                q_b = q + h * v_b
                 if derivatives:
-                    da_dq, da_dv, da_dtau = partials
-                    da_dU = da_dq @ dq + da_dv @ dv
-                    da_dU[:, columns] += da_dtau
-                    dQ[n], dV[n], dA[n] = dq, dv, da_dU
-                    if rear_partials is not None:
-                        l_dq, l_dv, l_dtau = rear_partials
-                        d_rear[n] = l_dq @ dq + l_dv @ dv
-                        d_rear[n][:, columns] += l_dtau
-                    dv = dv + h * da_dU
-                    dq = dq + h * dv
-                v = v + h * a
-                q = q + h * v
-            qs[i], vs[i] = q, v
+                    dv_b = dv + h * da_dU
+                    dq_b = dq + h * dv_b
+                else:
+                    dq_b = dv_b = None
+                if through_impact and phase == PHASE_SSP and impact is None and self._touches_down(q_b, v_b):
+                    after = self._selection_after[j]
+                    impact, (q_b, v_b, dq_b, dv_b) = self._impact(i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b,
+                                                                  dv_b, h, samples, after @ U, after)
+                    phase, baumgarte = PHASE_DSP, dynamics.Baumgarte(0.0, 0.0)
+                    anchor = self.chain.evaluate(q_b[None], v_b[None]).position[0, self.chain.index("swing_ankle")]
+                q, v, dq, dv = q_b, v_b, dq_b, dv_b
+            qs[i], vs[i], phases[i] = q, v, phase
             if derivatives:
                 dqs[i], dvs[i] = dq, dv
-        points = self.chain.evaluate(Q, V, A, derivatives)
+        forces, forces_dU = samples.forces(self.chain, self._gravity)
+        ankle, ankle_dU = samples.ankle_torque()
+        return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, np.array(samples.phase), ankle, ankle_dU,
+                       impact)
+
+    def _sample(self, samples, phase, q, v, dq, dv, tau, tau_dU, anchor, baumgarte):
+        """Acceleration at (q, v) under tau (tau_dU: its (5, n_u) derivative), recorded as a
+        force sample."""
+        derivatives = dq is not None
+        a, partials, rear, rear_partials = self._acceleration(phase, q, v, tau, anchor, derivatives, baumgarte)
+        da_dU = d_rear = None
+        if derivatives:
+            da_dq, da_dv, da_dtau = partials
+            da_dU = da_dq @ dq + da_dv @ dv + da_dtau @ tau_dU
+            if rear_partials is not None:
+                l_dq, l_dv, l_dtau = rear_partials
+                d_rear = l_dq @ dq + l_dv @ dv + l_dtau @ tau_dU
+        samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
+        return a, da_dU
+
+    def _touches_down(self, q, v) -> bool:
+        """The swing ankle is below the ground, ahead of the stance ankle, descending."""
+        points = self.chain.evaluate(q[None], v[None])
+        tip = self.chain.index("swing_ankle")
+        x, z = points.position[0, tip]
+        return bool(z < 0 and x > 0 and points.velocity[0, tip, 1] < 0)
+
+    def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU):
+        """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the
+        crossing, apply eq. (5) and the relabelling, integrate the rest of the substep in
+        DSP. Returns (PredictedImpact, post-substep (q, v, dq, dv) in the new labels)."""
+        derivatives = dq_a is not None
+        tip = self.chain.index("swing_ankle")
+        ends = self.chain.evaluate(np.array([q_a, q_b]), np.array([v_a, v_b]), derivatives=derivatives)
+        g_a, g_b = ends.position[:, tip, 1]
+        sigma = g_a / (g_a - g_b)  # g_a >= 0 > g_b
+        q_e, v_e = q_a + sigma * (q_b - q_a), v_a + sigma * (v_b - v_a)
+        crossing = self.chain.evaluate(q_e[None], v_e[None], derivatives=derivatives)
+        landing, landing_velocity = crossing.position[0, tip], crossing.velocity[0, tip]
+        jump = dynamics.impact_map(self.biped, q_e, v_e, derivatives)
         com = self.chain.index("com")
+        after = self.chain.evaluate(q_e[None], jump.v_plus[None], derivatives=derivatives)
         mass = self.chain.total_mass
-        forces = np.zeros((n_s, 4))
-        forces[:, :2] = mass * (points.acceleration[:, com] + self._gravity) - rear
-        forces[:, 2:] = rear
-        if not derivatives:
-            return Rollout(qs, vs, None, None, forces, None)
+        rear_impulse = mass * (after.velocity[0, com] - crossing.velocity[0, com]) - jump.impulse
+        q_n, v_n = RELABEL @ q_e, RELABEL @ jump.v_plus
+        rest = (1.0 - sigma) * h
+        d = {}
+        if derivatives:
+            dg_a = ends.position_dq[0, tip, 1] @ dq_a
+            dg_b = ends.position_dq[1, tip, 1] @ dq_b
+            d_sigma = (g_a * dg_b - g_b * dg_a) / (g_a - g_b) ** 2
+            dq_e = dq_a + sigma * (dq_b - dq_a) + np.outer(q_b - q_a, d_sigma)
+            dv_e = dv_a + sigma * (dv_b - dv_a) + np.outer(v_b - v_a, d_sigma)
+            dv_plus = jump.v_plus_dq @ dq_e + jump.v_plus_dv @ dv_e
+            d["landing_dU"] = crossing.position_dq[0, tip] @ dq_e
+            d["landing_velocity_dU"] = crossing.velocity_dq[0, tip] @ dq_e + crossing.velocity_dv[0, tip] @ dv_e
+            d["landing_impulse_dU"] = jump.impulse_dq @ dq_e + jump.impulse_dv @ dv_e
+            com_jump_dU = (after.velocity_dq[0, com] - crossing.velocity_dq[0, com]) @ dq_e + \
+                after.velocity_dv[0, com] @ dv_plus - crossing.velocity_dv[0, com] @ dv_e
+            d["rear_impulse_dU"] = mass * com_jump_dU - d["landing_impulse_dU"]
+            dq_n, dv_n = RELABEL @ dq_e, RELABEL @ dv_plus
+        else:
+            dq_n = dv_n = None
+        anchor = self.chain.evaluate(q_n[None], v_n[None]).position[0, tip]
+        a, da_dU = self._sample(samples, PHASE_DSP, q_n, v_n, dq_n, dv_n, tau, tau_dU, anchor,
+                                dynamics.Baumgarte(0.0, 0.0))
+        v_c = v_n + rest * a
+        q_c = q_n + rest * v_c
+        dq_c = dv_c = None
+        if derivatives:
+            dv_c = dv_n + rest * da_dU - h * np.outer(a, d_sigma)
+            dq_c = dq_n + rest * dv_c - h * np.outer(v_c, d_sigma)
+        impact = PredictedImpact(substep, float(sigma), landing.copy(), landing_velocity.copy(), jump.impulse,
+                                 rear_impulse, **d)
+        return impact, (q_c, v_c, dq_c, dv_c)
+
+
+class _ForceSamples:
+    """States, accelerations and rear reactions at the force samples of one rollout."""
+
+    def __init__(self, n_u: int, derivatives: bool) -> None:
+        self.n_u, self.derivatives = n_u, derivatives
+        self.phase, self.ankle, self.ankle_dU = [], [], []
+        self.q, self.v, self.a, self.rear = [], [], [], []
+        self.dq, self.dv, self.da, self.d_rear = [], [], [], []
+
+    def add(self, phase, ankle, ankle_dU, q, v, a, rear, dq, dv, da, d_rear) -> None:
+        self.phase.append(phase)
+        self.ankle.append(ankle)
+        self.ankle_dU.append(ankle_dU)
+        self.q.append(q)
+        self.v.append(v)
+        self.a.append(a)
+        self.rear.append(rear)
+        if self.derivatives:
+            self.dq.append(dq)
+            self.dv.append(dv)
+            self.da.append(da)
+            self.d_rear.append(d_rear if d_rear is not None else np.zeros((2, self.n_u)))
+
+    def ankle_torque(self):
+        """(n_f,) stance-ankle torque T1 [N m] at each sample and its (n_f, n_u) derivative."""
+        return np.array(self.ankle), np.array(self.ankle_dU)
+
+    def forces(self, chain: PlanarChain, gravity: np.ndarray):
+        """(n_f, 4) reactions [N] (CONTACT_COLUMNS) and their (n_f, 4, n_u) derivatives."""
+        points = chain.evaluate(np.array(self.q), np.array(self.v), np.array(self.a), self.derivatives)
+        com, mass = chain.index("com"), chain.total_mass
+        rear = np.array(self.rear)
+        forces = np.hstack((mass * (points.acceleration[:, com] + gravity) - rear, rear))
+        if not self.derivatives:
+            return forces, None
+        dQ, dV, dA, d_rear = (np.array(x) for x in (self.dq, self.dv, self.da, self.d_rear))
         total_dU = mass * (np.einsum("ncj,nju->ncu", points.acceleration_dq[:, com], dQ)
                            + np.einsum("ncj,nju->ncu", points.acceleration_dv[:, com], dV)
                            + np.einsum("ncj,nju->ncu", points.acceleration_da[:, com], dA))
-        forces_dU = np.concatenate((total_dU - d_rear, d_rear), axis=1)
-        return Rollout(qs, vs, dqs, dvs, forces, forces_dU)
+        return forces, np.concatenate((total_dU - d_rear, d_rear), axis=1)

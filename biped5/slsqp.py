@@ -5,7 +5,9 @@ slack t >= 0 for all constraints (the l-infinity penalty):
 
     min_{U, t}  f(U) + mu t   s.t.  c(U) <= t,  t >= 0,  |U| <= torque_limit,
 
-with the analytical derivatives of ``HorizonProblem.evaluate``. Internally torques are in
+with the analytical derivatives of ``HorizonProblem.evaluate``. The number of rows depends
+on U (a predicted touchdown changes which phase each sample is in), so the rows are padded
+with inactive ones (c = -1, zero gradient) to a fixed bound for SciPy. Internally torques are in
 units of TORQUE_SCALE and the objective is divided by mu / 100, as the SQP scales its QPs.
 The reported cost is unscaled.
 """
@@ -19,6 +21,12 @@ from scipy.optimize import Bounds, minimize
 
 from .nmpc import Evaluation, HorizonProblem
 from .sqp import STATUS_CONVERGED, STATUS_FAILED, TORQUE_SCALE, SolveReport
+
+
+def max_rows(problem: HorizonProblem) -> int:
+    """An upper bound on the constraint rows of the problem at any U."""
+    cfg = problem.config
+    return cfg.n_p * 20 + (cfg.n_p * cfg.substeps + 1) * 8 + 8
 
 
 def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: int = 500) -> SolveReport:
@@ -51,12 +59,20 @@ def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: 
     def objective_grad(y):
         return cost_scale * np.append(TORQUE_SCALE * evaluation(y).cost_gradient(), mu)
 
+    n_rows = max_rows(problem)
+
     def constraints(y):  # t - c(U) >= 0
-        return y[n_u] - evaluation(y).constraint
+        c = np.full(n_rows, -1.0)
+        constraint = evaluation(y).constraint
+        c[:constraint.size] = constraint
+        return y[n_u] - c
 
     def constraints_jac(y):
+        jac = np.zeros((n_rows, n_u + 1))
         ev = evaluation(y)
-        return np.hstack((-TORQUE_SCALE * ev.constraint_jac, np.ones((ev.constraint.size, 1))))
+        jac[:ev.constraint.size, :n_u] = -TORQUE_SCALE * ev.constraint_jac
+        jac[:, n_u] = 1.0
+        return jac
 
     y0 = np.append(U0 / TORQUE_SCALE, ev0.violation())
     lower = np.append(np.full(n_u, -limit / TORQUE_SCALE), 0.0)

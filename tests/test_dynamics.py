@@ -347,3 +347,15 @@ def test_impact_impulse_maps_equal_the_impact(biped):
         np.testing.assert_allclose(landing @ tip_velocity, impulse, rtol=1e-9, atol=1e-9)
         momentum_jump = ref.TOTAL_MASS * (ref.com_jacobian_q(q) @ (v_plus - v))
         np.testing.assert_allclose(rear @ tip_velocity, momentum_jump - impulse, rtol=1e-9, atol=1e-9)
+
+
+def test_impact_map_equals_eq5_and_its_derivatives_match_fd(biped):
+    for q, v, _ in ssp_states(31):
+        out = dynamics.impact_map(biped, q, v, derivatives=True)
+        v_plus, impulse = dynamics.impact_velocity(biped, q, v)
+        np.testing.assert_allclose(out.v_plus, v_plus, atol=1e-9)
+        np.testing.assert_allclose(out.impulse, impulse, atol=1e-8)
+        assert_close_relative(out.v_plus_dq, central_fd(lambda x: dynamics.impact_velocity(biped, x, v)[0], q, 1e-6))
+        assert_close_relative(out.v_plus_dv, central_fd(lambda x: dynamics.impact_velocity(biped, q, x)[0], v, 1e-6))
+        assert_close_relative(out.impulse_dq, central_fd(lambda x: dynamics.impact_velocity(biped, x, v)[1], q, 1e-6))
+        assert_close_relative(out.impulse_dv, central_fd(lambda x: dynamics.impact_velocity(biped, q, x)[1], v, 1e-6))

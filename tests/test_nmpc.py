@@ -38,19 +38,25 @@ def states(biped):
     plant, controller = Plant(biped), NmpcController(biped)
     found = {}
     state = dsp
-    while len(found) < 2 and state.t < 1.5:  # walk in 20 ms chunks until both are seen
-        run = plant.simulate(controller, state, 0.02)
+    history = []
+    while state.phase == PHASE_DSP or not (state.phase == PHASE_DSP and "ssp_passed" in found):
+        run = plant.simulate(controller, state, 0.02)  # walk in 20 ms chunks to the first landing
         assert not run.fell, run.fall_reason
+        if run.final_state.phase == PHASE_DSP and state.phase == PHASE_SSP:
+            break
         state = run.final_state
+        history.append(state)
         tip = biped.kinematics(state.q, state.v).swing_ankle
         if state.phase == PHASE_SSP and tip[1] > 0.01:
             found.setdefault("ssp_passed" if tip[0] >= 0.02 else "ssp_behind", state)
+        assert state.t < 1.5, "the closed-loop run should take its first step"
     assert len(found) == 2, "the closed-loop run should swing its foot past the stance foot"
-    ssp_behind, ssp_passed = found["ssp_behind"], found["ssp_passed"]
-    return {"dsp": dsp, "ssp_behind": ssp_behind, "ssp_passed": ssp_passed}
+    # the last SSP state before the landing: its horizon crosses the touchdown
+    return {"dsp": dsp, "ssp_behind": found["ssp_behind"], "ssp_passed": found["ssp_passed"],
+            "ssp_landing": history[-1]}
 
 
-ALL_STATES = ("dsp", "ssp_behind", "ssp_passed")
+ALL_STATES = ("dsp", "ssp_behind", "ssp_passed", "ssp_landing")
 
 
 def problem_at(biped, state) -> HorizonProblem:
@@ -61,11 +67,11 @@ def problem_at(biped, state) -> HorizonProblem:
 
 def gravity_guess(biped, state) -> np.ndarray:
     """Gravity-compensation torques, held over the control horizon [N m]."""
-    return np.tile(bias_forces(biped.model, biped.data, state.q, np.zeros(5)), CONFIG.n_c)
+    return np.append(np.tile(bias_forces(biped.model, biped.data, state.q, np.zeros(5)), CONFIG.n_c), 0.0)
 
 
 def perturbed_guess(biped, state, seed=0) -> np.ndarray:
-    return gravity_guess(biped, state) + np.random.default_rng(seed).normal(0.0, 5.0, 5 * CONFIG.n_c)
+    return gravity_guess(biped, state) + np.random.default_rng(seed).normal(0.0, 5.0, 5 * CONFIG.n_c + 1)
 
 
 def central_difference(function, U, eps):
@@ -91,8 +97,7 @@ def test_rollout_sensitivities_match_finite_differences(biped, states, name):
     U = perturbed_guess(biped, state)
 
     def run(U, derivatives=False):
-        return predictor.rollout(state.phase, state.q, state.v, U.reshape(CONFIG.n_c, 5),
-                                 state.rear_anchor, derivatives)
+        return predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives)
 
     rollout = run(U, True)
     assert rollout.dq_dU.shape == (CONFIG.n_p, 5, U.size) == rollout.dv_dU.shape
@@ -100,14 +105,20 @@ def test_rollout_sensitivities_match_finite_differences(biped, states, name):
     assert_jacobian_close(rollout.dq_dU, central_difference(lambda x: run(x).q, U, eps))
     assert_jacobian_close(rollout.dv_dU, central_difference(lambda x: run(x).v, U, eps))
     # Moves beyond the prediction's reach have no effect on the first interval.
-    assert np.all(rollout.dq_dU[0][:, 5:] == 0)
+    assert np.all(rollout.dq_dU[0][:, 5:5 * CONFIG.n_c] == 0)
+    if name == "ssp_landing":  # the horizon crosses the impact: event time, eq. (5), relabelling
+        assert rollout.impact is not None and np.any(rollout.phase == PHASE_DSP)
+        for field in ("landing", "landing_velocity", "landing_impulse", "rear_impulse"):
+            assert_jacobian_close(getattr(rollout.impact, field + "_dU"),
+                                  central_difference(lambda x: getattr(run(x).impact, field), U, eps))
+        assert_jacobian_close(rollout.ankle_torque_dU, central_difference(lambda x: run(x).ankle_torque, U, eps))
     # ground reactions on both feet (contact-cone rows) and their sensitivities
     assert_jacobian_close(rollout.contact_force_dU, central_difference(lambda x: run(x).contact_force, U, eps))
     assert np.all(rollout.contact_force[:, 1] > 0)  # the stance foot carries the robot
     if state.phase == PHASE_DSP:
         assert np.all(rollout.rear_normal_force > 0)  # at rest on both feet
     else:
-        assert np.all(rollout.contact_force[:, 2:] == 0)
+        assert np.all(rollout.contact_force[rollout.force_phase == PHASE_SSP, 2:] == 0)
 
 
 @pytest.mark.parametrize("name", ALL_STATES)
@@ -115,9 +126,8 @@ def test_problem_jacobians_match_finite_differences(biped, states, name):
     problem = problem_at(biped, states[name])
     U = perturbed_guess(biped, states[name], seed=1)
     ev = problem.evaluate(U, derivatives=True)
-    assert ev.abs_residual.size == problem.n_abs and ev.constraint.size == problem.n_constraints
-    assert ev.abs_jac.shape == (problem.n_abs, problem.n_u)
-    assert ev.constraint_jac.shape == (problem.n_constraints, problem.n_u)
+    assert ev.abs_jac.shape == (ev.abs_residual.size, problem.n_u)
+    assert ev.constraint_jac.shape == (ev.constraint.size, problem.n_u)
     eps = 1e-3
 
     def values(U):
@@ -125,7 +135,7 @@ def test_problem_jacobians_match_finite_differences(biped, states, name):
         return np.concatenate((other.abs_residual, other.constraint, [other.linear]))
 
     numeric = central_difference(values, U, eps)
-    n_a, n_g = problem.n_abs, problem.n_constraints
+    n_a, n_g = ev.abs_residual.size, ev.constraint.size
     assert_jacobian_close(ev.abs_jac, numeric[:n_a])
     assert_jacobian_close(ev.constraint_jac, numeric[n_a:n_a + n_g])
     if states[name].phase == PHASE_DSP:
@@ -231,16 +241,16 @@ def test_adaptive_weight_eq8():
 def test_controller_falls_back_on_failed_status(biped, states, monkeypatch):
     controller = NmpcController(biped)
     plan = np.arange(15.0).reshape(3, 5)
-    controller.plan = plan.copy()
+    controller.plan = np.append(plan.ravel(), 7.0)
 
     def failed(U0):
-        return SolveReport(np.full(15, np.nan), STATUS_FAILED, 1, math.inf, 0.0, 0.1, 0, "forced failure")
+        return SolveReport(np.full(16, np.nan), STATUS_FAILED, 1, math.inf, 0.0, 0.1, 0, "forced failure")
 
     monkeypatch.setattr(controller.solver, "solve", failed)
     torque = controller(0.0, states["dsp"])
     np.testing.assert_array_equal(torque, plan[1])
     assert controller.failures == 1
-    np.testing.assert_array_equal(controller.plan, np.vstack((plan[1:], plan[-1:])))
+    np.testing.assert_array_equal(controller.plan, np.append(np.vstack((plan[1:], plan[-1:])).ravel(), 7.0))
     torque = controller(0.02, states["dsp"])  # and again: the plan keeps shifting
     np.testing.assert_array_equal(torque, plan[2])
     assert controller.failures == 2
@@ -249,7 +259,7 @@ def test_controller_falls_back_on_failed_status(biped, states, monkeypatch):
 def test_controller_falls_back_when_qp_raises(biped, states, monkeypatch):
     controller = NmpcController(biped)
     plan = np.tile(gravity_guess(biped, states["ssp_behind"])[:5], (3, 1)) + np.arange(3.0)[:, None]
-    controller.plan = plan.copy()
+    controller.plan = np.append(plan.ravel(), 0.0)
 
     def raises(self, *args, **kwargs):
         raise SolverError("forced QP failure")
@@ -268,5 +278,5 @@ def test_controller_success_counts_no_failure(biped, states):
     torque = controller(0.0, states["dsp"])
     assert controller.failures == 0 and torque.shape == (5,)
     assert np.all(np.abs(torque) <= CONFIG.torque_limit)
-    np.testing.assert_array_equal(torque, controller.plan[0])
+    np.testing.assert_array_equal(torque, controller.plan[:5])
     check_report(controller.reports[-1], controller.problem)
