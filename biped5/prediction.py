@@ -190,7 +190,7 @@ class Predictor:
                     dq_b = dq + h * dv_b
                 else:
                     dq_b = dv_b = None
-                if through_impact and phase == PHASE_SSP and impact is None and self._touches_down(q_b, v_b):
+                if through_impact and phase == PHASE_SSP and impact is None and self._touches_down(q, q_b, v_b):
                     after = self._selection_after[j]
                     impact, (q_b, v_b, dq_b, dv_b) = self._impact(i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b,
                                                                   dv_b, h, samples, after @ U, after)
@@ -220,12 +220,13 @@ class Predictor:
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
 
-    def _touches_down(self, q, v) -> bool:
-        """The swing ankle is below the ground, ahead of the stance ankle, descending."""
-        points = self.chain.evaluate(q[None], v[None])
+    def _touches_down(self, q_a, q_b, v_b) -> bool:
+        """Over the substep from q_a to (q_b, v_b) the swing ankle went from on or above
+        the ground to below it, ahead of the stance ankle and descending."""
+        points = self.chain.evaluate(np.array([q_a, q_b]), np.array([v_b, v_b]))
         tip = self.chain.index("swing_ankle")
-        x, z = points.position[0, tip]
-        return bool(z < 0 and x > 0 and points.velocity[0, tip, 1] < 0)
+        (_, z_a), (x_b, z_b) = points.position[:, tip]
+        return bool(z_a >= 0 > z_b and x_b > 0 and points.velocity[1, tip, 1] < 0)
 
     def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU):
         """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the

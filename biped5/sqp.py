@@ -160,7 +160,7 @@ class SqpSolver:
         if key not in self._workspaces:
             from .qp import BACKENDS
 
-            options = {} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}
+            options = {"max_iter": 3000} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}
             backend = BACKENDS[self.settings.qp_backend]
             try:
                 self._workspaces[key] = backend(n, n_in, eps_abs=self.settings.qp_eps_abs, **options)
