@@ -192,7 +192,9 @@ def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, setting
     assert report.status != STATUS_FAILED, report.message
     sqp_merit = solver.merit(problem.evaluate(report.U, derivatives=False))
     slsqp_merit = solver.merit(problem.evaluate(reference.U, derivatives=False))
-    assert abs(sqp_merit - slsqp_merit) <= 0.01 * abs(slsqp_merit), (sqp_merit, slsqp_merit)
+    # the same NLP: SQP reaches SLSQP's optimum or a better one (the hybrid horizon may have
+    # several local optima, e.g. landing inside the horizon or after it)
+    assert sqp_merit <= slsqp_merit + 0.01 * abs(slsqp_merit), (sqp_merit, slsqp_merit)
 
 
 def test_slsqp_respects_iteration_cap(biped, states):
