@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from .controller import shift_plan
 from .log import PHASE_DSP, PHASE_SSP
 from .nmpc import HorizonProblem, NmpcConfig
 from .plant import PlantState
@@ -57,7 +58,7 @@ LONG_HORIZON_ITERATIONS = 5
 @dataclasses.dataclass(frozen=True)
 class RecordedState:
     """One control step of a recorded walk: the measured state and the controller's warm
-    start there (flattened, 5 n_c of the recording's n_c)."""
+    start there (flattened: the recording's problem's n_u, 5 n_c moves and what follows)."""
 
     index: int
     state: PlantState
@@ -93,13 +94,13 @@ def record_states(duration: float, progress: bool = False) -> Recording:
     wall = time.perf_counter() - start
     log, reports = result.log, result.controller.reports
     n_c = config.nmpc.n_c
-    plan = np.zeros((n_c, 5))  # replays NmpcController's warm start exactly
+    plan = np.zeros(result.controller.problem.n_u)  # replays NmpcController's warm start exactly
     states = []
     for k, t in enumerate(log.nmpc_time):
-        guess = np.vstack((plan[1:], plan[-1:])).ravel()
+        guess = shift_plan(plan, n_c)
         report = reports[k]
         failed = report.status == STATUS_FAILED or not np.all(np.isfinite(report.U))
-        plan = guess.reshape(n_c, 5) if failed else report.U.reshape(n_c, 5)
+        plan = guess if failed else report.U.copy()
         i = int(np.searchsorted(log.t, t))  # the sample recorded right after the solve
         if i >= log.n_samples or log.t[i] != t or log.phase[i] != log.nmpc_phase[k]:
             continue  # no sample of that exact state (cannot happen with Plant.simulate)
@@ -130,12 +131,19 @@ def pick_states(states: list[RecordedState], n: int) -> list[RecordedState]:
     return sorted(picked, key=lambda s: s.index)
 
 
-def adapt_guess(guess: np.ndarray, n_c: int) -> np.ndarray:
-    """A warm start of n_c moves from one of another length (truncate, or hold the last)."""
-    moves = np.asarray(guess, float).reshape(-1, 5)
+def adapt_guess(guess: np.ndarray, n_c: int, n_u: int | None = None) -> np.ndarray:
+    """A warm start of n_c moves (and n_u - 5 n_c entries after them: the after-impact
+    ankle torque) from one of another length: the moves truncated or the last held, the
+    entries after them kept (or zero-padded / truncated to the count n_u asks for)."""
+    guess = np.asarray(guess, float).ravel()
+    moves, tail = guess[: 5 * (guess.size // 5)].reshape(-1, 5), guess[5 * (guess.size // 5):]
     if n_c <= len(moves):
-        return moves[:n_c].ravel().copy()
-    return np.vstack((moves, np.repeat(moves[-1:], n_c - len(moves), axis=0))).ravel()
+        moves = moves[:n_c]
+    else:
+        moves = np.vstack((moves, np.repeat(moves[-1:], n_c - len(moves), axis=0)))
+    n_tail = tail.size if n_u is None else n_u - 5 * n_c
+    tail = np.concatenate((tail, np.zeros(max(0, n_tail - tail.size))))[:n_tail]
+    return np.concatenate((moves.ravel(), tail))
 
 
 def stats_ms(values) -> dict[str, float]:
@@ -247,7 +255,9 @@ def replay_qps(records: list[RecordedQp], backends=(), eps_abs: float = SqpSetti
 
     Returns per backend: solve_ms stats [ms], iterations (median, max), failures, and
     torque_diff (max, p95) [N m] = max |x[:n_u] - x_cold[:n_u]| * TORQUE_SCALE over the
-    QPs both solved; ``in_solver``: the same difference for the solutions the SQP used;
+    QPs both solved, and torque_diff_tight the same against ProxQP cold at
+    REFERENCE_TIGHTENING * eps_abs (which solver is closer to the exact answer);
+    ``in_solver``: the torque difference to ProxQP cold of the solutions the SQP used;
     ``cold_reference_error``: ProxQP cold at eps_abs against ProxQP cold at
     REFERENCE_TIGHTENING * eps_abs, the resolution of every torque_diff [N m].
     """
@@ -258,6 +268,7 @@ def replay_qps(records: list[RecordedQp], backends=(), eps_abs: float = SqpSetti
     iterations = {name: [] for name in names}
     failures = {name: 0 for name in names}
     diffs = {name: [] for name in names}
+    tight_diffs = {name: [] for name in names}
     in_solver, reference_error = [], []
     for rec in _bar(records, progress, "QP replay"):
         qp = rec.problem
@@ -282,6 +293,8 @@ def replay_qps(records: list[RecordedQp], backends=(), eps_abs: float = SqpSetti
             iterations[name].append(solution.iterations)
             if cold.solved:
                 diffs[name].append(_torque_diff(solution, cold, rec.n_u))
+            if tight.solved:
+                tight_diffs[name].append(_torque_diff(solution, tight, rec.n_u))
 
     def summary(values):
         return {"max": float(np.max(values)), "p95": float(np.percentile(values, 95))} if values else None
@@ -294,7 +307,7 @@ def replay_qps(records: list[RecordedQp], backends=(), eps_abs: float = SqpSetti
         "backends": {name: {"solve_ms": stats_ms(times[name]), "failures": failures[name],
                             "iterations": ({"median": float(np.median(iterations[name])),
                                             "max": int(np.max(iterations[name]))} if iterations[name] else None),
-                            "torque_diff": summary(diffs[name])}
+                            "torque_diff": summary(diffs[name]), "torque_diff_tight": summary(tight_diffs[name])}
                      for name in names},
         "in_solver": {"torque_diff": summary(in_solver), "failures": int(sum(not r.solution.solved for r in records))},
         "cold_reference_error": summary(reference_error),
@@ -479,13 +492,14 @@ def profile_split(stats: pstats.Stats, total: float | None = None) -> dict[str, 
     return {key: split[key] / norm for key in PROFILE_GROUPS}
 
 
-def _profiled(solver: SqpSolver, states, n_c: int | None = None, progress: bool = False, desc: str = "profile"):
-    """cProfile of set_state + solve on each state; (stats, profiled seconds, wall seconds)."""
+def _profiled(solver: SqpSolver, states, adapt: bool = False, progress: bool = False, desc: str = "profile"):
+    """cProfile of set_state + solve on each state (the guess adapted to the solver's
+    horizon if ``adapt``); (stats, profiled seconds, wall seconds)."""
     problem = solver.problem
     profiler = cProfile.Profile()
     start = time.perf_counter()
     for rec in _bar(states, progress, desc):
-        guess = rec.guess if n_c is None else adapt_guess(rec.guess, n_c)
+        guess = adapt_guess(rec.guess, problem.config.n_c, problem.n_u) if adapt else rec.guess
         profiler.enable()
         problem.set_state(rec.state)
         solver.solve(guess)
@@ -493,6 +507,11 @@ def _profiled(solver: SqpSolver, states, n_c: int | None = None, progress: bool 
     wall = time.perf_counter() - start
     stats = pstats.Stats(profiler)
     return stats, sum(v[2] for v in stats.stats.values()), wall
+
+
+def _calls(stats: pstats.Stats, module: str, name: str) -> int:
+    """Number of calls of the functions ``name`` defined in biped5 module ``module``."""
+    return sum(v[1] for f, v in stats.stats.items() if f[2] == name and _module(f) == module)
 
 
 def _qp_solve_calls(stats: pstats.Stats) -> int:
@@ -532,19 +551,19 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
         problem = HorizonProblem(biped, config)
         solver = RecordingSqpSolver(problem, settings)
         problem.set_state(chosen[0].state)  # warm-up: ProxQP workspace creation, untimed
-        solver.solve(adapt_guess(chosen[0].guess, n_c))
+        solver.solve(adapt_guess(chosen[0].guess, n_c, problem.n_u))
         solver.recorded.clear()
         times, iterations, qp_iterations, statuses = [], [], 0, []
         for rec in chosen:
             problem.set_state(rec.state)
             start = time.perf_counter()
-            report = solver.solve(adapt_guess(rec.guess, n_c))
+            report = solver.solve(adapt_guess(rec.guess, n_c, problem.n_u))
             times.append(1e3 * (time.perf_counter() - start))
             iterations.append(report.iterations)
             qp_iterations += report.qp_iterations
             statuses.append(report.status)
         qp_sizes = sorted({(qp.n, qp.n_in) for qp, _ in solver.recorded})  # (variables, rows) of the QPs used
-        stats, _, _ = _profiled(solver, chosen, n_c)
+        stats, _, _ = _profiled(solver, chosen, adapt=True)
         groups = profile_split(stats)
         qp_solves = max(1, _qp_solve_calls(stats))
         total = 1e-3 * sum(times)
@@ -571,13 +590,22 @@ def measure_profile(biped, states: list[RecordedState], progress: bool = False) 
     solver.solve(states[0].guess)  # workspace creation outside the profile
     stats, total, wall = _profiled(solver, states, progress=progress)
     split = profile_split(stats, total)
+    calls = {"evaluate": _calls(stats, "nmpc.py", "evaluate"), "qp_step": _calls(stats, "sqp.py", "qp_step"),
+             "qp_solve": _qp_solve_calls(stats)}
+    seconds = {"evaluate": _cumulative(stats, "nmpc.py", "evaluate"), "qp_step": _cumulative(stats, "sqp.py", "qp_step"),
+               "qp_solve": split["qp_solve"] * total}
     by_module = time_by_module(stats)
     top = sorted(stats.stats.items(), key=lambda item: -item[1][2])[:8]
     return {**split,
             # issue 5's groups, kept for continuity
             "dynamics_and_derivatives": split["dynamics"],
             "sensitivities_and_problem": split["rollout_and_sensitivities"] + split["outputs_and_constraints"],
-            "solves": len(states), "profiled_s": total, "wall_s": wall, "qp_solves": _qp_solve_calls(stats),
+            "solves": len(states), "profiled_s": total, "wall_s": wall, "qp_solves": calls["qp_solve"],
+            # per SQP solve: HorizonProblem.evaluate calls (with and without derivatives),
+            # SQP iterations (qp_step) and QP solves; and the profiled ms per call (cProfile
+            # adds its overhead, most to the Python-heavy evaluate)
+            "calls_per_solve": {key: n / len(states) for key, n in calls.items()},
+            "profiled_ms_per_call": {key: 1e3 * seconds[key] / max(1, calls[key]) for key in calls},
             "by_module": {name: seconds / total for name, seconds in sorted(by_module.items(), key=lambda kv: -kv[1])},
             "top_self_time": [{"function": f"{Path(f[0]).name}:{f[1]}:{f[2]}", "fraction": v[2] / total}
                               for f, v in top]}
@@ -698,6 +726,29 @@ def _fmt(value, spec: str, missing: str = "-") -> str:
     return missing if value is None else format(value, spec)
 
 
+def format_qp_replay(q: dict[str, Any]) -> list[str]:
+    """The QP replay (``replay_qps``) as table lines."""
+    lines = [f"the SQP's QPs replayed ({q['qps']} QPs of those solves, one per SQP iteration; "
+             f"{_size_range(q['variables'])} variables x {q['rows'][0]}-{q['rows'][1]} rows, {q['elastic']} elastic; "
+             f"eps_abs {q['eps_abs']:g}; diff = max |torques - ProxQP cold| [N m], tight = the same against "
+             f"ProxQP cold at eps_abs/100)"]
+    lines.append(f"{'backend':<14s} {'median':>8s} {'p95':>8s} {'p99':>8s} {'max':>8s} [ms] {'iter':>5s} {'max it':>6s} "
+                 f"{'fail':>5s} {'diff max':>9s} {'diff p95':>9s} {'tight max':>9s}")
+    for name, b in q["backends"].items():
+        t, it, d = b["solve_ms"], b["iterations"], b["torque_diff"]
+        lines.append(f"{name:<14s} {t['median']:8.3f} {t['p95']:8.3f} {t['p99']:8.3f} {t['max']:8.3f}      "
+                     f"{_fmt(it and it['median'], '5.0f'):>5s} {_fmt(it and it['max'], '6d'):>6s} {b['failures']:5d} "
+                     f"{_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s} "
+                     f"{_fmt(b['torque_diff_tight'] and b['torque_diff_tight']['max'], '9.1e'):>9s}")
+    d = q["in_solver"]["torque_diff"]
+    lines.append(f"{'in the solve':<14s} (the warm solutions the SQP used, its own ProxQP caps){'':>11s}"
+                 f"{q['in_solver']['failures']:5d} {_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s}")
+    d = q["cold_reference_error"]
+    lines.append(f"{'cold, eps/100':<14s} (resolution of the diffs: ProxQP cold at eps_abs vs at eps_abs/100){'':>5s}"
+                 f"{_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s}")
+    return lines
+
+
 def format_table(r: dict[str, Any]) -> str:
     """The benchmark as plain-text tables."""
     rec = r["recording"]
@@ -724,23 +775,7 @@ def format_table(r: dict[str, Any]) -> str:
     lines.append(f"RTI merit above the SQP optimum: median {r['rti_merit_gap']['median']:.1e}, "
                  f"max {r['rti_merit_gap']['max']:.1e} (relative); SQP within the "
                  f"20 ms control period on {100 * r['sqp_within_control_period']:.0f}% of states")
-    q = r["qp_replay"]
-    lines += ["", f"the SQP's QPs replayed ({q['qps']} QPs of those solves, one per SQP iteration; "
-              f"{_size_range(q['variables'])} variables x {q['rows'][0]}-{q['rows'][1]} rows, {q['elastic']} elastic; "
-              f"eps_abs {q['eps_abs']:g}; diff = max |torques - ProxQP cold| [N m])"]
-    lines.append(f"{'backend':<14s} {'median':>8s} {'p95':>8s} {'p99':>8s} {'max':>8s} [ms] {'iter':>5s} {'max it':>6s} "
-                 f"{'fail':>5s} {'diff max':>9s} {'diff p95':>9s}")
-    for name, b in q["backends"].items():
-        t, it, d = b["solve_ms"], b["iterations"], b["torque_diff"]
-        lines.append(f"{name:<14s} {t['median']:8.3f} {t['p95']:8.3f} {t['p99']:8.3f} {t['max']:8.3f}      "
-                     f"{_fmt(it and it['median'], '5.0f'):>5s} {_fmt(it and it['max'], '6d'):>6s} {b['failures']:5d} "
-                     f"{_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s}")
-    d = q["in_solver"]["torque_diff"]
-    lines.append(f"{'in the solve':<14s} (the warm solutions the SQP used, its own ProxQP caps){'':>11s}"
-                 f"{q['in_solver']['failures']:5d} {_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s}")
-    d = q["cold_reference_error"]
-    lines.append(f"{'cold, eps/100':<14s} (resolution of the diffs: ProxQP cold at eps_abs vs at eps_abs/100){'':>5s}"
-                 f"{_fmt(d and d['max'], '9.1e'):>9s} {_fmt(d and d['p95'], '9.1e'):>9s}")
+    lines += ["", *format_qp_replay(r["qp_replay"])]
     s = r["scenario"]
     fell = f", fell at {s['fall_time']:.3f} s" if s["fell"] else ""
     nmpc = s.get("nmpc_ms")
@@ -783,6 +818,9 @@ def format_table(r: dict[str, Any]) -> str:
         lines.append(f"  {p[key]:5.2f}  {labels[key]}")
     lines.append("  by module: " + ", ".join(f"{name} {fraction:.2f}" for name, fraction in p["by_module"].items()
                                              if fraction >= 0.005))
+    c, m = p["calls_per_solve"], p["profiled_ms_per_call"]
+    lines.append(f"  per SQP solve: {c['evaluate']:.1f} evaluations ({m['evaluate']:.2f} ms each, profiled), "
+                 f"{c['qp_step']:.1f} SQP iterations, {c['qp_solve']:.1f} QP solves ({m['qp_solve']:.2f} ms each)")
     lines.append("  top self time: " + ", ".join(f"{t['function']} {t['fraction']:.2f}" for t in p["top_self_time"][:5]))
     if "goals" in r:
         lines += ["", "issue 10 goals" + (" (quick run: not comparable)" if r.get("quick") else "") + ":"]

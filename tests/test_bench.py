@@ -97,6 +97,7 @@ def test_quick_benchmark_replays_the_qps_on_every_backend(quick):
         diff = row["torque_diff"]
         assert math.isfinite(diff["max"]) and 0 <= diff["p95"] <= diff["max"], name
         assert diff["max"] < 1.0, name  # the same QPs, the same torques (a loose sanity bound [N m])
+        assert math.isfinite(row["torque_diff_tight"]["max"]) and row["torque_diff_tight"]["max"] < 1.0, name
     assert replay["backends"]["proxqp_cold"]["torque_diff"]["max"] == 0.0  # the reference itself
     warm = result["qp_warm_cold_max_torque_diff"]
     assert math.isfinite(warm) and warm >= 0
@@ -123,6 +124,9 @@ def test_quick_benchmark_optima_agree_and_profile_sums_to_one(quick):
                         profile["rollout_and_sensitivities"] + profile["outputs_and_constraints"])
     assert math.isclose(sum(profile["by_module"].values()), 1.0, rel_tol=1e-9)
     assert {"nmpc.py", "sqp.py", "qp.py", "prediction.py"} <= set(profile["by_module"])
+    calls = profile["calls_per_solve"]
+    assert calls["evaluate"] >= calls["qp_step"] >= 1 and calls["qp_solve"] >= calls["qp_step"]
+    assert all(positive(v) for v in profile["profiled_ms_per_call"].values())
 
 
 @pytest.mark.slow
@@ -205,6 +209,14 @@ def test_adapt_guess_truncates_or_holds_the_last_move():
     assert np.array_equal(longer[:3].ravel(), guess) and np.array_equal(longer[4], guess[10:])
 
 
+def test_adapt_guess_keeps_the_entries_after_the_moves():
+    guess = np.append(np.arange(15.0), 99.0)  # 3 moves + the after-impact ankle torque
+    assert np.array_equal(bench.adapt_guess(guess, 2), np.append(guess[:10], 99.0))
+    assert np.array_equal(bench.adapt_guess(guess, 4, 21), np.concatenate((guess[:15], guess[10:15], [99.0])))
+    assert np.array_equal(bench.adapt_guess(np.arange(15.0), 3, 16), np.append(np.arange(15.0), 0.0))  # padded
+    assert bench.adapt_guess(guess, 3, 15).size == 15
+
+
 def test_horizon_configs():
     full = bench.horizon_configs(quick=False)
     assert full == [(5, 3), (10, 3), (20, 3), (40, 3), (5, 5), (10, 10), (20, 20), (40, 40)]
@@ -215,9 +227,15 @@ def test_horizon_configs():
 @pytest.fixture(scope="module")
 def recorded_qps():
     """The QPs of the SQP solves on two hand-made states (DSP, SSP), from zero torques."""
-    from biped5.model import load_model
+    import dataclasses
 
-    return bench.record_qps(load_model(), _recorded([PHASE_DSP, PHASE_SSP]))
+    from biped5.model import load_model
+    from biped5.nmpc import HorizonProblem, NmpcConfig
+
+    biped = load_model()
+    n_u = HorizonProblem(biped, NmpcConfig()).n_u
+    states = [dataclasses.replace(s, guess=np.zeros(n_u)) for s in _recorded([PHASE_DSP, PHASE_SSP])]
+    return bench.record_qps(biped, states)
 
 
 def test_recorded_qps_are_one_per_sqp_iteration(recorded_qps):
@@ -292,3 +310,20 @@ def test_optional_backend_refuses_a_wrong_size_or_non_finite_qp():
         bad = bench.QpProblem(qp.H, np.full(8, np.nan), qp.C, qp.l, qp.u, qp.l_box, qp.u_box)
         with pytest.raises(SolverError, match="non-finite"):
             BACKENDS[name](8, 6).solve_problem(bad)
+
+
+def test_bench_qp_script_runs(tmp_path, capsys):
+    """benchmarks/bench_qp.py (the QP replay alone) on a short recording."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_qp.py"
+    spec = importlib.util.spec_from_file_location("bench_qp", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "replay.json"
+    assert script.main(["--states", "2", "--record-duration", "0.2", "--qp", "proxqp", "--json", str(out)]) == 0
+    assert "proxqp_warm" in capsys.readouterr().out
+    assert json.loads(out.read_text())["backends"]["proxqp_cold"]["failures"] == 0
+    with pytest.raises(SystemExit):
+        script.main(["--qp", "nope"])
