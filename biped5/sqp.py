@@ -1,20 +1,22 @@
 """Sequential quadratic programming on ProxSuite for ``HorizonProblem``.
 
-The NLP is the exact-penalty (l-infinity elastic) form of the horizon problem
+The NLP is the exact-penalty (l1) form of the horizon problem
 
-    min_U  f(U) + mu max(0, max_i c_i(U)),   |U| <= torque limit,
+    min_U  f(U) + mu sum_i max(0, c_i(U)),   |U| <= torque limit,
 
 with f the smooth cost (eqs. 6-8 with smoothed |.|, ``Evaluation.cost``) and c the state
-and contact constraints. Each iteration solves one small QP in the 5 n_c torque steps dU
-and a single elastic slack t >= 0 (choice C21):
+and contact constraints (contact rows in units of 1 % of the weight, so they weigh 100
+times more). Each iteration first solves the hard-constrained QP in the decision vector
+alone (choice C21):
 
-    min 1/2 dU' H dU + grad f' dU + mu t   s.t.  c + A dU <= t,  box on U + dU and dU,
+    min 1/2 dU' H dU + grad f' dU   s.t.  c + A dU <= 0,  box on U + dU and dU,
 
-H the Gauss-Newton Hessian of f plus a proximal term rho I. When the linearised
-constraints can be met, t = 0 and this is the plain hard-constrained SQP step; when they
-cannot, t is the smallest uniform violation, so every QP is feasible with one variable
-more instead of one slack per row. The step is globalised by a backtracking (Armijo) line
-search on the merit phi(U) = f + mu max(0, max c); trial points are evaluated without
+H the Gauss-Newton Hessian of f plus a proximal term rho I. Only when the linearised
+constraints cannot be met does it switch to the elastic QP, one slack s_i >= 0 per row of
+the working set, c + A dU <= s, price mu each: the violation goes where it is cheapest
+(one slack for all rows, tried first, let every row be violated as much as the worst
+one: the hip row's 7 mm freed the contact rows too). The step is globalised by a
+backtracking (Armijo) line search on the merit; trial points are evaluated without
 derivatives, and derivatives are computed only at the accepted point.
 """
 
@@ -112,16 +114,16 @@ def _finite(ev: Evaluation) -> bool:
 def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: float,
              rows: np.ndarray | None = None, elastic: bool = False) -> QpProblem:
     """The QP of one SQP iteration at ev, in scaled units: x = dU / TORQUE_SCALE, and with
-    ``elastic`` one more variable, the slack t >= 0 of every row (price mu).
+    ``elastic`` one slack s_i >= 0 per row (price mu each).
 
-    The objective is divided by mu / 100 (so the slack's price is 100) and the torques are
+    The objective is divided by mu / 100 (so a slack's price is 100) and the torques are
     in units of TORQUE_SCALE: unscaled, ProxQP's tolerances act on very different numbers.
     ``rows`` selects the constraint rows of the working set (default: all).
     """
     n_u = ev.U.size
     rows = np.arange(ev.constraint.size) if rows is None else rows
     cost_scale = 100.0 / mu
-    n = n_u + (1 if elastic else 0)
+    n = n_u + (rows.size if elastic else 0)
     H = np.zeros((n, n))
     H[:n_u, :n_u] = cost_scale * TORQUE_SCALE**2 * (ev.cost_hessian() + settings.proximal * np.eye(n_u))
     g = cost_scale * TORQUE_SCALE * ev.cost_gradient()
@@ -130,10 +132,10 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     l_box = np.maximum(-torque_limit - ev.U, -radius) / TORQUE_SCALE
     u_box = np.minimum(torque_limit - ev.U, radius) / TORQUE_SCALE
     if elastic:
-        H[n_u, n_u] = 1e-6
-        g = np.append(g, 100.0)
-        C = np.hstack((C, -np.ones((rows.size, 1))))
-        l_box, u_box = np.append(l_box, 0.0), np.append(u_box, INF)
+        H[n_u:, n_u:] = 1e-6 * np.eye(rows.size)
+        g = np.append(g, np.full(rows.size, 100.0))
+        C = np.hstack((C, -np.eye(rows.size)))
+        l_box, u_box = np.append(l_box, np.zeros(rows.size)), np.append(u_box, np.full(rows.size, INF))
     u = -ev.constraint[rows]
     return QpProblem(H, g, C, np.full(u.size, -INF), u, l_box, u_box)
 
@@ -149,8 +151,8 @@ class SqpSolver:
         self._elastic = False  # this solve's QPs go straight to the elastic form
 
     def merit(self, ev: Evaluation) -> float:
-        """Exact l-infinity merit [-]: cost plus mu times the largest constraint violation."""
-        return ev.cost() + self.problem.config.constraint_penalty * ev.violation()
+        """Exact l1 merit [-]: cost plus mu times the summed constraint violation."""
+        return ev.cost() + self.problem.config.constraint_penalty * float(np.maximum(ev.constraint, 0).sum())
 
     def _workspace(self, n: int, n_in: int, elastic: bool) -> QpWorkspace:
         """One workspace per QP size and kind. The hard QP's iterations are capped low: an
@@ -208,7 +210,7 @@ class SqpSolver:
             k = max(k, rows.size)
             rows = np.sort(rows[np.argsort(-np.maximum(ev.constraint, predicted)[rows], kind="stable")[:k]])
         model_cost = ev.cost() + ev.cost_gradient() @ dU + 0.5 * dU @ (ev.cost_hessian() @ dU)
-        model_violation = max(0.0, float(np.max(ev.constraint + ev.constraint_jac @ dU, initial=0.0)))
+        model_violation = float(np.maximum(ev.constraint + ev.constraint_jac @ dU, 0).sum())
         model_merit = model_cost + cfg.constraint_penalty * model_violation
         return dU, self.merit(ev) - model_merit, solution
 
