@@ -352,14 +352,21 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
             "slsqp_iterations": c.iterations, "merit_sqp": merit_sqp, "merit_slsqp": merit_slsqp,
             "merit_rti": merit_rti, "merit_start": phi0,
             "rel_diff": abs(merit_sqp - merit_slsqp) / max(1.0, abs(merit_slsqp)),
+            "feasible": bool(a.violation <= 1e-6 and c.violation <= 1e-6),
             "closed_loop_ms": rec.closed_loop_ms,
         })
     col = {key: np.array([r[key] for r in rows]) for key in rows[0]}
     out: dict[str, Any] = {name: stats_ms(col[name]) for name in ("sqp_ms", "rti_ms", "slsqp_ms")}
     out["speedup_vs_slsqp"] = out["slsqp_ms"]["median"] / out["sqp_ms"]["median"]
     out["rti_speedup_vs_slsqp"] = out["slsqp_ms"]["median"] / out["rti_ms"]["median"]
-    out["optimum_rel_diff"] = float(np.median(col["rel_diff"]))
-    out["optimum_rel_diff_max"] = float(col["rel_diff"].max())
+    # The optima are compared where both solvers meet every constraint: there the SQP's l1
+    # and SLSQP's l-infinity exact penalties share their minimiser; where the constraints
+    # cannot be met, the two penalties weigh the violations differently.
+    compared = col["rel_diff"][col["feasible"]] if col["feasible"].any() else col["rel_diff"]
+    out["optimum_rel_diff"] = float(np.median(compared))
+    out["optimum_rel_diff_max"] = float(compared.max())
+    out["optimum_states_compared"] = int(col["feasible"].sum())
+    out["optimum_rel_diff_all_states"] = {"median": float(np.median(col["rel_diff"])), "max": float(col["rel_diff"].max())}
     out["sqp_lower_merit_fraction"] = float(np.mean(col["merit_sqp"] <= col["merit_slsqp"]))
     # RTI's merit loss: how far one QP step stays from the converged SQP optimum.
     rti_gap = (col["merit_rti"] - col["merit_sqp"]) / np.maximum(1.0, np.abs(col["merit_sqp"]))

@@ -110,6 +110,18 @@ def _one_openmp_thread():
         _OPENMP.omp_set_num_threads(previous)
 
 
+def complementarity(C, x, l, u, z, l_box, u_box, z_box, infinity: float = 1e19) -> float:
+    """Largest |multiplier x slack| of the rows and the box (ProxQP's signs: z > 0 on an
+    active upper bound, < 0 on a lower one; a multiplier on an infinite bound counts in full)."""
+    worst = 0.0
+    for value, lower, upper, multiplier in ((C @ x, l, u, z), (x, l_box, u_box, z_box)):
+        upper_gap = np.where(upper >= infinity, 1.0, upper - value)
+        lower_gap = np.where(lower <= -infinity, 1.0, value - lower)
+        worst = max(worst, float(np.max(np.abs(np.maximum(multiplier, 0) * upper_gap), initial=0.0)),
+                    float(np.max(np.abs(np.minimum(multiplier, 0) * lower_gap), initial=0.0)))
+    return worst
+
+
 @dataclasses.dataclass(frozen=True)
 class QpProblem:
     """min 1/2 x'Hx + g'x  s.t.  l <= C x <= u,  l_box <= x <= u_box (+-1e20: no bound)."""
@@ -174,6 +186,7 @@ class QpWorkspace:
         self._qp.settings.eps_primal_inf = eps_primal_inf
         self._qp.settings.eps_dual_inf = 1e-12
         self._initialised = False
+        self.complementarity_tolerance = 1e2 * eps_abs
 
     def solve_problem(self, problem: QpProblem, warm_start: bool = True) -> QpSolution:
         """Solve a QpProblem (the backend interface)."""
@@ -195,6 +208,7 @@ class QpWorkspace:
         guess = proxsuite.proxqp.InitialGuess
         with _one_openmp_thread():
             try:  # never leak the engine's exception types
+                warm = warm_start and self._initialised
                 if not self._initialised:  # a warm start needs a previous result: none yet
                     qp.settings.initial_guess = guess.NO_INITIAL_GUESS
                     qp.init(H, g, None, None, C, l, u, l_box, u_box)
@@ -204,8 +218,15 @@ class QpWorkspace:
                                                  else guess.NO_INITIAL_GUESS)
                     qp.update(H, g, None, None, C, l, u, l_box, u_box, update_preconditioner=True)
                 qp.solve()
-                if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED and warm_start:
-                    qp.settings.initial_guess = guess.NO_INITIAL_GUESS  # one cold retry
+                # One cold retry when a warm start fails, or "succeeds" off the optimum:
+                # warm-started from a neighbouring QP's primal-dual point, ProxQP (0.8) can
+                # stop with stationarity met but complementarity at 1e-2 (measured on
+                # elastic QPs: 0.3 N m from the cold answer).
+                if warm and (
+                        qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED
+                        or complementarity(C, qp.results.x, l, u, qp.results.z[:self.n_in], l_box, u_box,
+                                           qp.results.z[self.n_in:]) > self.complementarity_tolerance):
+                    qp.settings.initial_guess = guess.NO_INITIAL_GUESS
                     qp.solve()
             except Exception as error:
                 raise SolverError(f"ProxQP raised: {error}") from None

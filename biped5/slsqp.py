@@ -1,9 +1,14 @@
 """Reference solver: the SqpSolver's NLP handed to SciPy's SLSQP (for cross-checks only).
 
-The same problem as ``biped5.sqp.SqpSolver``, the exact l1-penalty form with one slack
-sigma_i >= 0 per constraint row:
+The same constrained problem as ``biped5.sqp.SqpSolver`` (min f(U) s.t. c(U) <= 0,
+|U| <= torque limit), in the exact-penalty form with one elastic slack t >= 0 for all
+rows (the l-infinity penalty):
 
-    min_{U, sigma}  f(U) + mu sum(sigma)   s.t.  c(U) <= sigma,  sigma >= 0,  |U| <= torque_limit,
+    min_{U, t}  f(U) + mu t   s.t.  c(U) <= t,  t >= 0,  |U| <= torque_limit.
+
+Where the constraints can be met, the l1 penalty of the SQP and this one share their
+minimiser (both are exact); SLSQP is given this form because with one slack per row
+(~300 variables) it stopped on "Positive directional derivative for linesearch".
 
 with the analytical derivatives of ``HorizonProblem.evaluate``. The number of rows depends
 on U (a predicted touchdown changes which phase each sample is in), so the rows are padded
@@ -53,31 +58,30 @@ def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: 
             cache[key] = problem.evaluate(U, derivatives=True)
         return cache[key]
 
-    n_rows = max_rows(problem)
-
     def objective(y):
-        return cost_scale * (evaluation(y).cost() + mu * y[n_u:].sum())
+        return cost_scale * (evaluation(y).cost() + mu * y[n_u])
 
     def objective_grad(y):
-        return cost_scale * np.concatenate((TORQUE_SCALE * evaluation(y).cost_gradient(), np.full(n_rows, mu)))
+        return cost_scale * np.append(TORQUE_SCALE * evaluation(y).cost_gradient(), mu)
 
-    def constraints(y):  # sigma - c(U) >= 0 (padded rows: c = -1)
+    n_rows = max_rows(problem)
+
+    def constraints(y):  # t - c(U) >= 0
         c = np.full(n_rows, -1.0)
         constraint = evaluation(y).constraint
         c[:constraint.size] = constraint
-        return y[n_u:] - c
+        return y[n_u] - c
 
     def constraints_jac(y):
-        jac = np.hstack((np.zeros((n_rows, n_u)), np.eye(n_rows)))
+        jac = np.zeros((n_rows, n_u + 1))
         ev = evaluation(y)
         jac[:ev.constraint.size, :n_u] = -TORQUE_SCALE * ev.constraint_jac
+        jac[:, n_u] = 1.0
         return jac
 
-    sigma0 = np.zeros(n_rows)
-    sigma0[:ev0.constraint.size] = np.maximum(ev0.constraint, 0)
-    y0 = np.concatenate((U0 / TORQUE_SCALE, sigma0))
-    lower = np.concatenate((np.full(n_u, -limit / TORQUE_SCALE), np.zeros(n_rows)))
-    upper = np.concatenate((np.full(n_u, limit / TORQUE_SCALE), np.full(n_rows, np.inf)))
+    y0 = np.append(U0 / TORQUE_SCALE, ev0.violation())
+    lower = np.append(np.full(n_u, -limit / TORQUE_SCALE), 0.0)
+    upper = np.append(np.full(n_u, limit / TORQUE_SCALE), np.inf)
     result = minimize(objective, y0, jac=objective_grad, method="SLSQP", bounds=Bounds(lower, upper),
                       constraints=[{"type": "ineq", "fun": constraints, "jac": constraints_jac}],
                       options={"ftol": tolerance, "maxiter": max_iter})

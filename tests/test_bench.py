@@ -242,7 +242,8 @@ def test_recorded_qps_are_one_per_sqp_iteration(recorded_qps):
     assert recorded_qps and {r.state_index for r in recorded_qps} <= {0, 1}
     for rec in recorded_qps:
         qp = rec.problem
-        assert qp.H.shape == (qp.n, qp.n) and qp.C.shape == (qp.n_in, qp.n) and qp.n in (rec.n_u, rec.n_u + 1)
+        # the hard QP in U alone, or the elastic one with a slack per row of its working set
+        assert qp.H.shape == (qp.n, qp.n) and qp.C.shape == (qp.n_in, qp.n) and qp.n in (rec.n_u, rec.n_u + qp.n_in)
         assert rec.solution.x.shape == (qp.n,)
 
 

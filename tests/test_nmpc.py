@@ -168,17 +168,23 @@ def check_report(report: SolveReport, problem: HorizonProblem) -> None:
     assert report.violation == pytest.approx(ev.violation(), rel=1e-9, abs=1e-12)
 
 
+#: States for the SLSQP cross-check. Not the one right before the landing: its horizon
+#: crosses the touchdown and cannot be met (violation ~0.2), where SLSQP's line search stops
+#: ("Positive directional derivative"); its derivatives are checked above.
+SLSQP_STATES = ("dsp", "ssp_behind", "ssp_passed")
+
+
 @pytest.fixture(scope="module")
 def slsqp_reference(biped, states):
     """SLSQP's optimum per state from the gravity-compensation guess."""
     out = {}
-    for name in ALL_STATES:
+    for name in SLSQP_STATES:
         problem = problem_at(biped, states[name])
         out[name] = solve_slsqp(problem, gravity_guess(biped, states[name]))
     return out
 
 
-@pytest.mark.parametrize("name", ALL_STATES)
+@pytest.mark.parametrize("name", SLSQP_STATES)
 @pytest.mark.parametrize("settings", [SqpSettings(), SqpSettings(max_iterations=50)],
                          ids=["default", "max50"])
 def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, settings):
