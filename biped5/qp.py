@@ -226,7 +226,11 @@ class QpWorkspace:
                         qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED
                         or complementarity(C, qp.results.x, l, u, qp.results.z[:self.n_in], l_box, u_box,
                                            qp.results.z[self.n_in:]) > self.complementarity_tolerance):
+                    # a fresh init: after a failed solve ProxQP's proximal parameters are spent
+                    # (a plain cold solve() of the same workspace ran to 6000 iterations where
+                    # a new one needs 60, measured)
                     qp.settings.initial_guess = guess.NO_INITIAL_GUESS
+                    qp.init(H, g, None, None, C, l, u, l_box, u_box)
                     qp.solve()
             except Exception as error:
                 raise SolverError(f"ProxQP raised: {error}") from None

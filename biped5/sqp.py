@@ -34,6 +34,10 @@ from .qp import QpProblem, QpWorkspace
 STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_FAILED = 0, 1, 2
 TORQUE_SCALE = 100.0  # [N m]: QP torque unit
 INF = 1e20
+#: Curvature of the elastic slacks in the scaled QP (their price there is 100 per unit):
+#: with 1e-6 (nearly an LP) ProxQP ran out of iterations on 6 of 141 solves of a 3.5 s
+#: walk; 1 adds 0.5 s^2 to 100 s, immaterial for the small violations it prices.
+ELASTIC_CURVATURE = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,7 +136,7 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     l_box = np.maximum(-torque_limit - ev.U, -radius) / TORQUE_SCALE
     u_box = np.minimum(torque_limit - ev.U, radius) / TORQUE_SCALE
     if elastic:
-        H[n_u:, n_u:] = 1e-6 * np.eye(rows.size)
+        H[n_u:, n_u:] = ELASTIC_CURVATURE * np.eye(rows.size)
         g = np.append(g, np.full(rows.size, 100.0))
         C = np.hstack((C, -np.eye(rows.size)))
         l_box, u_box = np.append(l_box, np.zeros(rows.size)), np.append(u_box, np.full(rows.size, INF))
@@ -170,12 +174,12 @@ class SqpSolver:
                 self._workspaces[key] = backend(n, n_in, eps_abs=self.settings.qp_eps_abs)
         return self._workspaces[key]
 
-    def _solve_rows(self, ev: Evaluation, rows: np.ndarray):
+    def _solve_rows(self, ev: Evaluation, rows: np.ndarray, elastic_only: bool = False):
         """Hard-constrained QP on the rows; if it cannot be solved (infeasible linearisation),
         the elastic QP on the same rows. Returns (dU, QP solution)."""
         cfg = self.problem.config
         solution = None
-        for elastic in ((True,) if self._elastic else (False, True)):
+        for elastic in ((True,) if (self._elastic or elastic_only) else (False, True)):
             qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, elastic)
             self.last_qp = qp
             solution = self._workspace(qp.n, qp.n_in, elastic).solve_problem(qp)
@@ -184,14 +188,23 @@ class SqpSolver:
                 break
         return TORQUE_SCALE * solution.x[:ev.U.size], solution
 
+    def _predicted_decrease(self, ev: Evaluation, dU: np.ndarray) -> float:
+        """phi(U) minus the l1 model of the merit after the step dU."""
+        cfg = self.problem.config
+        model_cost = ev.cost() + ev.cost_gradient() @ dU + 0.5 * dU @ (ev.cost_hessian() @ dU)
+        model_violation = float(np.maximum(ev.constraint + ev.constraint_jac @ dU, 0).sum())
+        return self.merit(ev) - (model_cost + cfg.constraint_penalty * model_violation)
+
     def qp_step(self, ev: Evaluation):
         """Solve the QP model at ev; returns (dU, predicted merit decrease, QP solution).
 
         Working set: the ``working_rows`` rows closest to active (largest c) enter the QP.
         If the step would violate a row left out, those rows join the set and the QP is
-        solved again (at most twice). The merit and the line search use every row.
+        solved again (at most twice). The merit and the line search use every row. The
+        elastic QP's step never increases the l1 model (dU = 0 is feasible for it); if the
+        hard QP's does (its trust box or a row left out made it so), the elastic QP on the
+        enlarged set is solved instead.
         """
-        cfg = self.problem.config
         n_rows = ev.constraint.size
         k = min(self.settings.working_rows or n_rows, n_rows)
         order = np.argsort(-ev.constraint, kind="stable")
@@ -204,15 +217,12 @@ class SqpSolver:
             outside = np.setdiff1d(np.flatnonzero(predicted > 1e-9), rows)
             if outside.size == 0:
                 break
-            # keep the set size fixed where possible (one workspace per size): the violated
-            # rows replace the least active ones of the set
             rows = np.union1d(rows, outside)
-            k = max(k, rows.size)
-            rows = np.sort(rows[np.argsort(-np.maximum(ev.constraint, predicted)[rows], kind="stable")[:k]])
-        model_cost = ev.cost() + ev.cost_gradient() @ dU + 0.5 * dU @ (ev.cost_hessian() @ dU)
-        model_violation = float(np.maximum(ev.constraint + ev.constraint_jac @ dU, 0).sum())
-        model_merit = model_cost + cfg.constraint_penalty * model_violation
-        return dU, self.merit(ev) - model_merit, solution
+        decrease = self._predicted_decrease(ev, dU)
+        if solution.solved and decrease < 0 and not self._elastic:
+            dU, solution = self._solve_rows(ev, rows, elastic_only=True)
+            decrease = self._predicted_decrease(ev, dU)
+        return dU, decrease, solution
 
     def solve(self, U0: np.ndarray) -> SolveReport:
         """Run SQP from the initial guess U0 (n_u,) [N m] on the problem's current state."""
