@@ -194,7 +194,8 @@ def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, setting
     reference = slsqp_reference[name]
     check_report(report, problem)
     check_report(reference, problem)
-    assert reference.status == STATUS_CONVERGED, reference.message
+    if name == "dsp":  # no touchdown in the horizon: a smooth NLP, SLSQP must converge
+        assert reference.status == STATUS_CONVERGED, reference.message
     assert report.status != STATUS_FAILED, report.message
     sqp_merit = solver.merit(problem.evaluate(report.U, derivatives=False))
     slsqp_merit = solver.merit(problem.evaluate(reference.U, derivatives=False))
