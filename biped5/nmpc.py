@@ -17,6 +17,7 @@ from . import dynamics
 from .errors import is_finite_number, is_integer, require
 from .log import PHASE_DSP, PHASE_SSP
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
+from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
 from .plant import PlantState
 from .prediction import Predictor
 
@@ -64,6 +65,10 @@ class NmpcConfig:
             posture), lies in the friction cone: each face a . v_e <= slope y_e with a a
             unit row, so the foot approaches the ground in a direction it can land in
             (exact at the ground; a foot skimming the ground flat would slip when it lands).
+        touchdown_speed_min [m/s], touchdown_height [m]: SSP, V = 2: below
+            touchdown_height the swing ankle descends, yd_e <= -v_min (1 - y_e / height), so
+            it touches down instead of hovering a millimetre above the ground (measured: it
+            hovered at 1 mm, 0.21 m ahead, while the CoM ran off the toe).
         predict_touchdown: from SSP the horizon crosses a predicted impact (issue 11):
             the landing is then constrained exactly where it happens (speed, impulse in the
             friction cone, the rear foot keeping contact) and the next DSP is predicted.
@@ -108,6 +113,8 @@ class NmpcConfig:
     landing_speed_max: float = 0.4
     landing_speed_slope: float = 30.0
     approach_slope: float = 30.0
+    touchdown_speed_min: float = 0.1
+    touchdown_height: float = 0.01
     predict_touchdown: bool = True
     impact_duration: float = 0.01
     position_smoothing: float = 0.005
@@ -151,7 +158,7 @@ class NmpcConfig:
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
-                     "approach_slope"):
+                     "approach_slope", "touchdown_speed_min", "touchdown_height"):
             value = getattr(self, name)
             require(is_finite_number(value) and value > 0, f"{name} must be a finite number > 0, got {value!r}")
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
@@ -357,6 +364,11 @@ class HorizonProblem:
                              ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
         if dsp.any():  # the rear foot, at the DSP samples only
             rows += [(value[dsp], jac[dsp] if d else None) for value, jac in feet(2, 3)]
+        ssp = ~dsp
+        if ssp.any():  # the swing foot stays above the ground at every substep (the plant
+            # allows 1 mm: a foot released at ground level sits ~1e-5 m below it)
+            rows.append((-rollout.swing_height[ssp] - 0.5 * GROUND_TOLERANCE,
+                         -rollout.swing_height_dU[ssp] if d else None))
         return rows
 
     def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, contact_force) -> Evaluation:
@@ -428,6 +440,10 @@ class HorizonProblem:
             bound_jac = cfg.landing_speed_slope * dY[:, O["tip_z"]] if d else None
             for name, sign in (("tip_vx", 1.0), ("tip_vx", -1.0), ("tip_vz", -1.0)):
                 rows.append((sign * Y[:, O[name]] - bound, (sign * dY[:, O[name]] - bound_jac) if d else None))
+            # it comes down: yd_e + v_min - v_min y_e / height <= 0 (no hovering)
+            v_min, height = cfg.touchdown_speed_min, cfg.touchdown_height
+            rows.append((Y[:, O["tip_vz"]] + v_min - v_min / height * Y[:, O["tip_z"]],
+                         (dY[:, O["tip_vz"]] - v_min / height * dY[:, O["tip_z"]]) if d else None))
             # the approach direction keeps the landing impulse in the friction cone
             tip_v = Y[:, [O["tip_vx"], O["tip_vz"]]]
             for a in self.approach_rows:

@@ -78,6 +78,8 @@ class Rollout:
         force_phase: (n_f,) phase of each force sample; ankle_torque: (n_f,) the stance
             ankle's torque T1 acting there [N m]; ankle_torque_dU: (n_f, n_u).
         impact: the predicted touchdown, or None.
+        swing_height: (n_f,) the swing ankle's height at each force sample [m] (in DSP the
+            rear ankle's); swing_height_dU: (n_f, n_u).
     """
 
     q: np.ndarray
@@ -91,6 +93,8 @@ class Rollout:
     ankle_torque: np.ndarray | None = None
     ankle_torque_dU: np.ndarray | None = None
     impact: PredictedImpact | None = None
+    swing_height: np.ndarray | None = None
+    swing_height_dU: np.ndarray | None = None
 
     @property
     def rear_normal_force(self) -> np.ndarray:
@@ -200,10 +204,10 @@ class Predictor:
             qs[i], vs[i], phases[i] = q, v, phase
             if derivatives:
                 dqs[i], dvs[i] = dq, dv
-        forces, forces_dU = samples.forces(self.chain, self._gravity)
+        forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity)
         ankle, ankle_dU = samples.ankle_torque()
         return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, np.array(samples.phase), ankle, ankle_dU,
-                       impact)
+                       impact, height, height_dU)
 
     def _sample(self, samples, phase, q, v, dq, dv, tau, tau_dU, anchor, baumgarte):
         """Acceleration at (q, v) under tau (tau_dU: its (5, n_u) derivative), recorded as a
@@ -306,15 +310,18 @@ class _ForceSamples:
         return np.array(self.ankle), np.array(self.ankle_dU)
 
     def forces(self, chain: PlanarChain, gravity: np.ndarray):
-        """(n_f, 4) reactions [N] (CONTACT_COLUMNS) and their (n_f, 4, n_u) derivatives."""
+        """(n_f, 4) reactions [N] (CONTACT_COLUMNS), the swing ankle's height (n_f,) [m], and
+        their derivatives (n_f, 4, n_u), (n_f, n_u) (None without derivatives)."""
         points = chain.evaluate(np.array(self.q), np.array(self.v), np.array(self.a), self.derivatives)
-        com, mass = chain.index("com"), chain.total_mass
+        com, tip, mass = chain.index("com"), chain.index("swing_ankle"), chain.total_mass
         rear = np.array(self.rear)
         forces = np.hstack((mass * (points.acceleration[:, com] + gravity) - rear, rear))
+        height = points.position[:, tip, 1]
         if not self.derivatives:
-            return forces, None
+            return forces, None, height, None
         dQ, dV, dA, d_rear = (np.array(x) for x in (self.dq, self.dv, self.da, self.d_rear))
         total_dU = mass * (np.einsum("ncj,nju->ncu", points.acceleration_dq[:, com], dQ)
                            + np.einsum("ncj,nju->ncu", points.acceleration_dv[:, com], dV)
                            + np.einsum("ncj,nju->ncu", points.acceleration_da[:, com], dA))
-        return forces, np.concatenate((total_dU - d_rear, d_rear), axis=1)
+        height_dU = np.einsum("nj,nju->nu", points.position_dq[:, tip, 1], dQ)
+        return forces, np.concatenate((total_dU - d_rear, d_rear), axis=1), height, height_dU

@@ -218,7 +218,7 @@ class SqpSolver:
             if outside.size == 0:
                 break
             rows = np.union1d(rows, outside)
-        decrease = self._predicted_decrease(ev, dU)
+        decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
         if solution.solved and decrease < 0 and not self._elastic:
             dU, solution = self._solve_rows(ev, rows, elastic_only=True)
             decrease = self._predicted_decrease(ev, dU)
@@ -244,9 +244,12 @@ class SqpSolver:
             except SolverError as error:
                 return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, str(error), evaluations)
             qp_iterations += solution.iterations
-            if not solution.solved:
+            if not solution.solved and not (np.all(np.isfinite(dU)) and decrease > 0):
                 return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, f"QP {solution.status}",
                                     evaluations)
+            # An elastic QP stopped at its iteration cap still gives a finite step that lowers
+            # the merit model: take it (the line search checks it) rather than drop the
+            # solve; a single dropped solve at a lift-off let the swing foot sink (measured).
             if s.rti:
                 trial = self.problem.evaluate(np.clip(U + dU, -limit, limit), derivatives=False)
                 if not _finite(trial):
