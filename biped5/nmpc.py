@@ -86,7 +86,7 @@ class NmpcConfig:
     desired_speed: float = 0.3
     liftoff_offset: float = 0.02
     mode: str = "adaptive"
-    fixed_step_length: float = 0.31
+    fixed_step_length: float = 0.24
     max_step_length: float = 0.42
     w1_dsp: float = 0.001
     w2_dsp: float = 1000.0
