@@ -124,14 +124,15 @@ def test_nominal_models_reproduce_run_walk_and_a_mismatch_changes_the_plant():
     assert np.abs(heavy.q - direct.q).max() > 1e-6
 
 
+# In the physical plant any push in the first DSP, where the front foot carries ~20 N,
+# lifts it at once (measured down to +-20 N m), so the recovering case runs on the ideal plant.
 TINY = [PushCase("adaptive", 600.0, 0.05, 0.3, phase=0.0, support="DSP"),
-        PushCase("fixed", 100.0, 0.05, 0.3, phase=0.0, support="DSP")]
+        PushCase("fixed", 100.0, 0.05, 0.3, phase=0.0, support="DSP", contact="ideal")]
 
 
 @pytest.fixture(scope="module")
 def direct_fell():
-    return [run_walk(WalkConfig(duration=c.duration, push_torque=c.torque, push_start=c.onset,
-                                nmpc=NmpcConfig(mode=c.mode))).summary["fell"] for c in TINY]
+    return [run_walk(c.walk_config()).summary["fell"] for c in TINY]
 
 
 def _check_outputs(tmp_path, report, direct_fell):
