@@ -10,6 +10,7 @@ simulate 1 s of the plant in DSP (PD + gravity compensation) and in SSP (zero to
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import sys
@@ -81,12 +82,15 @@ def main() -> None:
         ("SSP free_acceleration_derivatives", lambda: dynamics.free_acceleration_derivatives(model, data, q_ssp, v_ssp, tau)),
         ("DSP constrained_acceleration", lambda: dynamics.constrained_acceleration(biped, q_dsp, v_dsp, tau, anchor)),
         ("DSP constrained_acceleration derivs", lambda: dynamics.constrained_acceleration(biped, q_dsp, v_dsp, tau, anchor, derivatives=True)),
+        ("DSP numpy KKT reference", lambda: dynamics.constrained_acceleration_kkt(biped, q_dsp, v_dsp, tau, anchor)),
+        ("DSP numpy KKT reference derivs", lambda: dynamics.constrained_acceleration_kkt(biped, q_dsp, v_dsp, tau, anchor, derivatives=True)),
         ("impact_velocity", lambda: dynamics.impact_velocity(biped, q_ssp, v_ssp)),
         ("Biped.kinematics", lambda: biped.kinematics(q_ssp, v_ssp)),
         ("Biped.kinematics derivatives=True", lambda: biped.kinematics(q_ssp, v_ssp, derivatives=True)),
     ]
 
-    plant = Plant(biped, PlantConfig(step=1e-3))
+    # ideal contact, no stall watch: the zero-torque runs time the integrator, not a walk
+    plant = Plant(biped, PlantConfig(step=1e-3, contact="ideal", stall_time=math.inf))
     gravity_rear = np.array([0.0, 300.0])
 
     def pd(t, state):
