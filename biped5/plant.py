@@ -165,6 +165,14 @@ class PlantState:
 Controller = Callable[[float, PlantState], np.ndarray]
 
 
+def _ask(controller: Controller, state: PlantState) -> np.ndarray:
+    """The controller's torque at state [N m], checked (5 finite values)."""
+    tau = np.asarray(controller(state.t, state), dtype=float)
+    if tau.shape != (5,) or not np.all(np.isfinite(tau)):
+        raise StateError(f"controller returned {tau!r} at t = {state.t:.3f} s; expected 5 finite torques")
+    return tau
+
+
 @dataclasses.dataclass
 class SimulationResult:
     """Outcome of ``Plant.simulate``: the final state and why it stopped."""
@@ -403,16 +411,16 @@ class Plant:
             # belongs to the old phase (and, after an impact, to the old leg labels), so
             # the controller is asked again at once.
             if step_index % steps_per_control == 0 or event_happened:
-                tau = np.asarray(controller(state.t, state), dtype=float)
-                if tau.shape != (5,) or not np.all(np.isfinite(tau)):
-                    raise StateError(f"controller returned {tau!r} at t = {state.t:.3f} s; expected 5 finite torques")
+                tau = _ask(controller, state)
             disturbance = sum((p.torque_at(state.t) for p in pushes), np.zeros(5))
             measured = self.measure(state, tau, disturbance)
             if (state.phase == PHASE_DSP and measured["rear_force"][1] < 0
                     and (self.physical or self.config.end_dsp_on_pull)):
-                # the rear foot would pull: it lifts off now (the sample shows the SSP)
+                # the rear foot would pull: it lifts off now (the sample shows the SSP), and,
+                # as after any phase event, the controller is asked again at once
                 recorder.event(state.t, "liftoff")
                 state = dataclasses.replace(state, phase=PHASE_SSP, rear_anchor=None)
+                tau = _ask(controller, state)
                 measured = self.measure(state, tau, disturbance)
             self.record(recorder, state, tau, disturbance, measured)
             reason = self.fall_reason(state, measured)
