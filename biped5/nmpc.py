@@ -201,7 +201,6 @@ class Evaluation:
     constraint: np.ndarray
     constraint_jac: np.ndarray | None
     outputs: np.ndarray  # (n_p, len(OUTPUTS)) predicted outputs
-    contact_force: np.ndarray | None = None  # (n_p, 4) predicted ground reactions [N]
 
     def _huber(self):
         root = np.sqrt(self.abs_residual**2 + self.abs_smoothing**2)
@@ -309,7 +308,7 @@ class HorizonProblem:
             rows += self._impact_rows(rollout)
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
-        return self._cost(U, Y, dY, ssp, constraint, constraint_jac, rollout.contact_force)
+        return self._cost(U, Y, dY, ssp, constraint, constraint_jac)
 
     def _impact_rows(self, rollout):
         """At a predicted touchdown (issue 9's gentle landing, exact where it happens):
@@ -371,7 +370,7 @@ class HorizonProblem:
                          -rollout.swing_height_dU[ssp] if d else None))
         return rows
 
-    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, contact_force) -> Evaluation:
+    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac) -> Evaluation:
         """Eq. 6 on the samples predicted in DSP, eq. 7 on those in SSP; w1 of the measured
         phase on the torques."""
         cfg = self.config
@@ -391,7 +390,7 @@ class HorizonProblem:
         linear_grad = (w2 * dY[ssp, O["tip_z"]].sum(axis=0)) if d else None
         quad_weight = np.full(self.n_u, w1)
         return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight, abs_smoothing,
-                          constraint, constraint_jac, Y, contact_force)
+                          constraint, constraint_jac, Y)
 
     def _constraint_rows(self, Y, dY, phase):
         """List of (values, jacobian) blocks, each block one constraint over the samples

@@ -182,6 +182,8 @@ class Predictor:
         dqs, dvs = (np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))) if derivatives else (None, None)
         samples = _ForceSamples(n_u, derivatives)
         impact, baumgarte = None, None
+        watch_touchdown = through_impact and phase == PHASE_SSP
+        height_a = self._swing_ankle(q)[1] if watch_touchdown else None  # at the substep's start
         for i in range(n_p):
             j = torque_index(i, self.n_c)
             for k in range(n_sub):
@@ -194,12 +196,15 @@ class Predictor:
                     dq_b = dq + h * dv_b
                 else:
                     dq_b = dv_b = None
-                if through_impact and phase == PHASE_SSP and impact is None and self._touches_down(q, q_b, v_b):
-                    after = self._selection_after[j]
-                    impact, (q_b, v_b, dq_b, dv_b) = self._impact(i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b,
-                                                                  dv_b, h, samples, after @ U, after)
-                    phase, baumgarte = PHASE_DSP, dynamics.Baumgarte(0.0, 0.0)
-                    anchor = self.chain.evaluate(q_b[None], v_b[None]).position[0, self.chain.index("swing_ankle")]
+                if watch_touchdown and impact is None:
+                    (x_b, height_b), vz_b = self._swing_ankle(q_b, v_b)
+                    # from on or above the ground to below it, ahead of the stance ankle, descending
+                    if height_a >= 0 > height_b and x_b > 0 and vz_b < 0:
+                        after = self._selection_after[j]
+                        impact, anchor, (q_b, v_b, dq_b, dv_b) = self._impact(
+                            i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, after @ U, after)
+                        phase, baumgarte = PHASE_DSP, dynamics.Baumgarte(0.0, 0.0)
+                    height_a = height_b
                 q, v, dq, dv = q_b, v_b, dq_b, dv_b
             qs[i], vs[i], phases[i] = q, v, phase
             if derivatives:
@@ -224,18 +229,19 @@ class Predictor:
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
 
-    def _touches_down(self, q_a, q_b, v_b) -> bool:
-        """Over the substep from q_a to (q_b, v_b) the swing ankle went from on or above
-        the ground to below it, ahead of the stance ankle and descending."""
-        points = self.chain.evaluate(np.array([q_a, q_b]), np.array([v_b, v_b]))
+    def _swing_ankle(self, q, v=None):
+        """The swing ankle's position (x, height) [m] at q, and with v its vertical velocity
+        [m/s]: ((x, z), zd)."""
+        points = self.chain.evaluate(q[None], (np.zeros_like(q) if v is None else v)[None])
         tip = self.chain.index("swing_ankle")
-        (_, z_a), (x_b, z_b) = points.position[:, tip]
-        return bool(z_a >= 0 > z_b and x_b > 0 and points.velocity[1, tip, 1] < 0)
+        position = points.position[0, tip]
+        return position if v is None else (position, points.velocity[0, tip, 1])
 
     def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU):
         """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the
         crossing, apply eq. (5) and the relabelling, integrate the rest of the substep in
-        DSP. Returns (PredictedImpact, post-substep (q, v, dq, dv) in the new labels)."""
+        DSP. Returns (PredictedImpact, the new rear-foot anchor (x, z) [m], post-substep
+        (q, v, dq, dv) in the new labels)."""
         derivatives = dq_a is not None
         tip = self.chain.index("swing_ankle")
         ends = self.chain.evaluate(np.array([q_a, q_b]), np.array([v_a, v_b]), derivatives=derivatives)
@@ -279,7 +285,7 @@ class Predictor:
             dq_c = dq_n + rest * dv_c - h * np.outer(v_c, d_sigma)
         impact = PredictedImpact(substep, float(sigma), landing.copy(), landing_velocity.copy(), jump.impulse,
                                  rear_impulse, **d)
-        return impact, (q_c, v_c, dq_c, dv_c)
+        return impact, anchor, (q_c, v_c, dq_c, dv_c)
 
 
 class _ForceSamples:

@@ -166,12 +166,11 @@ class SqpSolver:
         if key not in self._workspaces:
             from .qp import BACKENDS
 
-            options = {"max_iter": 3000} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}
             backend = BACKENDS[self.settings.qp_backend]
-            try:
-                self._workspaces[key] = backend(n, n_in, eps_abs=self.settings.qp_eps_abs, **options)
-            except TypeError:  # an optional backend without these knobs
-                self._workspaces[key] = backend(n, n_in, eps_abs=self.settings.qp_eps_abs)
+            options = {}
+            if backend is QpWorkspace:  # ProxQP's own knobs; an optional backend keeps its defaults
+                options = {"max_iter": 3000} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}
+            self._workspaces[key] = backend(n, n_in, eps_abs=self.settings.qp_eps_abs, **options)
         return self._workspaces[key]
 
     def _solve_rows(self, ev: Evaluation, rows: np.ndarray, elastic_only: bool = False):
