@@ -149,19 +149,6 @@ class FloatingBiped:
         return np.eye(2, 7)
 
 
-def plastic_impulse(mass_matrix: np.ndarray, jacobian: np.ndarray, velocity: np.ndarray):
-    """Impulse that stops the contact points of ``jacobian`` (plastic, no slip).
-
-    P = -(J M^-1 J^T)^-1 J v and v+ = v + M^-1 J^T P, so J v+ = 0 (eq. 5 in general form).
-
-    Returns:
-        (v+ , P [N s], stacked as the rows of J).
-    """
-    minv_jt = np.linalg.solve(mass_matrix, jacobian.T)
-    impulse = -np.linalg.solve(jacobian @ minv_jt, jacobian @ velocity)
-    return velocity + minv_jt @ impulse, impulse
-
-
 # --------------------------------------------------------------------------- impact
 @dataclasses.dataclass(frozen=True)
 class ImpactOutcome:
@@ -214,14 +201,14 @@ def single_support_impact(floating: FloatingBiped, q, v):
     """Rule (b): only the landing foot sticks, the old stance foot is free.
 
     With the stance ankle at rest before the impact, the floating-base velocity is
-    (0, 0, v); the landing impulse is ``plastic_impulse`` with the landing Jacobian only.
+    (0, 0, v); the landing impulse is ``dynamics.plastic_impulse`` with the landing Jacobian only.
 
     Returns:
         (joint velocities after [rad/s], landing impulse [N s], old stance ankle velocity
         after [m/s]).
     """
     velocity = np.concatenate((np.zeros(2), v))
-    v_plus, landing = plastic_impulse(floating.mass_matrix(q), floating.swing_ankle_jacobian(q), velocity)
+    v_plus, landing = dynamics.plastic_impulse(floating.mass_matrix(q), floating.swing_ankle_jacobian(q), velocity)
     return v_plus[2:], landing, v_plus[:2]
 
 

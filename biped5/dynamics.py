@@ -186,17 +186,28 @@ def constrained_acceleration_kkt(biped: Biped, q, v, tau, anchor, baumgarte=Baum
         (sensitivity[nv:, :nv], sensitivity[nv:, nv:], kkt_lu[nv:, :nv]))
 
 
+def plastic_impulse(M: np.ndarray, J: np.ndarray, v: np.ndarray):
+    """Impulse that stops the contact points of Jacobian J (plastic, no slip), for any model
+    (mass matrix M [kg m^2], e.g. a floating base) at velocity v.
+
+    P = -(J M^-1 J^T)^-1 J v and v+ = v + M^-1 J^T P, so J v+ = 0 (eq. 5 in general form).
+
+    Returns:
+        (v+ , P [N s], stacked as the rows of J).
+    """
+    Minv_JT = np.linalg.solve(M, J.T)
+    impulse = -np.linalg.solve(J @ Minv_JT, J @ v)
+    return v + Minv_JT @ impulse, impulse
+
+
 def impact_velocity(biped: Biped, q, v) -> tuple[np.ndarray, np.ndarray]:
     """Eq. (5): velocity just after the swing ankle strikes the ground (pre-relabel labels).
 
     qd+ = qd- - D^-1 J^T (J D^-1 J^T)^-1 J qd-. Returns (qd+ [rad/s], impulse [N s] on the
     striking foot, (x, vertical)).
     """
-    D = mass_matrix(biped.model, biped.data, q)
     J = biped.kinematics(q, v).swing_ankle_jacobian
-    Dinv_JT = np.linalg.solve(D, J.T)
-    impulse = -np.linalg.solve(J @ Dinv_JT, J @ v)
-    return v + Dinv_JT @ impulse, impulse
+    return plastic_impulse(mass_matrix(biped.model, biped.data, q), J, v)
 
 
 def stance_foot_reaction(biped: Biped, q, v, qdd, ankle_torque: float, rear_force=(0.0, 0.0)):

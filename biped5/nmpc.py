@@ -342,10 +342,10 @@ class HorizonProblem:
         return rows
 
     def _contact_rows(self, U, rollout):
-        """The contact wrench cone at every substep (issue 9), in units of the weight:
+        """The contact wrench cone at every substep (issue 9), in units of 1 % of the weight:
         normal force >= rear_force_min on each foot in contact, |F_t| <= (mu - margin) F_n,
         and the stance foot's CoP -T1 / F_n within [cop_margin, F_L - cop_margin]."""
-        cfg, n_u = self.config, self.n_u
+        cfg = self.config
         d = rollout.contact_force_dU is not None
         F, W = rollout.contact_force, self.weight
         dF = rollout.contact_force_dU if d else None

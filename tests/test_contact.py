@@ -311,7 +311,7 @@ def test_both_feet_impact_equals_a_floating_base_held_at_both_ankles(biped, floa
     v = rng.normal(size=5)
     v_plus, landing, rear = contact.double_support_impact(biped, q, v)
     J = np.vstack((floating.stance_ankle_jacobian(), floating.swing_ankle_jacobian(q)))
-    v_f, impulse = contact.plastic_impulse(floating.mass_matrix(q), J, np.concatenate((np.zeros(2), v)))
+    v_f, impulse = dynamics.plastic_impulse(floating.mass_matrix(q), J, np.concatenate((np.zeros(2), v)))
     np.testing.assert_allclose(v_f[:2], 0, atol=1e-12)
     np.testing.assert_allclose(v_f[2:], v_plus, atol=1e-10)
     np.testing.assert_allclose(impulse[:2], rear, atol=1e-9)
