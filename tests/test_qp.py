@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from biped5.errors import SolverError
-from biped5.qp import QpWorkspace
+from biped5.qp import QpWorkspace, complementarity
 
 INF = 1e20
 
@@ -27,15 +27,6 @@ def random_qp(seed: int, n: int = 8, n_in: int = 6):
     return H, g, C, l, u, l_box, u_box
 
 
-def complementarity(value, lower, upper, multiplier):
-    """Largest |multiplier x gap| (ProxQP sign: multiplier > 0 on an active upper bound,
-    < 0 on an active lower one); a multiplier on an infinite bound counts in full."""
-    upper_gap = np.where(upper >= INF, 1.0, upper - value)
-    lower_gap = np.where(lower <= -INF, 1.0, value - lower)
-    return float(max(np.abs(np.maximum(multiplier, 0) * upper_gap).max(),
-                     np.abs(np.maximum(-multiplier, 0) * lower_gap).max()))
-
-
 def kkt_residuals(qp, solution):
     """(stationarity, primal infeasibility, complementarity), each an inf-norm."""
     H, g, C, l, u, l_box, u_box = qp
@@ -44,7 +35,7 @@ def kkt_residuals(qp, solution):
     Cx = C @ x
     primal = max(np.maximum(Cx - u, 0).max(), np.maximum(l - Cx, 0).max(),
                  np.maximum(x - u_box, 0).max(), np.maximum(l_box - x, 0).max())
-    comp = max(complementarity(Cx, l, u, z), complementarity(x, l_box, u_box, z_box))
+    comp = complementarity(C, x, l, u, z, l_box, u_box, z_box)
     return stationarity, primal, comp
 
 
