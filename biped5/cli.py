@@ -1,67 +1,185 @@
-"""``biped5`` command line: ``walk`` runs the closed loop, ``plot`` replots saved logs."""
+"""``biped5`` command line: ``walk`` runs the closed loop, ``config`` prints its settings,
+``plot`` replots saved logs; the studies add their own subcommands."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 import sys
 from pathlib import Path
 
-from .errors import Biped5Error
+from . import __version__
+from .errors import Biped5Error, ConfigError
+
+#: exit codes: a refused input or output, and Ctrl-C (128 + SIGINT, as shells do)
+EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
 
 
-def _walk_config(args):
-    from .scenario import WalkConfig, load_config
+@dataclasses.dataclass(frozen=True)
+class WalkOption:
+    """A ``walk`` option and the config field it sets (section None: a WalkConfig field)."""
 
-    config = load_config(args.config) if args.config else WalkConfig()
-    top = {k: v for k, v in (("duration", args.duration), ("push_torque", args.push_torque),
-                             ("push_start", args.push_start), ("push_duration", args.push_duration))
-           if v is not None}
-    nmpc = {k: v for k, v in (("mode", args.mode), ("desired_speed", args.speed), ("n_p", args.horizon),
-                              ("n_c", args.control_horizon)) if v is not None}
-    if args.control_horizon is None and args.horizon is not None and args.horizon < config.nmpc.n_c:
-        nmpc["n_c"] = args.horizon
-    plant = {k: v for k, v in (("contact", args.contact), ("friction_coefficient", args.mu)) if v is not None}
-    if args.mu is not None:  # the ground's mu, known to the controller too
-        nmpc["friction_coefficient"] = args.mu
-    return dataclasses.replace(config, nmpc=dataclasses.replace(config.nmpc, **nmpc),
-                               plant=dataclasses.replace(config.plant, **plant), **top)
+    flag: str
+    section: str | None
+    field: str
+    help: str
+    metavar: str | None = None
+    type: type = float
+    choices: tuple[str, ...] | None = None
 
 
-def _write(result, args) -> None:
+WALK_OPTIONS = (
+    WalkOption("--duration", None, "duration", "simulated time [s]", "S"),
+    WalkOption("--mode", "nmpc", "mode", "foot placement: adaptive (eq. 8) or a fixed step",
+               type=str, choices=("adaptive", "fixed")),
+    WalkOption("--speed", "nmpc", "desired_speed", "desired CoM speed [m/s]", "M_S"),
+    WalkOption("--horizon", "nmpc", "n_p", "prediction horizon n_p [control steps of dt]", "N", int),
+    WalkOption("--control-horizon", "nmpc", "n_c", "control horizon n_c [control steps]", "N", int),
+    WalkOption("--push-torque", None, "push_torque", "push on joint 1, the stance ankle [N m] (0: none)", "NM"),
+    WalkOption("--push-start", None, "push_start", "push onset [s]", "S"),
+    WalkOption("--push-duration", None, "push_duration", "push length [s]", "S"),
+    WalkOption("--contact", "plant", "contact",
+               "plant contact model: physical (wrench cone, impact rules) or ideal (pinned ankles)",
+               type=str, choices=("physical", "ideal")),
+    WalkOption("--mu", "plant", "friction_coefficient", "ground friction coefficient [-] (plant and NMPC)", "MU"),
+    WalkOption("--urdf", None, "urdf", "robot description (URDF, joints and frames as biped5.urdf's)", "PATH",
+               str),
+)
+
+
+def _option_names(message: str, given: list[WalkOption]) -> str:
+    """The message with the config field names of the options the user typed replaced by
+    those options (``n_p must be ...`` -> ``--horizon must be ...``)."""
+    for option in given:
+        message = re.sub(rf"(?<![\w.]){re.escape(option.field)}(?!\w)", option.flag, message)
+    return message
+
+
+def _base_config(args):
+    from .config_io import config_from_log, load_config
+    from .scenario import WalkConfig
+
+    if args.config is not None and args.config_from is not None:
+        raise ConfigError("--config and --config-from exclude each other: give one")
+    if args.config is not None:
+        return load_config(args.config)
+    if args.config_from is not None:
+        return config_from_log(args.config_from)
+    return WalkConfig()
+
+
+def walk_config(args):
+    """The WalkConfig of the ``walk`` options: --config / --config-from (or the defaults),
+    then each option given on the command line."""
+    from .model import load_model
+
+    config = _base_config(args)
+    given = [o for o in WALK_OPTIONS if getattr(args, _dest(o)) is not None]
+    values = {"nmpc": {}, "plant": {}, None: {}}
+    for option in given:
+        value = getattr(args, _dest(option))
+        if option.field == "urdf":
+            value = str(Path(value).resolve())
+        values[option.section][option.field] = value
+    if "friction_coefficient" in values["plant"]:  # the ground's mu, known to the controller too
+        values["nmpc"]["friction_coefficient"] = values["plant"]["friction_coefficient"]
+    if "n_p" in values["nmpc"] and "n_c" not in values["nmpc"] and values["nmpc"]["n_p"] < config.nmpc.n_c:
+        values["nmpc"]["n_c"] = values["nmpc"]["n_p"]  # a short horizon shortens the control horizon
+    try:
+        config = dataclasses.replace(config, nmpc=dataclasses.replace(config.nmpc, **values["nmpc"]),
+                                     plant=dataclasses.replace(config.plant, **values["plant"]), **values[None])
+    except ConfigError as error:
+        raise ConfigError(_option_names(str(error), given)) from None
+    if config.urdf is not None:
+        load_model(config.urdf)  # a wrong robot is refused now, not after the run
+    return config
+
+
+def _dest(option: WalkOption) -> str:
+    return option.flag[2:].replace("-", "_")
+
+
+def _check_outputs(args) -> None:
+    from .outputs import check_output
+
+    for option, path in (("--log", args.log), ("--summary-json", args.summary_json), ("--record", args.record)):
+        check_output(path, option)
+    check_output(args.plots, "--plots", folder=True)
+
+
+def _write(result, args) -> int:
+    """Write every requested output, each on its own; the number that failed."""
+    from .outputs import write_each
     from .scenario import write_outputs
 
-    write_outputs(result, args.log, args.summary_json)
+    writers = []
+    if args.log:
+        writers.append(("--log", args.log, lambda: write_outputs(result, log_path=args.log)))
+    if args.summary_json:
+        writers.append(("--summary-json", args.summary_json, lambda: write_outputs(result, summary_path=args.summary_json)))
     if args.record:
         from .viz import record_html
 
-        record_html(result.log, args.record)
+        writers.append(("--record", args.record, lambda: record_html(result.log, args.record)))
     if args.plots:
         from .plots import plot_walk
 
-        plot_walk(result.log, args.plots)
+        writers.append(("--plots", args.plots, lambda: plot_walk(result.log, args.plots)))
+    return write_each(writers)
+
+
+def _warn_versions(args) -> None:
+    """--config-from reruns bit for bit only on the versions that made the log."""
+    from .log import WalkLog
+    from .versions import software_versions
+
+    logged, now = WalkLog.load(args.config_from).meta.get("versions"), software_versions()
+    if logged is not None and logged != now:
+        print(f"biped5: note: the log was made with {logged}, this run uses {now}: the walk may differ",
+              file=sys.stderr)
 
 
 def cmd_walk(args) -> int:
     from .scenario import run_walk
 
-    config = _walk_config(args)
+    config = walk_config(args)
+    _check_outputs(args)
+    if args.config_from is not None:
+        _warn_versions(args)
     try:
         result = run_walk(config, progress=not args.quiet)
-    except BaseException as error:
+    except KeyboardInterrupt as error:
+        partial = getattr(error, "partial_result", None)
+        stop = f"{partial.log.t[-1]:.3f} s" if partial is not None and partial.log.n_samples else "the start"
+        failed = _write(partial, args) if partial is not None else 0
+        print(f"biped5: interrupted at t = {stop}; partial outputs written"
+              + (f" ({failed} failed)" if failed else ""), file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BaseException as error:  # a bug: keep what was simulated, then show it
         partial = getattr(error, "partial_result", None)
         if partial is not None:
             _write(partial, args)
-            print(f"run stopped at t = {partial.log.t[-1] if partial.log.n_samples else 0:.3f} s "
-                  f"({error!r}); partial outputs written", file=sys.stderr)
+            print(f"biped5: run stopped ({error!r}); partial outputs written", file=sys.stderr)
         raise
-    _write(result, args)
+    failed = _write(result, args)
     s = result.summary
     status = f"fell at {s['fall_time']:.3f} s: {s['fall_reason']}" if s["fell"] else "walked"
     steps = ", ".join(f"{x:.3f}" for x in s["step_lengths"]) or "none"
     print(f"{config.nmpc.mode}, {config.plant.contact} contact: {status}; steps [m]: {steps}; "
           f"mean speed {s['mean_speed']:.3f} m/s; "
           f"NMPC median {s['nmpc_ms']['median']:.2f} ms; failed solves {s['qp_failures']}")
+    if args.view:
+        from .live import view_log
+
+        view_log(result.log)
+    return 1 if failed else 0
+
+
+def cmd_config(args) -> int:
+    from .config_io import config_to_toml
+
+    sys.stdout.write(config_to_toml(walk_config(args)))
     return 0
 
 
@@ -95,41 +213,65 @@ def cmd_plot(args) -> int:
     return 0
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Defaults shown after each help text, except where there is none to show."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False or action.default == argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _add_walk_options(parser: argparse.ArgumentParser) -> None:
+    """The options shared by ``walk`` and ``config``, with the defaults of WalkConfig()."""
+    from .scenario import WalkConfig
+
+    defaults = WalkConfig()
+    parser.add_argument("--config", type=Path, metavar="FILE.toml",
+                        help="TOML file (WalkConfig keys, [nmpc] [sqp] [plant] tables); options below override it")
+    parser.add_argument("--config-from", type=Path, metavar="LOG.npz",
+                        help="rerun a logged walk: its config (bit for bit on the same versions); options override it")
+    for option in WALK_OPTIONS:
+        default = getattr(getattr(defaults, option.section) if option.section else defaults, option.field)
+        shown = "the packaged model" if default is None else default
+        parser.add_argument(option.flag, type=option.type, choices=option.choices, metavar=option.metavar,
+                            help=f"{option.help} (default: {shown}, or the config file's)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="biped5", description=__doc__)
+    from .versions import software_versions
+
+    parser = argparse.ArgumentParser(prog="biped5", description=__doc__, formatter_class=HelpFormatter)
+    libraries = ", ".join(f"{k} {v}" for k, v in software_versions().items() if k != "biped5")
+    parser.add_argument("--version", action="version", version=f"biped5 {__version__} ({libraries})")
     sub = parser.add_subparsers(dest="command", required=True)
-    walk = sub.add_parser("walk", help="run the closed-loop NMPC walk")
-    walk.add_argument("--config", type=Path, help="TOML file (WalkConfig keys, [nmpc] [sqp] [plant] tables)")
-    walk.add_argument("--mode", choices=("adaptive", "fixed"))
-    walk.add_argument("--push-torque", type=float, metavar="NM", help="push on joint 1 [N m] (0: none)")
-    walk.add_argument("--push-start", type=float, metavar="S")
-    walk.add_argument("--push-duration", type=float, metavar="S")
-    walk.add_argument("--speed", type=float, metavar="M_S", help="desired CoM speed [m/s]")
-    walk.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
-    walk.add_argument("--horizon", type=int, metavar="N", help="prediction horizon n_p")
-    walk.add_argument("--control-horizon", type=int, metavar="N", help="control horizon n_c")
-    walk.add_argument("--contact", choices=("physical", "ideal"),
-                      help="plant contact model: physical (wrench cone, impact rules; default) or ideal (pinned ankles)")
-    walk.add_argument("--mu", type=float, metavar="MU", help="ground friction coefficient (plant and NMPC)")
-    walk.add_argument("--summary-json", type=Path, metavar="PATH")
-    walk.add_argument("--log", type=Path, metavar="PATH.npz")
-    walk.add_argument("--record", type=Path, metavar="PATH.html", help="self-contained Meshcat recording")
-    walk.add_argument("--plots", type=Path, metavar="DIR", help="write the paper-style figures here")
+    walk = sub.add_parser("walk", help="run the closed-loop NMPC walk", formatter_class=HelpFormatter)
+    _add_walk_options(walk)
+    walk.add_argument("--summary-json", type=Path, metavar="PATH.json", help="the run's figures, JSON (default: not written)")
+    walk.add_argument("--log", type=Path, metavar="PATH.npz", help="every sample of the run, NPZ without pickle (default: not written)")
+    walk.add_argument("--record", type=Path, metavar="PATH.html", help="self-contained Meshcat recording (default: not written)")
+    walk.add_argument("--plots", type=Path, metavar="DIR", help="write the paper-style figures (PNG) here (default: not written)")
+    walk.add_argument("--view", action="store_true", help="then watch it in Meshcat on 127.0.0.1 (Ctrl-C ends)")
     walk.add_argument("--quiet", action="store_true", help="no progress bar")
     walk.set_defaults(func=cmd_walk)
-    limit = sub.add_parser("push-limit", help="bisection on the push magnitude a mode survives")
-    limit.add_argument("--mode", choices=("adaptive", "fixed"), default="adaptive")
-    limit.add_argument("--push-start", type=float, default=1.46, metavar="S")
-    limit.add_argument("--push-duration", type=float, default=0.2, metavar="S")
-    limit.add_argument("--duration", type=float, default=3.5, metavar="S", help="each run's simulated time")
-    limit.add_argument("--high", type=float, default=1200.0, metavar="NM", help="upper end of the bisection")
-    limit.add_argument("--tolerance", type=float, default=25.0, metavar="NM")
+    config = sub.add_parser("config", help="print the effective walk config as TOML (same options as walk)",
+                            formatter_class=HelpFormatter)
+    _add_walk_options(config)
+    config.set_defaults(func=cmd_config)
+    limit = sub.add_parser("push-limit", help="bisection on the push magnitude a mode survives",
+                           formatter_class=HelpFormatter)
+    limit.add_argument("--mode", choices=("adaptive", "fixed"), default="adaptive", help="foot placement")
+    limit.add_argument("--push-start", type=float, default=1.46, metavar="S", help="push onset [s]")
+    limit.add_argument("--push-duration", type=float, default=0.2, metavar="S", help="push length [s]")
+    limit.add_argument("--duration", type=float, default=3.5, metavar="S", help="each run's simulated time [s]")
+    limit.add_argument("--high", type=float, default=1200.0, metavar="NM", help="upper end of the bisection [N m]")
+    limit.add_argument("--tolerance", type=float, default=25.0, metavar="NM", help="bisection resolution [N m]")
     limit.add_argument("--sign", type=float, choices=(1.0, -1.0), default=1.0, help="+1 forward, -1 backward push")
     limit.add_argument("--contact", choices=("physical", "ideal"), default="physical", help="plant contact model")
     limit.set_defaults(func=cmd_push_limit)
-    plot = sub.add_parser("plot", help="replot saved logs (one, or two overlaid)")
-    plot.add_argument("logs", nargs="+", metavar="LOG.npz")
-    plot.add_argument("--out", type=Path, default=Path("figs"))
+    plot = sub.add_parser("plot", help="replot saved logs (one, or several overlaid)", formatter_class=HelpFormatter)
+    plot.add_argument("logs", nargs="+", metavar="LOG.npz", help="logs written by walk --log")
+    plot.add_argument("--out", type=Path, default=Path("figs"), metavar="DIR", help="folder for the PNG figures")
     plot.set_defaults(func=cmd_plot)
     from . import bench, sweep  # each module adds its own subcommand
 
@@ -139,12 +281,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command; a refused input or output is one line on stderr and exit 2,
+    Ctrl-C one line and exit 130, never a traceback."""
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except (Biped5Error, ValueError) as error:
         print(f"biped5: error: {error}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("biped5: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -107,13 +107,17 @@ class Biped:
     def __init__(self, model: pin.Model, urdf_path: Path | None = None) -> None:
         names = tuple(model.names)[1:]
         if names != JOINT_NAMES:
-            raise ModelError(f"{urdf_path}: joints must be {JOINT_NAMES} in chain order, got {names}")
+            missing = [name for name in JOINT_NAMES if name not in names]
+            unexpected = [name for name in names if name not in JOINT_NAMES]
+            found = (f"missing: {', '.join(missing) or 'none'}; unexpected: {', '.join(unexpected) or 'none'}"
+                     if missing or unexpected else f"they are in the order {', '.join(names)}")
+            raise ModelError(f"{urdf_path}: the joints must be {', '.join(JOINT_NAMES)}, in chain order; {found}")
         for joint in model.joints[1:]:
             if joint.shortname() != "JointModelRY":
                 raise ModelError(f"{urdf_path}: every joint must be revolute about +y, got {joint.shortname()}")
-        for frame in FRAME_NAMES:
-            if not model.existFrame(frame):
-                raise ModelError(f"{urdf_path}: frame '{frame}' is missing")
+        missing_frames = [frame for frame in FRAME_NAMES if not model.existFrame(frame)]
+        if missing_frames:
+            raise ModelError(f"{urdf_path}: frames {', '.join(FRAME_NAMES)} are needed; missing: {', '.join(missing_frames)}")
         self.model = model
         self.data = model.createData()
         self.urdf_path = urdf_path

@@ -17,6 +17,7 @@ from .nmpc import NmpcConfig
 from .plant import Plant, PlantConfig, PlantState, Push, require_finite_positive
 from .plots import step_lengths, step_times
 from .sqp import SqpSettings
+from .versions import software_versions
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,7 +53,9 @@ class WalkConfig:
         for name in ("push_start", "push_duration"):
             if not is_finite_number(getattr(self, name)):
                 raise ConfigError(f"{name} must be a finite number [s], got {getattr(self, name)!r}")
-        Push(self.push_start, self.push_duration)  # validates the window, even with no push
+        if not self.push_start >= 0:
+            raise ConfigError(f"push_start must be >= 0 s, got {self.push_start!r}")
+        require_finite_positive("push_duration [s]", self.push_duration)
         for name, low, high in (("hip_height", 0.3, 0.82), ("feet_apart", 0.0, 0.8), ("hip_x", -0.8, 0.4)):
             value = getattr(self, name)
             if not (is_finite_number(value) and low <= value <= high):
@@ -119,7 +122,8 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
             if done > bar.n:
                 bar.update(done - bar.n)
     meta = {"mode": config.nmpc.mode, "contact": config.plant.contact, "config": config_dict(config),
-            "plant_total_mass": plant_biped.total_mass, "controller_total_mass": biped.total_mass}
+            "plant_total_mass": plant_biped.total_mass, "controller_total_mass": biped.total_mass,
+            "versions": software_versions()}
     try:
         result = plant.simulate(controller, initial_state(plant_biped, config), config.duration,
                                 config.nmpc.dt, config.pushes, recorder, callback)
@@ -150,10 +154,14 @@ def _percentiles(values: np.ndarray) -> dict:
 def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
     """The figures of a run (issue #3's summary keys); units in the key docs of the README."""
     a = log.arrays
+    run = {"fell": bool(log.meta.get("fell", False)), "fall_time": log.meta.get("fall_time"),
+           "fall_reason": log.meta.get("fall_reason"),
+           "interrupted": log.meta.get("interrupted") is not None,  # Ctrl-C or an error mid-run
+           "stop_time": float(a["t"][-1]) if log.n_samples else None,  # last sample [s]
+           "versions": log.meta.get("versions")}
     if log.n_samples == 0:  # stopped before the first sample
-        return {"fell": bool(log.meta.get("fell", False)), "fall_time": log.meta.get("fall_time"),
-                "fall_reason": log.meta.get("fall_reason"), "duration": 0.0, "step_lengths": [],
-                "step_times": [], "nmpc_solves": 0, "qp_failures": int(qp_failures or 0)}
+        return {**run, "duration": 0.0, "step_lengths": [], "step_times": [], "nmpc_solves": 0,
+                "qp_failures": int(qp_failures or 0)}
     t, phase = a["t"], a["phase"]
     theta = a["q"] @ THETA_FROM_Q.T
     ssp = phase == PHASE_SSP
@@ -164,9 +172,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         return float(fn(values)) if values.size else None
 
     return {
-        "fell": bool(log.meta.get("fell", False)),
-        "fall_time": log.meta.get("fall_time"),
-        "fall_reason": log.meta.get("fall_reason"),
+        **run,
         "duration": float(duration),
         "step_lengths": [float(x) for x in step_lengths(log)],
         "step_times": [float(x) for x in step_times(log)],
@@ -247,50 +253,6 @@ def write_outputs(result: WalkResult, log_path: Path | None = None, summary_path
         summary_path = Path(summary_path)
         summary_path.parent.mkdir(parents=True, exist_ok=True)
         summary_path.write_text(json.dumps(result.summary, indent=2))
-
-
-_SECTIONS = {"nmpc": NmpcConfig, "sqp": SqpSettings, "plant": PlantConfig}
-
-
-def _build(cls, values: dict, where: str):
-    import difflib
-
-    if not isinstance(values, dict):
-        raise ConfigError(f"{where} must be a table of {cls.__name__} keys, got {values!r}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for key in values:
-        if key not in fields:
-            close = difflib.get_close_matches(key, fields, n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise ConfigError(f"unknown key '{key}' in {where}{hint}; allowed: {sorted(fields)}")
-    values = dict(values)
-    for key, value in values.items():  # a nested table, e.g. [plant.baumgarte]
-        default = fields[key].default
-        if isinstance(value, dict) and dataclasses.is_dataclass(default):
-            values[key] = _build(type(default), value, f"[{key}] of {where}")
-    try:
-        return cls(**values)
-    except TypeError as error:
-        raise ConfigError(f"{where}: {error}") from None
-
-
-def load_config(path: str | Path, **overrides) -> WalkConfig:
-    """Read a TOML file whose top-level keys are WalkConfig fields and whose tables
-    [nmpc], [sqp], [plant] map one-to-one onto NmpcConfig, SqpSettings, PlantConfig."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python < 3.11
-        import tomli as tomllib
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise ConfigError(f"{path}: malformed TOML ({error})") from None
-    sections = {name: _build(cls, data.pop(name, {}), f"[{name}] of {path}") for name, cls in _SECTIONS.items()}
-    top = {**data, **overrides}
-    return _build(WalkConfig, {**top, **sections}, str(path))
 
 
 def largest_survivable_push(config: WalkConfig, high: float = 1000.0, tolerance: float = 10.0,

@@ -28,7 +28,8 @@ from biped5 import model as bm  # noqa: E402
 from biped5.errors import ConfigError  # noqa: E402
 from biped5.log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog  # noqa: E402
 from biped5.plant import BELOW_GROUND, STALLED, STALLED_IN_DSP, Plant, PlantConfig, PlantState  # noqa: E402
-from biped5.scenario import load_config, summarize  # noqa: E402
+from biped5.config_io import load_config  # noqa: E402
+from biped5.scenario import summarize  # noqa: E402
 
 MU = 0.7
 F_L = bm.FOOT_LENGTH

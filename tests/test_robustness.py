@@ -344,14 +344,15 @@ def test_run_walk_attaches_the_partial_result(monkeypatch, error):
 
 
 @pytest.mark.slow
-def test_cli_interrupted_run_writes_log_and_summary_then_reraises(monkeypatch, tmp_path, capsys):
+def test_cli_ctrl_c_saves_partial_outputs_in_one_line_and_exits_130(monkeypatch, tmp_path, capsys):
     patch_controller(monkeypatch, 3, raise_(KeyboardInterrupt()))
     log_path, summary_path = tmp_path / "out" / "log.npz", tmp_path / "out" / "summary.json"
-    with pytest.raises(KeyboardInterrupt):
-        main(["walk", "--duration", "1", "--log", str(log_path), "--summary-json", str(summary_path), "--quiet"])
-    assert "partial outputs written" in capsys.readouterr().err
+    code = main(["walk", "--duration", "1", "--log", str(log_path), "--summary-json", str(summary_path), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 130 and err.count("\n") == 1 and "interrupted at t = 0.059 s; partial outputs written" in err
     summary = json.loads(summary_path.read_text())
     assert summary["nmpc_solves"] == 3 and summary["fell"] is False
+    assert summary["interrupted"] is True and summary["stop_time"] == pytest.approx(0.059)
     log = WalkLog.load(log_path)
     assert log.n_samples == 60 and "KeyboardInterrupt" in log.meta["interrupted"]
 
@@ -484,15 +485,16 @@ def test_run_walk_with_a_bad_urdf_raises_model_error(tmp_path, edit, message):
 
 
 @pytest.mark.parametrize("argv, field", [
-    (["--push-torque", "400", "--push-start", "-1"], "push start"),
-    (["--push-torque", "nan"], "push_torque"),
-    (["--push-torque", "1e5"], "push_torque"),
-    (["--horizon", "201"], "n_p"),
-    (["--control-horizon", "0"], "n_c"),
-    (["--horizon", "3", "--control-horizon", "5"], "n_c (5) must be <= n_p (3)"),
-    (["--speed", "inf"], "desired_speed"),
-    (["--duration", "0"], "duration"),
-    (["--duration", "4000"], "duration"),
+    (["--push-torque", "400", "--push-start", "-1"], "--push-start must be >= 0 s"),
+    (["--push-torque", "nan"], "--push-torque must be finite"),
+    (["--push-torque", "1e5"], "--push-torque must be finite in [-5000, 5000] N m"),
+    (["--horizon", "201"], "--horizon must be an integer in [1, 200]"),
+    (["--control-horizon", "0"], "--control-horizon must be an integer in [1, 200]"),
+    (["--horizon", "3", "--control-horizon", "5"], "--control-horizon (5) must be <= --horizon (3)"),
+    (["--speed", "inf"], "--speed must be a finite number > 0"),
+    (["--duration", "0"], "--duration [s] must be"),
+    (["--duration", "4000"], "--duration [s] must be"),
+    (["--mu", "0"], "--mu must be"),
     (["--config", "no/such/file.toml"], "config file not found"),
 ])
 def test_cli_rejects_bad_options_with_exit_code_2(argv, field, capsys):

@@ -72,15 +72,16 @@ def test_cli_walk_writes_summary_and_log(tmp_path):
 
 
 @pytest.mark.parametrize("argv, field", [
-    (["--horizon", "0"], "n_p"),
-    (["--mode", "fixed", "--control-horizon", "11"], "n_c"),
-    (["--duration", "-1"], "duration"),
-    (["--push-torque", "400", "--push-duration", "-0.2"], "push duration"),
-    (["--speed", "nan"], "desired_speed"),
+    (["--horizon", "0"], "--horizon must be"),
+    (["--mode", "fixed", "--control-horizon", "11"], "--control-horizon (11) must be <= n_p (10)"),
+    (["--duration", "-1"], "--duration [s] must be"),
+    (["--push-torque", "400", "--push-duration", "-0.2"], "--push-duration [s] must be"),
+    (["--speed", "nan"], "--speed must be"),
 ])
-def test_cli_rejects_bad_input_naming_the_field(argv, field, capsys):
+def test_cli_rejects_bad_input_naming_the_option_typed(argv, field, capsys):
     assert main(["walk", "--quiet", *argv]) == 2
-    assert field in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert field in err and len(err.strip().splitlines()) == 1
 
 
 def test_toml_config_rejects_unknown_and_malformed(tmp_path):

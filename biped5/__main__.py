@@ -1,0 +1,7 @@
+"""``python -m biped5``: the same command line as the ``biped5`` script."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

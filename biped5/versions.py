@@ -1,0 +1,20 @@
+"""The versions a run was made with: bit-for-bit reruns need the same ones."""
+
+from __future__ import annotations
+
+from importlib import metadata
+
+#: Distributions whose versions decide a run's numbers (import name -> distribution name).
+DISTRIBUTIONS = {"biped5": "biped5", "pin": "pin", "proxsuite": "proxsuite", "numpy": "numpy"}
+
+
+def software_versions() -> dict[str, str]:
+    """{name: version} of biped5 and the libraries that compute a walk ("unknown" when a
+    distribution's metadata is missing, e.g. a source tree on ``PYTHONPATH``)."""
+    versions = {}
+    for name, distribution in DISTRIBUTIONS.items():
+        try:
+            versions[name] = metadata.version(distribution)
+        except metadata.PackageNotFoundError:
+            versions[name] = "unknown"
+    return versions

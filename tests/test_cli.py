@@ -1,0 +1,244 @@
+"""The command line as a user meets it (issue #12): outputs refused before the run, each
+output written on its own, errors in the user's words, configs that round-trip and
+reruns that are bit for bit, versions recorded."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import biped5
+from biped5 import NmpcConfig, PlantConfig, SqpSettings, WalkConfig, WalkLog, config_to_toml, load_config
+from biped5 import cli, scenario
+from biped5.cli import main
+from biped5.dynamics import Baumgarte
+from biped5.errors import ConfigError, ModelError
+from biped5.outputs import OutputError, check_output
+
+SHORT = "0.06"  # [s] three control steps: enough to compare logs sample by sample
+
+
+def forbid_running(monkeypatch):
+    """Any simulation now fails the test: the refusal must come before the run."""
+    def run_walk(*args, **kwargs):
+        raise AssertionError("the run started although an output was unwritable")
+
+    monkeypatch.setattr(scenario, "run_walk", run_walk)
+
+
+# ----------------------------------------------------------------- outputs checked first
+@pytest.mark.parametrize("option, value, reason", [
+    ("--log", "afile/w.npz", "afile is a file, not a folder"),
+    ("--summary-json", "afile/deeper/s.json", "is a file, not a folder"),
+    ("--record", "/proc/x.html", "cannot write in /proc"),
+    ("--plots", "afile/figs", "afile is a file, not a folder"),
+    ("--plots", "afile", "exists and is not a folder"),
+    ("--log", ".", "is a folder, a file name is needed"),
+])
+def test_an_unwritable_output_is_refused_in_one_line_before_the_run(monkeypatch, tmp_path, capsys, option,
+                                                                    value, reason):
+    if value.startswith("/proc") and not Path("/proc").is_dir():
+        pytest.skip("needs Linux /proc")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    forbid_running(monkeypatch)
+    start = time.perf_counter()
+    assert main(["walk", "--quiet", option, value]) == 2
+    err = capsys.readouterr().err
+    assert time.perf_counter() - start < 5.0
+    assert err.startswith(f"biped5: error: {option} {value}: ") and reason in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_missing_output_folders_are_allowed_and_probing_leaves_nothing_behind(tmp_path):
+    assert check_output(tmp_path / "new" / "deeper" / "w.npz", "--log") == tmp_path / "new" / "deeper" / "w.npz"
+    assert check_output(tmp_path / "figs", "--plots", folder=True) == tmp_path / "figs"
+    assert list(tmp_path.iterdir()) == []  # nothing created, no probe file left
+    assert check_output(None, "--log") is None
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write a read-only file")
+def test_a_read_only_existing_output_is_refused(tmp_path):
+    path = tmp_path / "w.npz"
+    path.write_text("old")
+    path.chmod(0o444)
+    with pytest.raises(OutputError, match="read-only"):
+        check_output(path, "--log")
+
+
+def test_one_failing_output_loses_no_other(monkeypatch, tmp_path, capsys):
+    import biped5.viz
+
+    def broken(log, path):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(biped5.viz, "record_html", broken)
+    log, summary = tmp_path / "w.npz", tmp_path / "s.json"
+    code = main(["walk", "--quiet", "--duration", SHORT, "--record", str(tmp_path / "w.html"),
+                 "--log", str(log), "--summary-json", str(summary)])
+    err = capsys.readouterr().err
+    assert code == 1 and "--record" in err and "disk full" in err
+    assert WalkLog.load(log).n_samples == 60 and json.loads(summary.read_text())["nmpc_solves"] == 3
+
+
+# ------------------------------------------------------------------ the user's words
+def test_every_walk_option_shows_its_default_and_every_numeric_one_its_unit(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["walk", "--help"])
+    assert info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for option in cli.WALK_OPTIONS:
+        at = text.index(" ".join(option.help.split()), text.index(option.flag + " "))
+        assert text[at + len(option.help):].startswith(" (default: "), option.flag
+        if option.type in (int, float):
+            assert "[" in option.help, f"{option.flag} states no unit"
+    for flag in ("--log", "--record", "--plots", "--summary-json"):
+        assert f"{flag} " in text
+    assert text.count("(default: not written)") == 4
+
+
+def test_version_and_python_dash_m():
+    out = subprocess.run([sys.executable, "-m", "biped5", "--version"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0
+    assert out.stdout.startswith(f"biped5 {biped5.__version__} (pin ") and "proxsuite" in out.stdout
+    bad = subprocess.run([sys.executable, "-m", "biped5", "walk", "--horizon", "0"], capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.strip() == "biped5: error: --horizon must be an integer in [1, 200], got 0"
+
+
+def test_a_toml_error_keeps_the_toml_name(tmp_path, capsys):
+    path = tmp_path / "c.toml"
+    path.write_text("[nmpc]\nn_p = 0\n")
+    assert main(["walk", "--quiet", "--config", str(path)]) == 2
+    assert "n_p must be an integer" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ configs and reruns
+def test_config_to_toml_round_trips_every_field_exactly(tmp_path):
+    config = WalkConfig(duration=2.5, push_torque=-137.25, push_start=0.1 + 0.2, hip_x=-0.0999999999999,
+                        nmpc=NmpcConfig(desired_speed=1 / 3, n_p=7, n_c=2, mode="fixed", predict_touchdown=False),
+                        sqp=SqpSettings(qp_eps_abs=3e-9, rti=True, max_iterations=1),
+                        plant=PlantConfig(stall_time=math.inf, baumgarte=Baumgarte(7.5, 1e-300), contact="ideal"))
+    path = tmp_path / "c.toml"
+    path.write_text(config_to_toml(config))
+    assert load_config(path) == config
+    assert load_config(path) != dataclasses.replace(config, duration=2.5000000000000004)  # the test can fail
+
+
+def test_config_refuses_a_none_toml_cannot_hold():
+    with pytest.raises(ConfigError, match="working_rows = None has no TOML form"):
+        config_to_toml(WalkConfig(sqp=SqpSettings(working_rows=None)))
+
+
+def test_biped5_config_prints_the_effective_config(capsys):
+    assert main(["config", "--speed", "0.25", "--horizon", "2", "--mu", "0.5"]) == 0
+    tomllib = pytest.importorskip("tomllib")
+    data = tomllib.loads(capsys.readouterr().out)
+    assert data["nmpc"]["desired_speed"] == 0.25 and data["nmpc"]["n_p"] == 2 and data["nmpc"]["n_c"] == 2
+    assert data["plant"]["friction_coefficient"] == data["nmpc"]["friction_coefficient"] == 0.5
+    assert set(data["nmpc"]) == {f.name for f in dataclasses.fields(NmpcConfig)}
+
+
+def test_a_relative_urdf_in_a_toml_is_taken_from_the_toml_folder(tmp_path, monkeypatch):
+    from biped5.model import default_urdf_path
+
+    folder = tmp_path / "robots"
+    folder.mkdir()
+    (folder / "mine.urdf").write_text(default_urdf_path().read_text())
+    (folder / "run.toml").write_text('urdf = "mine.urdf"\nduration = 0.5\n')
+    monkeypatch.chdir(tmp_path)  # not the TOML's folder
+    config = load_config(folder / "run.toml")
+    assert Path(config.urdf) == (folder / "mine.urdf").resolve()
+    assert biped5.load_model(config.urdf).total_mass == pytest.approx(biped5.load_model().total_mass)
+
+
+def double_pendulum_urdf() -> Path:
+    files = importlib.metadata.files("example-robot-data")
+    return Path(next(f for f in files if str(f).endswith("double_pendulum_description/urdf/double_pendulum.urdf"))
+                .locate())
+
+
+def test_urdf_option_names_the_missing_joints(monkeypatch, capsys):
+    forbid_running(monkeypatch)
+    assert main(["walk", "--quiet", "--urdf", str(double_pendulum_urdf())]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "missing: stance_ankle, stance_knee, stance_hip, swing_hip, swing_knee" in err
+    assert "unexpected: joint1, joint2" in err
+
+
+def test_a_urdf_without_the_frames_names_them(tmp_path):
+    from biped5.model import default_urdf_path
+
+    text = default_urdf_path().read_text().replace('"hip"', '"pelvis"')
+    path = tmp_path / "no_hip.urdf"
+    path.write_text(text)
+    with pytest.raises(ModelError, match="missing: hip"):
+        biped5.load_model(path)
+
+
+def same_log(a: WalkLog, b: WalkLog) -> bool:
+    """Bit for bit, every array but the wall-clock timings."""
+    keys = set(a.arrays) | set(b.arrays)
+    return all(key.endswith("_ms") or np.array_equal(a.arrays[key], b.arrays[key]) for key in keys)
+
+
+@pytest.mark.slow
+def test_config_and_config_from_rerun_a_walk_bit_for_bit(tmp_path, capsys):
+    opts = ["--duration", "0.5", "--speed", "0.27", "--mode", "fixed", "--push-torque", "30", "--push-start", "0.1"]
+    original, from_toml, from_log = (tmp_path / n for n in ("a.npz", "b.npz", "c.npz"))
+    assert main(["walk", "--quiet", *opts, "--log", str(original)]) == 0
+    capsys.readouterr()
+    assert main(["config", *opts]) == 0
+    toml = tmp_path / "a.toml"
+    toml.write_text(capsys.readouterr().out)
+    assert main(["walk", "--quiet", "--config", str(toml), "--log", str(from_toml)]) == 0
+    assert main(["walk", "--quiet", "--config-from", str(original), "--log", str(from_log)]) == 0
+    logs = [WalkLog.load(p) for p in (original, from_toml, from_log)]
+    assert logs[0].n_samples > 200 and same_log(logs[0], logs[1]) and same_log(logs[0], logs[2])
+    assert logs[0].meta["config"] == logs[2].meta["config"]
+    # and the comparison can fail: another speed gives another walk
+    assert main(["walk", "--quiet", "--config-from", str(original), "--speed", "0.3", "--log", str(from_log)]) == 0
+    assert not same_log(logs[0], WalkLog.load(from_log))
+
+
+def test_walk_config_from_a_pipe_works(tmp_path):
+    """``biped5 walk --config <(biped5 config OPTS)`` reads a pipe, not a regular file."""
+    read, write = os.pipe()
+    os.write(write, config_to_toml(WalkConfig(duration=0.75)).encode())
+    os.close(write)
+    try:
+        assert load_config(f"/dev/fd/{read}").duration == 0.75
+    finally:
+        os.close(read)
+
+
+def test_log_and_summary_record_the_versions(tmp_path):
+    log_path, summary_path = tmp_path / "w.npz", tmp_path / "s.json"
+    assert main(["walk", "--quiet", "--duration", SHORT, "--log", str(log_path), "--summary-json",
+                 str(summary_path)]) == 0
+    expected = {name: importlib.metadata.version(name) for name in ("pin", "proxsuite", "numpy")}
+    for versions in (WalkLog.load(log_path).meta["versions"], json.loads(summary_path.read_text())["versions"]):
+        assert {k: versions[k] for k in expected} == expected and versions["biped5"] == biped5.__version__
+    summary = json.loads(summary_path.read_text())
+    assert summary["interrupted"] is False and summary["stop_time"] == pytest.approx(0.059)
+
+
+def test_config_from_a_file_that_is_not_a_log_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "x.npz"
+    bad.write_text("not a zip")
+    assert main(["walk", "--quiet", "--config-from", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "is not a biped5 log" in err and len(err.strip().splitlines()) == 1
+    assert main(["walk", "--quiet", "--config-from", str(tmp_path / "none.npz")]) == 2
+    assert "log file not found" in capsys.readouterr().err
