@@ -1,6 +1,6 @@
 """Timing of the dynamics kernels and of the plant (a script, not a test).
 
-Usage: python benchmarks/bench_dynamics.py [--repeat N]
+Usage: python benchmarks/bench_dynamics.py [--repeat N] [--json PATH]
 
 Prints microseconds per call (best of N timeit repeats, each auto-ranged to >= 0.2 s) of
 the SSP and DSP forward dynamics with and without derivatives, and the wall time to
@@ -10,6 +10,7 @@ simulate 1 s of the plant in DSP (PD + gravity compensation) and in SSP (zero to
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import platform
@@ -58,6 +59,7 @@ def wall_seconds(fun, repeat: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5, help="timeit repeats (best is reported)")
+    parser.add_argument("--json", type=Path, metavar="PATH", help="also write the figures as JSON")
     args = parser.parse_args()
     repeat = max(args.repeat, 1)
 
@@ -110,16 +112,23 @@ def main() -> None:
 
     print(f"biped5 dynamics benchmark  (python {platform.python_version()}, pinocchio {pin.__version__}, "
           f"numpy {np.__version__}, {os.cpu_count()} CPUs, best of {repeat})")
+    kernel_us = {name: per_call_us(fun, repeat) for name, fun in kernels}
     print(f"{'kernel':40s} {'us/call':>10s}")
     print("-" * 51)
-    for name, fun in kernels:
-        print(f"{name:40s} {per_call_us(fun, repeat):10.1f}")
+    for name, us in kernel_us.items():
+        print(f"{name:40s} {us:10.1f}")
     print()
+    sim_repeat = max(1, min(repeat, 3))
+    plant_s = {"DSP, PD + gravity compensation": wall_seconds(lambda: run(pd, dsp_state), sim_repeat),
+               "SSP, zero torque": wall_seconds(lambda: run(lambda t, s: np.zeros(5), ssp_state), sim_repeat)}
     print(f"{'plant, 1 s simulated, 1 kHz RK4':40s} {'wall s':>10s}")
     print("-" * 51)
-    sim_repeat = max(1, min(repeat, 3))
-    print(f"{'DSP, PD + gravity compensation':40s} {wall_seconds(lambda: run(pd, dsp_state), sim_repeat):10.3f}")
-    print(f"{'SSP, zero torque':40s} {wall_seconds(lambda: run(lambda t, s: np.zeros(5), ssp_state), sim_repeat):10.3f}")
+    for name, seconds in plant_s.items():
+        print(f"{name:40s} {seconds:10.3f}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"kernel_us": kernel_us, "plant_wall_s_per_simulated_s": plant_s,
+                                         "repeat": repeat, "pinocchio": pin.__version__}, indent=2))
 
 
 def swinging_leg_state(biped):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import re
 import sys
 from pathlib import Path
@@ -185,17 +186,26 @@ def cmd_config(args) -> int:
 
 def cmd_push_limit(args) -> int:
     from .nmpc import NmpcConfig
+    from .outputs import check_output
     from .plant import PlantConfig
     from .scenario import WalkConfig, largest_survivable_push
 
     config = WalkConfig(duration=args.duration, push_torque=args.sign * 1.0, push_start=args.push_start,
                         push_duration=args.push_duration, nmpc=NmpcConfig(mode=args.mode),
                         plant=PlantConfig(contact=args.contact))
+    check_output(args.json, "--json")
     best, runs = largest_survivable_push(config, args.high, args.tolerance)
     for magnitude, fell in runs:
         print(f"  {args.sign * magnitude:8.1f} N m: {'fell' if fell else 'walked'}")
     print(f"{args.mode}, {args.contact} contact: largest survived push {args.sign * best:.1f} N m "
           f"(onset {args.push_start} s, {args.push_duration} s long, within {args.tolerance} N m)")
+    if args.json:
+        report = {"mode": args.mode, "contact": args.contact, "sign": args.sign, "push_start": args.push_start,
+                  "push_duration": args.push_duration, "tolerance": args.tolerance, "high": args.high,
+                  "largest_survived": args.sign * best,
+                  "runs": [{"torque": args.sign * m, "fell": fell} for m, fell in runs]}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report, indent=2))
     return 0
 
 
@@ -268,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     limit.add_argument("--tolerance", type=float, default=25.0, metavar="NM", help="bisection resolution [N m]")
     limit.add_argument("--sign", type=float, choices=(1.0, -1.0), default=1.0, help="+1 forward, -1 backward push")
     limit.add_argument("--contact", choices=("physical", "ideal"), default="physical", help="plant contact model")
+    limit.add_argument("--json", type=Path, metavar="PATH.json", help="the bisection's runs and result (default: not written)")
     limit.set_defaults(func=cmd_push_limit)
     plot = sub.add_parser("plot", help="replot saved logs (one, or several overlaid)", formatter_class=HelpFormatter)
     plot.add_argument("logs", nargs="+", metavar="LOG.npz", help="logs written by walk --log")

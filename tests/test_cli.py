@@ -242,3 +242,27 @@ def test_config_from_a_file_that_is_not_a_log_is_one_line(tmp_path, capsys):
     assert "is not a biped5 log" in err and len(err.strip().splitlines()) == 1
     assert main(["walk", "--quiet", "--config-from", str(tmp_path / "none.npz")]) == 2
     assert "log file not found" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_real_ctrl_c_exits_130_with_readable_partial_outputs(tmp_path):
+    """SIGINT to a running ``python -m biped5 walk``, as a terminal's Ctrl-C sends it."""
+    import signal
+
+    log_path, summary_path = tmp_path / "w.npz", tmp_path / "s.json"
+    process = subprocess.Popen([sys.executable, "-m", "biped5", "walk", "--duration", "60", "--quiet",
+                                "--log", str(log_path), "--summary-json", str(summary_path)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(6.0)  # imports, then a second or so of walking
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 130, err
+    assert "Traceback" not in err and err.strip().startswith("biped5: interrupted at t = ")
+    assert len(err.strip().splitlines()) == 1
+    summary = json.loads(summary_path.read_text())
+    log = WalkLog.load(log_path)
+    assert summary["interrupted"] is True and 0 < summary["stop_time"] < 60
+    assert log.n_samples > 0 and log.t[-1] == pytest.approx(summary["stop_time"]) and "KeyboardInterrupt" in log.meta["interrupted"]

@@ -1,0 +1,418 @@
+"""Rewrite the README's results and benchmark tables, docs/robustness.md's tables and the
+docs figures from fresh runs, so that numbers and code cannot drift apart.
+
+Usage (from the repository root, with biped5 installed):
+
+    python docs/regenerate.py                 # every run (~40 min on 2 cores), then render
+    python docs/regenerate.py --only walk bench   # rerun some jobs, keep the others' results
+    python docs/regenerate.py --resume        # rerun only the jobs without a result yet
+    python docs/regenerate.py --render        # no run: re-render from docs/results.json
+
+Each job is a documented command (the README's "command" column is its text) run as a
+subprocess that writes JSON; the results of every job go to ``docs/results.json`` (its
+``command`` and wall time too), and the marked blocks of the README and of
+docs/robustness.md (``<!-- generated: NAME -->`` ... ``<!-- end generated: NAME -->``)
+are rendered from that file alone; ``tests/test_docs.py`` holds the files to it. Runs are
+deterministic, so a fresh run reproduces every figure except wall-clock timings, which move
+with the machine's load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import dataclasses
+import datetime
+import json
+import math
+import os
+import re
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "docs" / "results.json"
+FIGURES = Path("docs") / "figures"
+WORK = Path("out") / "regenerate"
+DOCUMENTS = {"README.md": ("results", "benchmarks"), "docs/robustness.md": ("robustness",)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One documented command; ``{json}`` / ``{work}`` in its arguments are filled in."""
+
+    name: str
+    commands: tuple[tuple[str, ...], ...]
+    alone: bool = False  # timing or its own parallelism: run with nothing beside it
+
+    def argvs(self, work: Path) -> list[list[str]]:
+        fill = {"json": str(work / f"{self.name}.json"), "work": str(work)}
+        return [[part.format(**fill) for part in command] for command in self.commands]
+
+    def shown(self) -> str:
+        """The command as the docs show it (no output paths)."""
+        texts = []
+        for command in self.commands:
+            parts, skip = [], False
+            for part in command:
+                if skip:
+                    skip = False
+                    continue
+                if part in ("--summary-json", "--json", "--log", "--out") and "{" in command[command.index(part) + 1]:
+                    skip = True
+                    continue
+                if part != "--quiet":
+                    parts.append(part)
+            texts.append(shlex.join(parts))
+        return " && ".join(texts)
+
+
+def _walk(name: str, *options: str) -> Job:
+    return Job(name, (("biped5", "walk", "--quiet", *options, "--summary-json", "{json}"),))
+
+
+def _limit(name: str, *options: str) -> Job:
+    return Job(name, (("biped5", "push-limit", *options, "--json", "{json}"),))
+
+
+JOBS = (
+    _walk("paper_walk"),
+    _walk("walk", "--duration", "20"),
+    _walk("walk_ideal", "--duration", "10", "--contact", "ideal"),
+    _walk("speed_0.2", "--duration", "10", "--speed", "0.2"),
+    _walk("speed_0.4", "--duration", "10", "--speed", "0.4"),
+    _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
+    _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
+    _walk("push_adaptive_ideal", "--duration", "3.5", "--push-torque", "400", "--contact", "ideal"),
+    _walk("push_fixed_ideal", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed", "--contact", "ideal"),
+    _limit("limit_adaptive", "--mode", "adaptive"),
+    _limit("limit_fixed", "--mode", "fixed"),
+    _limit("limit_adaptive_ideal", "--mode", "adaptive", "--contact", "ideal"),
+    _limit("limit_fixed_ideal", "--mode", "fixed", "--contact", "ideal"),
+    _limit("limit_adaptive_backward", "--mode", "adaptive", "--sign", "-1"),
+    _limit("limit_fixed_backward", "--mode", "fixed", "--sign", "-1"),
+    Job("long_walk", (("biped5", "long-walk", "--quiet", "--duration", "60", "--json", "{json}"),)),
+    Job("mismatch", (("biped5", "mismatch", "--quiet", "--duration", "6", "--json", "{json}"),)),
+    Job("figures", (("biped5", "walk", "--quiet", "--duration", "10", "--summary-json", "{json}",
+                     "--log", "{work}/figures.npz"),
+                    ("biped5", "plot", "{work}/figures.npz", "--out", str(FIGURES)))),
+    Job("sweep", (("biped5", "sweep", "--quiet", "--grid", "paper", "--out", "{work}/sweep", "--json", "{json}",
+                   "--png", str(FIGURES / "push_envelope.png")),), alone=True),
+    Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
+    Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
+)
+
+
+# ------------------------------------------------------------------------- running
+def _executable(name: str) -> str:
+    """The biped5 / python of the interpreter running this script (its venv)."""
+    if name == "python":
+        return sys.executable
+    beside = Path(sys.executable).with_name(name)
+    return str(beside) if beside.exists() else name
+
+
+def run_job(job: Job, work: Path) -> dict:
+    """Run a job's commands; its JSON result with the command shown and the wall time."""
+    start = time.perf_counter()
+    for argv in job.argvs(work):
+        completed = subprocess.run([_executable(argv[0]), *argv[1:]], cwd=ROOT, capture_output=True, text=True)
+        if completed.returncode != 0:
+            tail = "\n".join(completed.stderr.strip().splitlines()[-5:])
+            raise RuntimeError(f"{job.name}: `{shlex.join(argv)}` exited {completed.returncode}: {tail}")
+    result = json.loads((ROOT / work / f"{job.name}.json").read_text())
+    return {"command": job.shown(), "wall_s": round(time.perf_counter() - start, 1), "code": _code_version(),
+            "result": result}
+
+
+def _code_version() -> dict:
+    def git(*args):
+        out = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+
+
+def run_jobs(jobs: list[Job], results: dict, work: Path, workers: int = 2) -> None:
+    """Run the jobs (two side by side, the ``alone`` ones by themselves); each result is
+    saved into ``results`` and docs/results.json as soon as it is in, so an interrupted
+    regeneration loses only the jobs still running."""
+    (ROOT / work).mkdir(parents=True, exist_ok=True)
+
+    def take(job: Job, future: cf.Future) -> None:
+        try:
+            results["jobs"][job.name] = future.result()
+            print(f"  {job.name}: {results['jobs'][job.name]['wall_s']:.0f} s", file=sys.stderr, flush=True)
+        except Exception as error:  # keep going: the other jobs' results stay good
+            print(f"  {job.name}: FAILED ({error})", file=sys.stderr, flush=True)
+        save_results(results)
+
+    shared = [j for j in jobs if not j.alone]
+    with cf.ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(run_job, job, work): job for job in shared}
+        for future in cf.as_completed(futures):
+            take(futures[future], future)
+    for job in (j for j in jobs if j.alone):
+        with cf.ThreadPoolExecutor(max_workers=1) as pool:
+            take(job, pool.submit(run_job, job, work))
+
+
+def save_results(results: dict) -> None:
+    results["generated"] = datetime.date.today().isoformat()
+    tmp = RESULTS.with_suffix(".tmp")
+    tmp.write_text(json.dumps(results, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    os.replace(tmp, RESULTS)
+
+
+def load_results() -> dict:
+    return json.loads(RESULTS.read_text()) if RESULTS.is_file() else {"jobs": {}}
+
+
+# ------------------------------------------------------------------------ rendering
+def _f(value, spec: str = ".3f", missing: str = "-") -> str:
+    return missing if value is None else format(value, spec)
+
+
+def _outcome(s: dict) -> str:
+    if s["fell"]:
+        return f"falls at {s['fall_time']:.3f} s: {s['fall_reason']}"
+    return f"walks, {len(s['step_lengths'])} steps"
+
+
+def _steps(s: dict) -> str:
+    lengths = s["step_lengths"]
+    if not lengths:
+        return "no step"
+    rest = lengths[1:] or lengths
+    mean = sum(rest) / len(rest)
+    std = math.sqrt(sum((x - mean) ** 2 for x in rest) / len(rest))
+    return f"{min(lengths):.3f}-{max(lengths):.3f} m, {mean:.3f} +- {std:.3f} m after the first"
+
+
+def _cone(s: dict) -> str:
+    from biped5 import PlantConfig
+
+    held = (s["normal_force_min"]["stance"] >= 0 and (s["normal_force_min"]["rear"] or 0) >= 0
+            and s["friction_ratio_max"] <= PlantConfig().friction_coefficient and s["cop_margin_min"] >= 0)
+    return (f"{'held' if held else 'NOT held'}: Fn >= {s['normal_force_min']['stance']:.0f} N (stance), "
+            f">= {_f(s['normal_force_min']['rear'], '.0f')} N (rear), friction ratio <= {s['friction_ratio_max']:.3f}, "
+            f"CoP >= {1e3 * s['cop_margin_min']:.0f} mm inside the sole")
+
+
+def _landings(s: dict) -> str:
+    n = len(s["step_lengths"])
+    return (f"<= {_f(s['landing_speed_max'], '.2f')} m/s, impulse friction ratio <= "
+            f"{_f(s['impact_friction_ratio_max'], '.2f')}, {s['impacts_to_ssp']} of {n} landings to SSP at once")
+
+
+def _limits(s: dict) -> str:
+    return (f"torques <= {s['max_abs_torque']:.0f} N m, hip [{s['hip_height_min']:.3f}, {s['hip_height_max']:.3f}] m, "
+            f"torso [{math.degrees(s['torso_angle_min']):.1f}, {math.degrees(s['torso_angle_max']):.1f}] deg, "
+            f"swing foot <= {_f(s['swing_height_max'])} m, CoM margin >= {s['com_support_margin_min']:.3f} m")
+
+
+def _speed_run(s: dict, command: str) -> str:
+    speed = f"{s['mean_speed']:.3f} m/s"
+    return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then)"
+                                if s["fell"] else f"walks at {speed}"))
+
+
+def _after_push(s: dict, push_start: float) -> str:
+    if s["fell"]:
+        return _outcome(s)
+    after = [x for x, t in zip(s["step_lengths"], s["step_times"]) if t > push_start]
+    return "survives" + (f", next step {after[0]:.3f} m" if after else "")
+
+
+def _nmpc(s: dict) -> str:
+    t = s["nmpc_ms"]
+    return f"median {t['median']:.1f} ms, p95 {t['p95']:.0f} ms, max {t['max'] / 1e3:.2f} s"
+
+
+def _limit(job: dict) -> str:
+    return f"{job['result']['largest_survived']:+.1f} N m"
+
+
+def render_results(jobs: dict) -> str:
+    r = {name: job["result"] for name, job in jobs.items()}
+    c = {name: job["command"] for name, job in jobs.items()}
+    walk, ideal = r["walk"], r["walk_ideal"]
+    sweep = r["sweep"]
+    counts = {m: sweep["counts"][m]["survived"] for m in sweep["counts"]}
+    forward = {m: max((v["positive"] or 0) for v in slots.values()) for m, slots in sweep["max_survivable"].items()}
+    longw = r["long_walk"]
+    steady = longw["steady"]["step_length"]
+    rows = [
+        ("undisturbed walk", "2 steps shown", f"20 s: {_outcome(walk)}", f"10 s: {_outcome(ideal)}",
+         f"`{c['walk']}` (`{c['walk_ideal']}`)"),
+        ("step length", "0.43 m", _steps(walk), _steps(ideal), "same"),
+        ("forward speed (command 0.3 m/s)", "~0.3 m/s", f"{walk['mean_speed']:.3f} m/s", f"{ideal['mean_speed']:.3f} m/s",
+         "same"),
+        ("contact cone, every 1 ms sample", "(pinned ankles)", _cone(walk), _cone(ideal), "same"),
+        ("landings", "-", _landings(walk), _landings(ideal), "same"),
+        ("limits (SPEC 3)", "held", _limits(walk), _limits(ideal), "same"),
+        ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in ("speed_0.2", "speed_0.4")), "-", "as shown"),
+        ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
+         _after_push(r["push_adaptive"], 1.46), _after_push(r["push_adaptive_ideal"], 1.46),
+         f"`{c['push_adaptive']}` (`... --contact ideal`)"),
+        ("paper push, fixed step", "falls", _after_push(r["push_fixed"], 1.46), _after_push(r["push_fixed_ideal"], 1.46),
+         f"`{c['push_fixed']}`"),
+        ("largest push survived at 1.46 s, forward (+)", "-",
+         f"adaptive {_limit(jobs['limit_adaptive'])}, fixed {_limit(jobs['limit_fixed'])}",
+         f"adaptive {_limit(jobs['limit_adaptive_ideal'])}, fixed {_limit(jobs['limit_fixed_ideal'])}",
+         "`biped5 push-limit --mode M [--contact ideal]`"),
+        ("largest push survived at 1.46 s, backward (-)", "-",
+         f"adaptive {_limit(jobs['limit_adaptive_backward'])}, fixed {_limit(jobs['limit_fixed_backward'])}", "-",
+         "`biped5 push-limit --mode M --sign -1`"),
+        (f"push envelope, {len(sweep['torques'])} torques x {sweep['dsp_onsets'] + sweep['ssp_onsets']} phase-matched onsets",
+         "-", "survived: " + ", ".join(f"{m} {n} of {sum(sweep['counts'][m].values())}" for m, n in counts.items())
+         + "; largest forward push survived in any slot: " + ", ".join(f"{m} {v:+.0f} N m" for m, v in forward.items())
+         + " ([docs/robustness.md](docs/robustness.md))", "-", f"`{c['sweep']}`"),
+        ("60 s walk", "-", (_outcome(longw) if longw["fell"] else "no fall")
+         + f", {longw['n_steps']} steps, {_f(steady['mean'], '.4f')} +- {_f(steady['std'], '.4f')} m (steady), "
+         f"{longw['mean_speed']:.3f} m/s", "-", f"`{c['long_walk']}`"),
+        ("NMPC time per control step (closed loop)", "0.2 s (MATLAB)", _nmpc(walk), _nmpc(ideal),
+         f"`{c['walk']}` (`{c['walk_ideal']}`)"),
+    ]
+    lines = ["| quantity | paper | biped5, physical contact | biped5, ideal contact | command |", "|---|---|---|---|---|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    paper = r["paper_walk"]
+    lines += ["", f"The paper's 3 s scenario without the push (`{c['paper_walk']}`, the golden run the tests "
+              f"rerun): {_outcome(paper)}, steps {', '.join(f'{x:.3f}' for x in paper['step_lengths'])} m, "
+              f"{paper['mean_speed']:.3f} m/s."]
+    return "\n".join(lines)
+
+
+def render_benchmarks(jobs: dict) -> str:
+    b, d = jobs["bench"]["result"], jobs["bench_dynamics"]["result"]
+    q, s, p = b["qp_replay"], b["scenario"], b["profile"]
+    goal = {k: ("met" if g["met"] else "**missed**") for k, g in b["goals"].items()}
+    lines = [f"`{jobs['bench']['command']}` ({jobs['bench']['wall_s']:.0f} s on the code of "
+             f"{(b.get('code') or {}).get('commit', '?')[:10]}) measures in one process: NMPC solves on "
+             f"{b['recording']['states']} states recorded from the undisturbed walk, full SQP and real-time "
+             "iteration (RTI) on ProxSuite against SciPy SLSQP on the same NLP with the same analytical "
+             "derivatives; every QP of those solves replayed on ProxQP cold and warm and on the optional "
+             "backends installed; the closed loop; horizon scaling; a profile.", "",
+             "| solver | median | p95 | p99 | max [ms] | vs SLSQP |", "|---|---|---|---|---|---|"]
+    for key, label in (("sqp_ms", "SQP (ProxQP, to convergence)"), ("rti_ms", "RTI (one QP)"), ("slsqp_ms", "SciPy SLSQP")):
+        t = b[key]
+        lines.append(f"| {label} | {t['median']:.1f} | {t['p95']:.1f} | {t['p99']:.1f} | {t['max']:.1f} | "
+                     f"{b['slsqp_ms']['median'] / t['median']:.1f}x |")
+    lines += ["", f"| QP replay ({q['qps']} QPs, {min(q['variables'])}-{max(q['variables'])} variables x "
+              f"{q['rows'][0]}-{q['rows'][1]} rows, {q['elastic']} elastic) | median [ms] | p95 | "
+              "max torque diff to ProxQP cold [N m] |", "|---|---|---|---|"]
+    for name, backend in q["backends"].items():
+        diff = backend["torque_diff"]
+        lines.append(f"| {name} | {backend['solve_ms']['median']:.2f} | {backend['solve_ms']['p95']:.2f} | "
+                     f"{_f(diff and diff['max'], '.4f')} |")
+    lines += ["", "| issue 10 goal | measured | bound | |", "|---|---|---|---|"]
+    for key, g in b["goals"].items():
+        lines.append(f"| {key} | {_f(g['value'], '.4g')} {g['unit']} | {g['sense']} {g['bound']:g} | {goal[key]} |")
+    cold = q["cold_reference_error"]
+    lines += ["", f"The torque difference's resolution: ProxQP cold at eps_abs against itself at eps_abs / 100 "
+              f"differs by up to {_f(cold and cold['max'], '.4f')} N m. SQP and SLSQP reach the same optimum "
+              f"where both meet every constraint (relative merit difference median {b['optimum_rel_diff']:.1e}, "
+              f"max {b['optimum_rel_diff_max']:.1e}; SQP lower or equal on "
+              f"{100 * b['sqp_lower_merit_fraction']:.0f} % of the states). Closed loop: the 3 s paper scenario"
+              + (f" (the push ends it at {s['fall_time']:.2f} s)" if s["fell"] else "")
+              + f" runs at real-time factor {s['realtime_factor']:.2f} ({s['simulated_s']:.2f} s simulated in "
+              f"{s['wall_s']:.2f} s).", "",
+              f"**Where the time goes** (cProfile, {p['solves']} SQP solves): QP solve {100 * p['qp_solve']:.0f} %, "
+              f"outputs/costs/constraint rows {100 * p['outputs_and_constraints']:.0f} %, rollout and sensitivity "
+              f"chain {100 * p['rollout_and_sensitivities']:.0f} %, Pinocchio dynamics {100 * p['dynamics']:.0f} %, "
+              f"QP assembly {100 * p['qp_assembly']:.0f} %. Per solve: {p['calls_per_solve']['qp_step']:.0f} SQP "
+              f"iterations, {p['calls_per_solve']['qp_solve']:.0f} QP solves, {p['calls_per_solve']['evaluate']:.0f} "
+              f"evaluations at {p['profiled_ms_per_call']['evaluate']:.1f} ms (profiled).", ""]
+    k, plant = d["kernel_us"], d["plant_wall_s_per_simulated_s"]
+    lines.append(f"`{jobs['bench_dynamics']['command']}` (per-call cost, best of {d['repeat']}): DSP on "
+                 f"`pin.constraintDynamics` {k['DSP constrained_acceleration']:.1f} us "
+                 f"({k['DSP constrained_acceleration derivs']:.1f} us with derivatives) against "
+                 f"{k['DSP numpy KKT reference']:.1f} us ({k['DSP numpy KKT reference derivs']:.1f} us) for the numpy "
+                 f"KKT reference, SSP ABA {k['SSP free_acceleration (ABA)']:.1f} us "
+                 f"({k['SSP free_acceleration_derivatives']:.1f} us with derivatives); 1 s of plant simulation "
+                 f"{plant['DSP, PD + gravity compensation']:.2f} s wall in DSP, {plant['SSP, zero torque']:.2f} s in SSP.")
+    return "\n".join(lines)
+
+
+def render_robustness(jobs: dict) -> str:
+    from biped5.sweep import mismatch_markdown, sweep_markdown
+
+    sweep, cycles = jobs["sweep"]["result"], []
+    for mode, g in sweep["gait"].items():
+        period = g["next_impact"] - g["impact"]
+        cycles.append(f"{mode} {g['impact']:.3f} -> {g['next_impact']:.3f} s (period {period:.3f} s, "
+                      f"DSP {(g['liftoff'] - g['impact']) / period:.0%})")
+    longw = jobs["long_walk"]["result"]
+    L, T = longw["steady"]["step_length"], longw["steady"]["step_period"]
+    return "\n".join([
+        f"**Push envelope** (`{jobs['sweep']['command']}`, {sweep['contact']} contact, {jobs['sweep']['wall_s']:.0f} s "
+        f"wall): a {sweep['push_duration']} s push on joint 1, onsets spread over one cycle of each mode's own "
+        f"undisturbed walk, slot by slot; torques {', '.join(f'{t:+g}' for t in sweep['torques'])} N m. "
+        f"The cycles: {'; '.join(cycles)}.", "",
+        "![push envelope](figures/push_envelope.png)", "",
+        sweep_markdown(sweep).rstrip("\n"), "",
+        f"**Long walk** (`{jobs['long_walk']['command']}`, {jobs['long_walk']['wall_s']:.0f} s wall): "
+        + (_outcome(longw) if longw["fell"] else "**no fall**")
+        + f", {longw['n_steps']} steps of {_f(L['mean'], '.4f')} +- {_f(L['std'], '.4f')} m "
+        f"({_f(L['min'], '.3f')}-{_f(L['max'], '.3f')} m, the first {longw['steady']['skipped_steps']} left out), "
+        f"period {_f(T['mean'], '.3f')} +- {_f(T['std'], '.3f')} s, {longw['mean_speed']:.3f} m/s.", "",
+        f"**Model mismatch** (`{jobs['mismatch']['command']}`: the plant's model changed, the controller's nominal):", "",
+        mismatch_markdown(jobs["mismatch"]["result"]["cases"]).rstrip("\n"),
+    ])
+
+
+RENDERERS = {"results": render_results, "benchmarks": render_benchmarks, "robustness": render_robustness}
+
+
+def block_pattern(name: str) -> re.Pattern:
+    return re.compile(rf"(<!-- generated: {name} [^>]*-->\n)(.*?)(\n<!-- end generated: {name} -->)", re.S)
+
+
+def render_document(text: str, blocks: tuple[str, ...], jobs: dict) -> str:
+    """The document with each marked block replaced by its rendering."""
+    for name in blocks:
+        pattern = block_pattern(name)
+        if not pattern.search(text):
+            raise SystemExit(f"no '<!-- generated: {name} ... -->' block to fill")
+        body = RENDERERS[name](jobs)
+        text = pattern.sub(lambda m: m.group(1) + body + m.group(3), text)
+    return text
+
+
+def render_all(results: dict) -> dict[str, str]:
+    """{document path: its text re-rendered from ``results``}."""
+    return {path: render_document((ROOT / path).read_text(), blocks, results["jobs"])
+            for path, blocks in DOCUMENTS.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--only", nargs="+", choices=[j.name for j in JOBS], metavar="JOB",
+                        help=f"rerun these jobs only: {', '.join(j.name for j in JOBS)}")
+    parser.add_argument("--resume", action="store_true", help="rerun only the jobs docs/results.json lacks")
+    parser.add_argument("--render", action="store_true", help="no run: re-render from docs/results.json")
+    parser.add_argument("--work", type=Path, default=WORK, help="folder for the jobs' own outputs")
+    parser.add_argument("--workers", type=int, default=2, help="jobs run side by side")
+    args = parser.parse_args(argv)
+    results = load_results()
+    if not args.render:
+        jobs = [j for j in JOBS if (args.only is None or j.name in args.only)
+                and not (args.resume and j.name in results["jobs"])]
+        print(f"running {len(jobs)} jobs: {', '.join(j.name for j in jobs)}", file=sys.stderr, flush=True)
+        run_jobs(jobs, results, args.work, args.workers)
+    missing = [j.name for j in JOBS if j.name not in results["jobs"]]
+    if missing:
+        print(f"not rendered: no result yet for {', '.join(missing)}", file=sys.stderr)
+        return 1
+    for path, text in render_all(results).items():
+        (ROOT / path).write_text(text)
+        print(f"rendered {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
