@@ -43,6 +43,7 @@ __all__ = [
     "sample_state",
     "static_html",
     "record_html",
+    "animate",
     "play",
     "show_in_notebook",
 ]
@@ -336,6 +337,34 @@ def _animation(
     return Animation(clips=clips, default_framerate=fps)
 
 
+def animate(
+    viewer: meshcat.Visualizer,
+    log: WalkLog,
+    fps: float = 50,
+    follow: bool = True,
+    speed: float = 1.0,
+    repetitions: float = 1,
+) -> None:
+    """Draw the log in a viewer and load its animation, which the browser then plays.
+
+    Args:
+        viewer: a Meshcat visualizer.
+        log: the walk.
+        fps: animation frames per second of simulated time [1/s].
+        follow: the camera follows the CoM; otherwise it frames the whole walk.
+        speed: simulated seconds per wall-clock second.
+        repetitions: how many times the walk plays (``float("inf")``: endlessly).
+    """
+    if speed <= 0:
+        raise ValueError(f"speed must be positive, got {speed}")
+    _draw_scene(viewer, log, follow)
+    animation = _animation(viewer, log, fps, follow)
+    if speed != 1:
+        for clip in animation.clips.values():
+            clip.fps = fps * speed  # keyframe k still shows simulated time k / fps
+    viewer.set_animation(animation, play=True, repetitions=repetitions)
+
+
 def play(
     log: WalkLog,
     viewer: meshcat.Visualizer | None = None,
@@ -392,8 +421,7 @@ def static_html(
     """
     recorder = _CommandRecorder()
     viewer = meshcat.Visualizer(window=recorder)
-    _draw_scene(viewer, log, follow)
-    viewer.set_animation(_animation(viewer, log, fps, follow), play=True, repetitions=1)
+    animate(viewer, log, fps, follow)
     packed = [
         base64.b64encode(umsgpack.packb(c, force_float_precision="single")).decode("ascii")
         for c in recorder.commands
@@ -454,8 +482,7 @@ def show_in_notebook(
         An ``IPython.display.HTML`` object.
     """
     if viewer is not None:
-        _draw_scene(viewer, log, follow)
-        viewer.set_animation(_animation(viewer, log, fps, follow), play=True, repetitions=1)
+        animate(viewer, log, fps, follow)
         return viewer.jupyter_cell(height=height)
     from IPython.display import HTML
 

@@ -298,6 +298,18 @@ def test_play_in_a_meshcat_server(walk_log):
         viewer.window.server_proc.wait()
 
 
+def test_animate_loops_at_the_asked_speed(walk_log):
+    window = FakeWindow()
+    viz.animate(meshcat.Visualizer(window=window), walk_log, fps=50, speed=2.0,
+                repetitions=float("inf"))
+    command = window.commands[-1]
+    assert command["type"] == "set_animation"
+    assert command["options"] == {"play": True, "repetitions": float("inf")}
+    assert {a["clip"]["fps"] for a in command["animations"]} == {100.0}
+    with pytest.raises(ValueError):
+        viz.animate(meshcat.Visualizer(window=window), walk_log, speed=-1.0)
+
+
 CHROMIUM_FLAGS = [
     "--headless",
     "--no-sandbox",
