@@ -131,9 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("logs", nargs="+", metavar="LOG.npz")
     plot.add_argument("--out", type=Path, default=Path("figs"))
     plot.set_defaults(func=cmd_plot)
-    from . import bench, sweep  # each module adds its own subcommand
+    from . import bench, live, sweep  # each module adds its own subcommand
 
-    for module in (bench, sweep):
+    for module in (bench, live, sweep):
         module.add_subcommand(sub)
     return parser
 

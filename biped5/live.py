@@ -1,0 +1,284 @@
+"""Live Meshcat viewer of a walk, served on the loopback interface only (``biped5 view``).
+
+Meshcat 0.3.2's server (``meshcat.servers.zmqserver``, started by ``meshcat.Visualizer()``)
+opens two listening sockets: a ZeroMQ REP socket for the Python client, bound to
+``tcp://127.0.0.1:6000`` (or the next free port), and the Tornado web server that serves
+the viewer page and its websocket, started with ``app.listen(port)`` and no address, so on
+**every interface** (0.0.0.0 and [::], port 7000 or the next free one): anyone on the
+network could watch. Its command line has no option to change that.
+
+``start_server`` runs meshcat's bridge in a thread of this process instead, with both
+sockets bound by this module to 127.0.0.1 (IPv4 loopback, nothing on IPv6) on free ports
+the system picks (or the HTTP port asked for), and connects a ``meshcat.Visualizer`` to it.
+Nothing else listens. There is no server process, so none can be orphaned; ``close()``
+(also run at exit) stops the thread and closes the sockets.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import atexit
+import contextlib
+import io
+import sys
+import threading
+import time
+import zipfile
+from pathlib import Path
+
+import meshcat
+import tornado.httpserver
+import tornado.ioloop
+import tornado.netutil
+import tornado.web
+import zmq
+from meshcat.servers.tree import SceneTree
+from meshcat.servers.zmqserver import (
+    VIEWER_HTML,
+    VIEWER_ROOT,
+    StaticFileHandlerNoCache,
+    WebSocketHandler,
+    ZMQWebSocketBridge,
+)
+
+from .errors import Biped5Error
+from .log import SAMPLE_FIELDS, WalkLog
+
+__all__ = ["LOOPBACK", "LiveServer", "start_server", "loop_walk", "view_log", "load_log", "add_subcommand"]
+
+LOOPBACK = "127.0.0.1"
+START_TIMEOUT = 10.0  # [s] for the server thread to bind its sockets
+INTERRUPTED = 130  # exit code of a command stopped by Ctrl-C (128 + SIGINT)
+
+
+class _QuietWebSocketHandler(WebSocketHandler):
+    """Meshcat's websocket handler without its "opened:" / "closed:" lines on stderr."""
+
+    def open(self) -> None:
+        self.bridge.websocket_pool.add(self)
+        self.bridge.send_scene(self)
+
+    def on_close(self) -> None:
+        self.bridge.websocket_pool.discard(self)
+
+
+def _no_access_log(handler) -> None:
+    """Tornado access-log hook that drops the per-request lines (a browser's 404 for
+    /favicon.ico would land on stderr); uncaught handler errors are still logged."""
+
+
+class _LoopbackBridge(ZMQWebSocketBridge):
+    """Meshcat's ZMQ-websocket bridge with both listening sockets on 127.0.0.1.
+
+    Replaces the base ``__init__`` (which scans ports from 7000 and listens on all
+    interfaces) and keeps every attribute meshcat's handlers use. Build it in the thread
+    whose event loop will run it.
+    """
+
+    def __init__(self, http_port: int = 0) -> None:
+        self.host = LOOPBACK
+        self.websocket_pool = set()
+        self.tree = SceneTree()
+        self.app = self.make_app()
+        self.ioloop = tornado.ioloop.IOLoop.current()
+        sockets = tornado.netutil.bind_sockets(http_port, address=LOOPBACK)  # IPv4 only
+        try:
+            self.zmq_socket, self.zmq_stream, _ = self.setup_zmq(f"tcp://{LOOPBACK}:*")
+        except zmq.ZMQError:
+            for s in sockets:
+                s.close()
+            raise
+        self.zmq_url = self.zmq_socket.getsockopt_string(zmq.LAST_ENDPOINT)
+        self.http_server = tornado.httpserver.HTTPServer(self.app)
+        self.http_server.add_sockets(sockets)
+        self.fileserver_port = sockets[0].getsockname()[1]
+        self.web_url = f"http://{LOOPBACK}:{self.fileserver_port}/static/"
+
+    def make_app(self) -> tornado.web.Application:
+        return tornado.web.Application([
+            (r"/static/(.*)", StaticFileHandlerNoCache, {"path": VIEWER_ROOT, "default_filename": VIEWER_HTML}),
+            (r"/", _QuietWebSocketHandler, {"bridge": self}),
+        ], log_function=_no_access_log)
+
+    def shut(self) -> None:
+        """Close the websockets and both listening sockets (on the bridge's own loop)."""
+        for websocket in list(self.websocket_pool):
+            websocket.close()
+        self.http_server.stop()
+        self.zmq_stream.close(linger=0)  # and its socket
+
+
+class LiveServer:
+    """A loopback Meshcat server running in a thread, and a visualizer connected to it.
+
+    Use ``start_server`` to make one; ``close()`` it (or use it as a context manager).
+
+    Attributes:
+        viewer: the connected ``meshcat.Visualizer``.
+        url: the viewer page, ``http://127.0.0.1:PORT/static/``.
+        zmq_url: the bridge's command socket, ``tcp://127.0.0.1:PORT``.
+    """
+
+    def __init__(self, http_port: int = 0) -> None:
+        self._bridge: _LoopbackBridge | None = None
+        self._error: BaseException | None = None
+        ready = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(http_port, ready),
+                                        name="biped5-meshcat", daemon=True)
+        self._thread.start()
+        if not ready.wait(START_TIMEOUT):
+            raise Biped5Error(f"the Meshcat server did not start within {START_TIMEOUT} s")
+        if self._error is not None:
+            raise Biped5Error(f"cannot serve the viewer on {LOOPBACK}:{http_port}: {self._error}")
+        self.url, self.zmq_url = self._bridge.web_url, self._bridge.zmq_url
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL on connecting
+                self.viewer = meshcat.Visualizer(zmq_url=self.zmq_url)
+        except BaseException:
+            self._stop()
+            raise
+        atexit.register(self.close)
+
+    def _run(self, http_port: int, ready: threading.Event) -> None:
+        loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(loop)
+        try:
+            self._bridge = _LoopbackBridge(http_port)
+        except Exception as error:  # port taken or not allowed, ZMQ error
+            self._error = error
+            loop.close()
+            return
+        finally:
+            ready.set()
+        self._bridge.run()  # until close() stops the loop
+        self._bridge.shut()
+        loop.run_until_complete(asyncio.sleep(0))  # let the closes run their callbacks
+        loop.close()
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def close(self) -> None:
+        """Disconnect the visualizer, stop the server thread and close its sockets."""
+        atexit.unregister(self.close)
+        self._stop()
+        self.viewer.window.zmq_socket.close(linger=0)
+
+    def _stop(self) -> None:
+        if self.running:
+            self._bridge.ioloop.add_callback(self._bridge.ioloop.stop)  # thread-safe
+            self._thread.join(START_TIMEOUT)
+
+    def __enter__(self) -> "LiveServer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def start_server(http_port: int = 0) -> LiveServer:
+    """Start a Meshcat server listening on 127.0.0.1 only, and connect a visualizer.
+
+    Args:
+        http_port: port of the viewer page and its websocket; 0 lets the system pick a
+            free one. The ZMQ command socket always gets a free port.
+
+    Returns:
+        The running server: ``.viewer`` (a ``meshcat.Visualizer``) and ``.url``.
+
+    Raises:
+        Biped5Error: the port cannot be bound, or the server did not start.
+    """
+    return LiveServer(http_port)
+
+
+def loop_walk(server: LiveServer, log: WalkLog, speed: float = 1.0, fps: float = 50,
+              follow: bool = True) -> None:
+    """Play the walk in the server's viewer, over and over, until Ctrl-C.
+
+    The scene and an endlessly repeating animation are sent once and the browser plays
+    them (a browser that connects later gets them too); then this waits.
+
+    Args:
+        server: a running server.
+        log: the walk.
+        speed: simulated seconds per wall-clock second.
+        fps: animation frames per second of simulated time [1/s].
+        follow: the camera follows the CoM; otherwise it frames the whole walk.
+
+    Raises:
+        Biped5Error: the server stopped.
+        KeyboardInterrupt: on Ctrl-C (the only way out).
+    """
+    from .viz import animate
+
+    animate(server.viewer, log, fps=fps, follow=follow, speed=speed, repetitions=float("inf"))
+    while server.running:
+        time.sleep(0.2)
+    raise Biped5Error("the Meshcat server stopped")
+
+
+def view_log(log: WalkLog, port: int = 0, speed: float = 1.0, follow: bool = True, fps: float = 50) -> int:
+    """Serve the walk on 127.0.0.1 until Ctrl-C (``biped5 view``, ``biped5 walk --view``).
+
+    Prints one line with the URL to stdout, loops the walk, and on Ctrl-C closes the server
+    and prints one line to stderr.
+
+    Args:
+        log: the walk.
+        port: HTTP port of the viewer; 0 picks a free one.
+        speed: simulated seconds per wall-clock second.
+        follow: the camera follows the CoM; otherwise it frames the whole walk.
+        fps: animation frames per second of simulated time [1/s].
+
+    Returns:
+        130, the shell's exit code for a command stopped by Ctrl-C.
+
+    Raises:
+        Biped5Error: the port cannot be bound or the server stopped.
+        ValueError: speed is not positive.
+    """
+    if speed <= 0:
+        raise ValueError(f"speed must be positive, got {speed}")
+    server = None
+    try:
+        server = start_server(port)
+        print(f"viewer at {server.url} (Ctrl-C to stop)", flush=True)
+        loop_walk(server, log, speed=speed, fps=fps, follow=follow)
+    except KeyboardInterrupt:
+        print("biped5: viewer stopped", file=sys.stderr, flush=True)
+        return INTERRUPTED
+    finally:
+        if server is not None:
+            server.close()
+
+
+def load_log(path: str | Path) -> WalkLog:
+    """Read a walk log, with one Biped5Error for a missing or unreadable file."""
+    if not Path(path).is_file():
+        raise Biped5Error(f"log file not found: {path}")
+    try:
+        log = WalkLog.load(path)
+    except (OSError, ValueError, zipfile.BadZipFile) as error:
+        raise Biped5Error(f"cannot read log {path}: {error}") from None
+    missing = [name for name in SAMPLE_FIELDS if name not in log.arrays]
+    if missing:
+        raise Biped5Error(f"not a walk log: {path} (no {', '.join(missing)})")
+    return log
+
+
+def cmd_view(args) -> int:
+    return view_log(load_log(args.log), port=args.port, speed=args.speed, follow=args.follow)
+
+
+def add_subcommand(sub) -> None:
+    """Register ``biped5 view LOG.npz [--port N] [--speed S] [--no-follow]``."""
+    view = sub.add_parser("view", help="serve a saved walk in Meshcat on 127.0.0.1 until Ctrl-C")
+    view.add_argument("log", type=Path, metavar="LOG.npz")
+    view.add_argument("--port", type=int, default=0, metavar="N", help="HTTP port (default: a free one)")
+    view.add_argument("--speed", type=float, default=1.0, metavar="S",
+                      help="simulated seconds per wall-clock second")
+    view.add_argument("--no-follow", dest="follow", action="store_false",
+                      help="frame the whole walk instead of following the CoM")
+    view.set_defaults(func=cmd_view)
