@@ -376,9 +376,11 @@ def play(
 
     Args:
         log: the walk.
-        viewer: an open visualizer; if None, one is started (its server binds to
-            127.0.0.1; open the printed URL, or show ``viewer.jupyter_cell()`` in Jupyter)
-            and playing waits until a browser has connected.
+        viewer: an open visualizer; if None, ``biped5.live.start_server()`` starts one
+            in this process, listening on 127.0.0.1 only until the process exits; its URL
+            is printed (or show ``viewer.jupyter_cell()`` in Jupyter) and playing waits
+            until a browser has connected. (``meshcat.Visualizer()`` would instead start
+            meshcat's own server, whose web page listens on all interfaces.)
         speed: simulated seconds per wall-clock second.
         fps: highest update rate [1/s] (wall clock); samples are skipped to keep time.
         follow: the camera follows the CoM; otherwise it frames the whole walk.
@@ -389,7 +391,11 @@ def play(
     if speed <= 0:
         raise ValueError(f"speed must be positive, got {speed}")
     if viewer is None:
-        viewer = meshcat.Visualizer()
+        from .live import start_server  # live serves what this module draws
+
+        server = start_server()
+        print(f"viewer at {server.url}")
+        viewer = server.viewer
         viewer.wait()
     _draw_scene(viewer, log, follow)
     t = np.asarray(log.t, dtype=float)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import umsgpack
 
-from biped5 import viz
+from biped5 import live, viz
 from biped5.log import PHASE_DSP, PHASE_SSP, POINT_NAMES, LogRecorder
 
 LENGTHS = (0.41, 0.41, 0.50, 0.41, 0.41)  # l_i [m], SPEC section 1
@@ -287,15 +287,12 @@ def test_show_in_notebook(walk_log):
 
 
 def test_play_in_a_meshcat_server(walk_log):
-    viewer = meshcat.Visualizer()  # starts a server subprocess on 127.0.0.1
-    try:
+    with live.start_server() as server:  # in this process, on 127.0.0.1 only
+        viewer = server.viewer
         assert viewer.url().startswith("http://127.0.0.1:")
         viz.play(walk_log, viewer, speed=20.0)
         scene = viewer.static_html()
         assert "MeshCat.Viewer" in scene and scene.count("fetch(") > 20
-    finally:
-        viewer.window.server_proc.kill()
-        viewer.window.server_proc.wait()
 
 
 def test_animate_loops_at_the_asked_speed(walk_log):
