@@ -43,6 +43,7 @@ __all__ = [
     "sample_state",
     "static_html",
     "record_html",
+    "animate",
     "play",
     "show_in_notebook",
 ]
@@ -336,6 +337,34 @@ def _animation(
     return Animation(clips=clips, default_framerate=fps)
 
 
+def animate(
+    viewer: meshcat.Visualizer,
+    log: WalkLog,
+    fps: float = 50,
+    follow: bool = True,
+    speed: float = 1.0,
+    repetitions: float = 1,
+) -> None:
+    """Draw the log in a viewer and load its animation, which the browser then plays.
+
+    Args:
+        viewer: a Meshcat visualizer.
+        log: the walk.
+        fps: animation frames per second of simulated time [1/s].
+        follow: the camera follows the CoM; otherwise it frames the whole walk.
+        speed: simulated seconds per wall-clock second.
+        repetitions: how many times the walk plays (``float("inf")``: endlessly).
+    """
+    if speed <= 0:
+        raise ValueError(f"speed must be positive, got {speed}")
+    _draw_scene(viewer, log, follow)
+    animation = _animation(viewer, log, fps, follow)
+    if speed != 1:
+        for clip in animation.clips.values():
+            clip.fps = fps * speed  # keyframe k still shows simulated time k / fps
+    viewer.set_animation(animation, play=True, repetitions=repetitions)
+
+
 def play(
     log: WalkLog,
     viewer: meshcat.Visualizer | None = None,
@@ -347,9 +376,11 @@ def play(
 
     Args:
         log: the walk.
-        viewer: an open visualizer; if None, one is started (its server binds to
-            127.0.0.1; open the printed URL, or show ``viewer.jupyter_cell()`` in Jupyter)
-            and playing waits until a browser has connected.
+        viewer: an open visualizer; if None, ``biped5.live.start_server()`` starts one
+            in this process, listening on 127.0.0.1 only until the process exits; its URL
+            is printed (or show ``viewer.jupyter_cell()`` in Jupyter) and playing waits
+            until a browser has connected. (``meshcat.Visualizer()`` would instead start
+            meshcat's own server, whose web page listens on all interfaces.)
         speed: simulated seconds per wall-clock second.
         fps: highest update rate [1/s] (wall clock); samples are skipped to keep time.
         follow: the camera follows the CoM; otherwise it frames the whole walk.
@@ -360,7 +391,11 @@ def play(
     if speed <= 0:
         raise ValueError(f"speed must be positive, got {speed}")
     if viewer is None:
-        viewer = meshcat.Visualizer()
+        from .live import start_server  # live serves what this module draws
+
+        server = start_server()
+        print(f"viewer at {server.url}")
+        viewer = server.viewer
         viewer.wait()
     _draw_scene(viewer, log, follow)
     t = np.asarray(log.t, dtype=float)
@@ -392,8 +427,7 @@ def static_html(
     """
     recorder = _CommandRecorder()
     viewer = meshcat.Visualizer(window=recorder)
-    _draw_scene(viewer, log, follow)
-    viewer.set_animation(_animation(viewer, log, fps, follow), play=True, repetitions=1)
+    animate(viewer, log, fps, follow)
     packed = [
         base64.b64encode(umsgpack.packb(c, force_float_precision="single")).decode("ascii")
         for c in recorder.commands
@@ -454,8 +488,7 @@ def show_in_notebook(
         An ``IPython.display.HTML`` object.
     """
     if viewer is not None:
-        _draw_scene(viewer, log, follow)
-        viewer.set_animation(_animation(viewer, log, fps, follow), play=True, repetitions=1)
+        animate(viewer, log, fps, follow)
         return viewer.jupyter_cell(height=height)
     from IPython.display import HTML
 
