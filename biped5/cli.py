@@ -173,7 +173,7 @@ def cmd_walk(args) -> int:
     if args.view:
         from .live import view_log
 
-        view_log(result.log)
+        return view_log(result.log)  # until Ctrl-C: 130
     return 1 if failed else 0
 
 

@@ -266,3 +266,12 @@ def test_a_real_ctrl_c_exits_130_with_readable_partial_outputs(tmp_path):
     log = WalkLog.load(log_path)
     assert summary["interrupted"] is True and 0 < summary["stop_time"] < 60
     assert log.n_samples > 0 and log.t[-1] == pytest.approx(summary["stop_time"]) and "KeyboardInterrupt" in log.meta["interrupted"]
+
+
+def test_walk_view_serves_the_walk_it_just_ran(monkeypatch):
+    import biped5.live
+
+    served = []
+    monkeypatch.setattr(biped5.live, "view_log", lambda log, **kw: served.append(log) or 130)
+    assert main(["walk", "--quiet", "--duration", SHORT, "--view"]) == 130
+    assert len(served) == 1 and served[0].n_samples == 60
