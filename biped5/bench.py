@@ -46,7 +46,7 @@ from .log import PHASE_DSP, PHASE_SSP
 from .nmpc import HorizonProblem, NmpcConfig
 from .plant import PlantState
 from .qp import BACKENDS, QpProblem, QpSolution, QpWorkspace
-from .sqp import STATUS_FAILED, TORQUE_SCALE, SqpSettings, SqpSolver
+from .sqp import STATUS_FAILED, TORQUE_SCALE, SqpSettings, SqpSolver, objective_scale
 
 PHASE_NAMES = {PHASE_DSP: "DSP", PHASE_SSP: "SSP"}
 HORIZONS = (5, 10, 20, 40)
@@ -155,9 +155,9 @@ def stats_ms(values) -> dict[str, float]:
 
 def slsqp_tolerance(solver: SqpSolver, phi: float) -> float:
     """SQP's stopping tolerance (predicted merit decrease <= tol (1 + |phi|)) expressed in
-    the units of SLSQP's ftol (its objective is the merit divided by mu / 100)."""
+    the units of SLSQP's ftol (its objective is the merit times ``objective_scale(mu)``)."""
     mu = solver.problem.config.constraint_penalty
-    return solver.settings.tolerance * (1.0 + abs(phi)) * 100.0 / mu
+    return solver.settings.tolerance * (1.0 + abs(phi)) * objective_scale(mu)
 
 
 # ------------------------------------------------------------------ 2. QP replay

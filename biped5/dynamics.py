@@ -13,7 +13,7 @@ import weakref
 import numpy as np
 import pinocchio as pin
 
-from .model import Biped
+from .model import GRAVITY, Biped
 
 
 def mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
@@ -222,7 +222,7 @@ def stance_foot_reaction(biped: Biped, q, v, qdd, ankle_torque: float, rear_forc
     model, data = biped.model, biped.data
     pin.centerOfMass(model, data, q, v, qdd)
     com_acceleration = data.acom[0][[0, 2]]
-    force = biped.total_mass * (com_acceleration + np.array([0.0, 9.81])) - np.asarray(rear_force)
+    force = biped.total_mass * (com_acceleration + np.array([0.0, GRAVITY])) - np.asarray(rear_force)
     cop_x = -ankle_torque / force[1] if abs(force[1]) > 1e-9 else np.nan
     return force, cop_x
 

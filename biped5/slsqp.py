@@ -13,8 +13,8 @@ minimiser (both are exact); SLSQP is given this form because with one slack per 
 with the analytical derivatives of ``HorizonProblem.evaluate``. The number of rows depends
 on U (a predicted touchdown changes which phase each sample is in), so the rows are padded
 with inactive ones (c = -1, zero gradient) to a fixed bound for SciPy. Internally torques are in
-units of TORQUE_SCALE and the objective is divided by mu / 100, as the SQP scales its QPs.
-The reported cost is unscaled.
+units of TORQUE_SCALE and the objective is multiplied by ``sqp.objective_scale(mu)``, as the
+SQP scales its QPs. The reported cost is unscaled.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 from scipy.optimize import Bounds, minimize
 
 from .nmpc import Evaluation, HorizonProblem
-from .sqp import STATUS_CONVERGED, STATUS_FAILED, TORQUE_SCALE, SolveReport
+from .sqp import STATUS_CONVERGED, STATUS_FAILED, TORQUE_SCALE, SolveReport, objective_scale
 
 
 def max_rows(problem: HorizonProblem) -> int:
@@ -46,7 +46,7 @@ def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: 
     n_u = problem.n_u
     U0 = np.clip(np.asarray(U0, float).ravel(), -limit, limit)
     ev0 = problem.evaluate(U0, derivatives=True)
-    cost_scale = 100.0 / mu
+    cost_scale = objective_scale(mu)
     cache: dict[bytes, Evaluation] = {U0.tobytes(): ev0}
 
     def evaluation(y: np.ndarray) -> Evaluation:

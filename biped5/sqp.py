@@ -34,6 +34,9 @@ from .qp import QpProblem, QpWorkspace
 STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_FAILED = 0, 1, 2
 TORQUE_SCALE = 100.0  # [N m]: QP torque unit
 INF = 1e20
+#: Price of one unit of constraint violation (a slack) in the scaled QP [-]: the
+#: objective is divided by mu / SLACK_PRICE (``objective_scale``), mu the penalty.
+SLACK_PRICE = 100.0
 #: Curvature of the elastic slacks in the scaled QP (their price there is 100 per unit):
 #: with 1e-6 (nearly an LP) ProxQP ran out of iterations on 6 of 141 solves of a 3.5 s
 #: walk; 1 adds 0.5 s^2 to 100 s, immaterial for the small violations it prices.
@@ -108,6 +111,13 @@ class SolveReport:
     evaluations: int = 0
 
 
+def objective_scale(mu: float) -> float:
+    """SLACK_PRICE / mu: the factor on the cost in the scaled QP (``build_qp``) and in
+    SLSQP's objective (``slsqp.solve_slsqp``), so that a unit of violation costs
+    SLACK_PRICE there whatever the penalty mu [-]."""
+    return SLACK_PRICE / mu
+
+
 def _finite(ev: Evaluation) -> bool:
     """Every value and derivative of ev is finite (else neither a QP nor the merit is meaningful)."""
     parts = (ev.quad_weight, ev.linear_grad, ev.abs_residual, ev.abs_jac, ev.abs_weight, ev.constraint,
@@ -120,13 +130,13 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     """The QP of one SQP iteration at ev, in scaled units: x = dU / TORQUE_SCALE, and with
     ``elastic`` one slack s_i >= 0 per row (price mu each).
 
-    The objective is divided by mu / 100 (so a slack's price is 100) and the torques are
+    The objective is divided by mu / SLACK_PRICE (so a slack's price is 100) and the torques are
     in units of TORQUE_SCALE: unscaled, ProxQP's tolerances act on very different numbers.
     ``rows`` selects the constraint rows of the working set (default: all).
     """
     n_u = ev.U.size
     rows = np.arange(ev.constraint.size) if rows is None else rows
-    cost_scale = 100.0 / mu
+    cost_scale = objective_scale(mu)
     n = n_u + (rows.size if elastic else 0)
     H = np.zeros((n, n))
     H[:n_u, :n_u] = cost_scale * TORQUE_SCALE**2 * (ev.cost_hessian() + settings.proximal * np.eye(n_u))
@@ -137,7 +147,7 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     u_box = np.minimum(torque_limit - ev.U, radius) / TORQUE_SCALE
     if elastic:
         H[n_u:, n_u:] = ELASTIC_CURVATURE * np.eye(rows.size)
-        g = np.append(g, np.full(rows.size, 100.0))
+        g = np.append(g, np.full(rows.size, SLACK_PRICE))
         C = np.hstack((C, -np.eye(rows.size)))
         l_box, u_box = np.append(l_box, np.zeros(rows.size)), np.append(u_box, np.full(rows.size, INF))
     u = -ev.constraint[rows]
