@@ -29,7 +29,7 @@ import pinocchio as pin  # noqa: E402
 
 from biped5 import dynamics  # noqa: E402
 from biped5 import model as bm  # noqa: E402
-from biped5.log import PHASE_DSP, PHASE_SSP, LogRecorder  # noqa: E402
+from biped5.log import LogRecorder, Phase  # noqa: E402
 from biped5.plant import Plant, PlantConfig, PlantState  # noqa: E402
 
 
@@ -94,15 +94,15 @@ def main() -> None:
     gravity_rear = np.array([0.0, 300.0])
 
     def pd(t, state):
-        if state.phase != PHASE_DSP:
+        if state.phase != Phase.DSP:
             return np.zeros(5)
         gravity = dynamics.bias_forces(model, data, state.q, np.zeros(5))
         jac = biped.kinematics(state.q, state.v).swing_ankle_jacobian
         return gravity - jac.T @ gravity_rear + 800.0 * (q_dsp - state.q) - 80.0 * state.v
 
-    dsp_state = PlantState(0.0, PHASE_DSP, q_dsp, np.zeros(5), 0.0, anchor, 0)
+    dsp_state = PlantState(0.0, Phase.DSP, q_dsp, np.zeros(5), 0.0, anchor, 0)
     # zero torque SSP that stays up and does not strike for 1 s (see tests/test_plant.py)
-    ssp_state = PlantState(0.0, PHASE_SSP, *swinging_leg_state(biped))
+    ssp_state = PlantState(0.0, Phase.SSP, *swinging_leg_state(biped))
 
     def run(controller, state):
         result = plant.simulate(controller, state, 1.0, recorder=LogRecorder())

@@ -42,15 +42,13 @@ from typing import Any
 import numpy as np
 
 from .controller import shift_plan
-from .log import PHASE_DSP, PHASE_SSP
+from .log import Phase
 from .nmpc import HorizonProblem, NmpcConfig
 from .plant import PlantState
 from .qp import BACKENDS, QpProblem, QpSolution, QpWorkspace
-from .sqp import STATUS_FAILED, TORQUE_SCALE, SqpSettings, SqpSolver, objective_scale
+from .sqp import TORQUE_SCALE, SolveStatus, SqpSettings, SqpSolver, objective_scale
 
-PHASE_NAMES = {PHASE_DSP: "DSP", PHASE_SSP: "SSP"}
 HORIZONS = (5, 10, 20, 40)
-STATUS_NAMES = ("converged", "iteration_cap", "failed")  # SolveReport.status 0, 1, 2
 #: SQP iteration cap for n_c = n_p >= 20 in the full run (a 40 x 40 QP can take seconds).
 LONG_HORIZON_ITERATIONS = 5
 
@@ -99,13 +97,13 @@ def record_states(duration: float, progress: bool = False) -> Recording:
     for k, t in enumerate(log.nmpc_time):
         guess = shift_plan(plan, n_c)
         report = reports[k]
-        failed = report.status == STATUS_FAILED or not np.all(np.isfinite(report.U))
+        failed = report.status == SolveStatus.FAILED or not np.all(np.isfinite(report.U))
         plan = guess if failed else report.U.copy()
         i = int(np.searchsorted(log.t, t))  # the sample recorded right after the solve
         if i >= log.n_samples or log.t[i] != t or log.phase[i] != log.nmpc_phase[k]:
             continue  # no sample of that exact state (cannot happen with Plant.simulate)
         phase = int(log.phase[i])
-        anchor = log.points[i, 5] - log.points[i, 0] if phase == PHASE_DSP else None
+        anchor = log.points[i, 5] - log.points[i, 0] if phase == Phase.DSP else None
         state = PlantState(float(log.t[i]), phase, log.q[i].copy(), log.v[i].copy(),
                            float(log.stance_ankle_x[i]), anchor, int(log.stance_leg[i]))
         states.append(RecordedState(k, state, guess, float(report.wall_ms)))
@@ -117,7 +115,7 @@ def record_states(duration: float, progress: bool = False) -> Recording:
 def pick_states(states: list[RecordedState], n: int) -> list[RecordedState]:
     """n states, as evenly split between the phases as the recording allows, each phase's
     share spread evenly over its control steps (in time order)."""
-    by_phase = {p: [s for s in states if s.state.phase == p] for p in (PHASE_DSP, PHASE_SSP)}
+    by_phase = {p: [s for s in states if s.state.phase == p] for p in Phase}
     n = min(n, len(states))
     share = {p: 0 for p in by_phase}
     for _ in range(n):  # round-robin over the phases that still have states left
@@ -374,10 +372,11 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
     out["sqp_iterations"] = {"median": float(np.median(col["sqp_iterations"])), "max": int(col["sqp_iterations"].max())}
     out["sqp_evaluations"] = {"median": float(np.median(col["sqp_evaluations"])), "max": int(col["sqp_evaluations"].max())}
     out["proxqp_iterations_per_sqp_iteration"] = float(np.median(col["sqp_qp_iterations"] / np.maximum(1, col["sqp_iterations"])))
-    out["sqp_status_counts"] = {name: int(np.sum(col["sqp_status"] == k)) for k, name in enumerate(STATUS_NAMES)}
-    out["slsqp_failed"] = int(np.sum(col["slsqp_status"] == STATUS_FAILED))
+    out["sqp_status_counts"] = {s.name.lower(): int(np.sum(col["sqp_status"] == s)) for s in SolveStatus}
+    out["slsqp_failed"] = int(np.sum(col["slsqp_status"] == SolveStatus.FAILED))
     out["by_phase"] = {}
-    for phase, name in PHASE_NAMES.items():
+    for phase in Phase:
+        name = phase.name
         mask = col["phase"] == phase
         if mask.any():
             out["by_phase"][name] = {"states": int(mask.sum()),
@@ -581,7 +580,7 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
                      "ms_per_iteration": 1e3 * total / max(1, sum(iterations)),
                      "max_iterations": settings.max_iterations, "capped": bool(large and long_horizon_iterations),
                      "qp_sizes": [list(size) for size in qp_sizes], "qp_solves": qp_solves,
-                     "status_counts": {name: statuses.count(k) for k, name in enumerate(STATUS_NAMES)},
+                     "status_counts": {s.name.lower(): statuses.count(s) for s in SolveStatus},
                      # ProxQP iterations of the QP each SQP iteration's step came from
                      "proxqp_iterations_per_qp": qp_iterations / max(1, sum(iterations)),
                      "ms_per_qp": 1e3 * groups["qp_solve"] * total / qp_solves, "split": split, "groups": groups})
@@ -700,7 +699,7 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
                       "wall_s": recording.wall_s, "simulated_s": recording.simulated_s,
                       "realtime_factor": recording.simulated_s / recording.wall_s, "fell": recording.fell,
                       "states": len(chosen),
-                      "phases": {name: sum(s.state.phase == p for s in chosen) for p, name in PHASE_NAMES.items()}},
+                      "phases": {p.name: sum(s.state.phase == p for s in chosen) for p in Phase}},
     }
     solvers = measure_solvers(biped, chosen, slsqp_tol=slsqp_tol, progress=progress)
     result.update(solvers)

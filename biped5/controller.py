@@ -8,7 +8,7 @@ from .log import LogRecorder
 from .model import Biped
 from .nmpc import HorizonProblem, NmpcConfig
 from .plant import PlantState
-from .sqp import STATUS_FAILED, SolveReport, SqpSettings, SqpSolver
+from .sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
 
 
 def shift_plan(U: np.ndarray, n_c: int) -> np.ndarray:
@@ -45,7 +45,7 @@ class NmpcController:
         self.problem.set_state(state)
         guess = self.warm_start()
         report = self.solver.solve(guess)
-        if report.status == STATUS_FAILED or not np.all(np.isfinite(report.U)):
+        if report.status == SolveStatus.FAILED or not np.all(np.isfinite(report.U)):
             self.failures += 1
             self.plan = guess
         else:

@@ -13,13 +13,20 @@ is the model's stance leg (chain rooted at its ankle), 1 when leg B is.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import json
 from pathlib import Path
 
 import numpy as np
 
-PHASE_DSP = 0
-PHASE_SSP = 1
+
+
+class Phase(enum.IntEnum):
+    """Support phase of a plant state. The int is what a log stores (``phase``,
+    ``nmpc_phase``), so logs written before this enum existed read the same."""
+
+    DSP = 0  # double support: both feet on the ground
+    SSP = 1  # single support: the swing foot in the air
 
 #: Order of the rows of ``points``: SPEC section 1's chain from the stance ankle.
 POINT_NAMES = ("stance_ankle", "stance_knee", "hip", "torso_top", "swing_knee", "swing_ankle")
@@ -27,7 +34,7 @@ POINT_NAMES = ("stance_ankle", "stance_knee", "hip", "torso_top", "swing_knee", 
 #: name -> (per-sample trailing shape, dtype) of the sample arrays.
 SAMPLE_FIELDS = {
     "t": ((), float),  # [s]
-    "phase": ((), np.int8),  # PHASE_DSP or PHASE_SSP
+    "phase": ((), np.int8),  # Phase.DSP or Phase.SSP
     "stance_leg": ((), np.int8),  # 0: leg A is stance, 1: leg B is stance
     "q": ((5,), float),  # Pinocchio joint angles [rad] (SPEC section 1)
     "v": ((5,), float),  # joint velocities [rad/s]
@@ -63,7 +70,7 @@ IMPACT_FIELDS = {
 NMPC_FIELDS = {
     "nmpc_time": float,  # control instant [s]
     "nmpc_phase": np.int8,
-    "nmpc_status": np.int8,  # 0 converged, 1 iteration cap, 2 failed (fallback used)
+    "nmpc_status": np.int8,  # sqp.SolveStatus: 0 converged, 1 iteration cap, 2 failed (fallback used)
     "nmpc_iterations": np.int32,
     "nmpc_cost": float,
     "nmpc_violation": float,  # max constraint violation of the accepted plan

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import dynamics
 from .errors import is_finite_number, is_integer, require
-from .log import PHASE_DSP, PHASE_SSP
+from .log import Phase
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
 from .plant import PlantState
@@ -253,12 +253,12 @@ class HorizonProblem:
     @property
     def places_foot(self) -> bool:
         """Fixed mode, V = 2: a landing corridor puts the swing ankle down at L_fix."""
-        return self.config.mode == "fixed" and self.state.phase == PHASE_SSP and self.swing_passed
+        return self.config.mode == "fixed" and self.state.phase == Phase.SSP and self.swing_passed
 
     @property
     def lands(self) -> bool:
         """SSP, V = 2: the gentle-touchdown rows apply."""
-        return self.state.phase == PHASE_SSP and self.swing_passed
+        return self.state.phase == Phase.SSP and self.swing_passed
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
@@ -298,9 +298,9 @@ class HorizonProblem:
         Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
-        ssp = rollout.phase == PHASE_SSP
+        ssp = rollout.phase == Phase.SSP
         rows = []
-        for phase, mask in ((PHASE_SSP, ssp), (PHASE_DSP, ~ssp)):
+        for phase, mask in ((Phase.SSP, ssp), (Phase.DSP, ~ssp)):
             if mask.any():
                 rows += self._constraint_rows(Y[mask], dY[mask] if derivatives else None, phase)
         rows += self._contact_rows(U, rollout)
@@ -351,7 +351,7 @@ class HorizonProblem:
         dF = rollout.contact_force_dU if d else None
         mu = cfg.friction_coefficient - cfg.friction_margin
         T1, dT1 = rollout.ankle_torque, rollout.ankle_torque_dU
-        dsp = rollout.force_phase == PHASE_DSP
+        dsp = rollout.force_phase == Phase.DSP
 
         def feet(fx, fn):  # normal force floor and the two friction faces of one foot
             return [((cfg.rear_force_min - F[:, fn]) / W, -dF[:, fn] / W if d else None),
@@ -379,7 +379,7 @@ class HorizonProblem:
         speed_error = Y[:, O["com_vx"]] - cfg.desired_speed
         speed_jac = dY[:, O["com_vx"]] if d else None
         w1_ssp, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
-        w1 = cfg.w1_dsp if self.state.phase == PHASE_DSP else w1_ssp
+        w1 = cfg.w1_dsp if self.state.phase == Phase.DSP else w1_ssp
         position_error = Y[dsp, O["com_x"]] - cfg.liftoff_offset
         abs_residual = np.concatenate((position_error, speed_error))
         abs_jac = np.vstack((dY[dsp, O["com_x"]], speed_jac)) if d else None
@@ -411,7 +411,7 @@ class HorizonProblem:
                 lower("com_vx", 0.0),
                 lower("hip_z", cfg.hip_min), upper("hip_z", cfg.hip_max),
                 upper("com_x", FOOT_LENGTH)]
-        if phase == PHASE_DSP:  # CoM ahead of the rear ankle
+        if phase == Phase.DSP:  # CoM ahead of the rear ankle
             rows.append((Y[:, O["tip_x"]] - Y[:, O["com_x"]],
                          (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))
             return rows

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import contact, dynamics
 from .errors import StateError, is_finite_number, require
-from .log import PHASE_DSP, PHASE_SSP, LogRecorder
+from .log import LogRecorder, Phase
 from .model import FOOT_LENGTH, Biped, check_state, relabel
 
 #: A swing ankle (SSP) or CoM (DSP) that gains less than this in world x over
@@ -140,7 +140,7 @@ class PlantState:
     """What the controller measures at time t.
 
     Attributes:
-        t: time [s]. phase: PHASE_DSP or PHASE_SSP. q [rad], v [rad/s]: joint state.
+        t: time [s]. phase: Phase.DSP or Phase.SSP. q [rad], v [rad/s]: joint state.
         stance_ankle_x: x_b, world x of the stance ankle [m].
         rear_anchor: DSP only, the rear ankle relative to the stance ankle (x, z) [m].
         stance_leg: physical leg (0 = A, 1 = B) that is the model's stance leg.
@@ -156,9 +156,9 @@ class PlantState:
 
     def __post_init__(self) -> None:
         check_state(self.q, self.v)
-        if self.phase not in (PHASE_DSP, PHASE_SSP):
-            raise StateError(f"phase must be {PHASE_DSP} (DSP) or {PHASE_SSP} (SSP), got {self.phase}")
-        if self.phase == PHASE_DSP and self.rear_anchor is None:
+        if self.phase not in (Phase.DSP, Phase.SSP):
+            raise StateError(f"phase must be Phase.DSP (0) or Phase.SSP (1), got {self.phase}")
+        if self.phase == Phase.DSP and self.rear_anchor is None:
             raise StateError("a DSP state needs rear_anchor (the rear ankle position)")
 
 
@@ -228,7 +228,7 @@ class Plant:
     # ------------------------------------------------------------ continuous phases
     def acceleration(self, state: PlantState, q, v, tau) -> tuple[np.ndarray, np.ndarray]:
         """(qdd [rad/s^2], rear-foot reaction [N]) of the state's phase at (q, v, tau)."""
-        if state.phase == PHASE_SSP:
+        if state.phase == Phase.SSP:
             return dynamics.free_acceleration(self.biped.model, self.biped.data, q, v, tau), np.zeros(2)
         solution = dynamics.constrained_acceleration(self.biped, q, v, tau, state.rear_anchor,
                                                      self.config.baumgarte)
@@ -250,7 +250,7 @@ class Plant:
         k4v = self.acceleration(state, q + h * k3q, k4q, tau)[0]
         q_next = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
         v_next = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        if state.phase == PHASE_DSP:
+        if state.phase == Phase.DSP:
             q_next, v_next = self.project(q_next, v_next, state.rear_anchor)
         return q_next, v_next
 
@@ -271,7 +271,7 @@ class Plant:
         """Sign change marks the phase's event: SSP impact (-tip height above the ground
         while the tip is ahead and descending), DSP lift-off (x_CoM - x_b - dx)."""
         kin = self.biped.kinematics(q, v)
-        if state.phase == PHASE_SSP:
+        if state.phase == Phase.SSP:
             clearance = contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
             ahead_and_down = kin.swing_ankle[0] > 0 and kin.swing_ankle_velocity[1] < 0
             return -clearance if ahead_and_down else -abs(clearance) - 1.0
@@ -304,15 +304,15 @@ class Plant:
         q_new, v_new = relabel(q, outcome.joint_velocity)
         x_b = state.stance_ankle_x + landing[0]
         if outcome.rule == contact.IMPACT_TO_SSP:
-            return PlantState(t, PHASE_SSP, q_new, v_new, x_b, None, 1 - state.stance_leg), outcome
+            return PlantState(t, Phase.SSP, q_new, v_new, x_b, None, 1 - state.stance_leg), outcome
         anchor = self.biped.kinematics(q_new, v_new).swing_ankle
-        return PlantState(t, PHASE_DSP, q_new, v_new, x_b, anchor, 1 - state.stance_leg), outcome
+        return PlantState(t, Phase.DSP, q_new, v_new, x_b, anchor, 1 - state.stance_leg), outcome
 
     # ---------------------------------------------------------------- recording
     def support_area(self, state: PlantState) -> tuple[float, float]:
         """World x interval of the support area [m] (SPEC section 3, constraint 4)."""
         x_b = state.stance_ankle_x
-        rear = x_b + state.rear_anchor[0] if state.phase == PHASE_DSP else x_b
+        rear = x_b + state.rear_anchor[0] if state.phase == Phase.DSP else x_b
         return rear, x_b + self.config.foot_length
 
     def measure(self, state: PlantState, tau, disturbance) -> dict:
@@ -328,7 +328,7 @@ class Plant:
         force, cop = dynamics.stance_foot_reaction(self.biped, state.q, state.v, qdd, tau[0], rear_force)
         low, high = self.support_area(state)
         com_x = kin.com[0] + state.stance_ankle_x
-        progress_x = com_x if state.phase == PHASE_DSP else kin.swing_ankle[0] + state.stance_ankle_x
+        progress_x = com_x if state.phase == Phase.DSP else kin.swing_ankle[0] + state.stance_ankle_x
         return {"qdd": qdd, "stance_force": force, "rear_force": rear_force, "cop": cop,
                 "ankle_torque": float(tau[0]), "kinematics": kin, "margin": min(com_x - low, high - com_x),
                 "hip_height": kin.hip[1], "progress_x": progress_x}
@@ -343,7 +343,7 @@ class Plant:
         x_b = state.stance_ankle_x
         offset = np.array([x_b, 0.0])
         low, high = self.support_area(state)
-        error = np.linalg.norm(kin.swing_ankle - state.rear_anchor) if state.phase == PHASE_DSP else 0.0
+        error = np.linalg.norm(kin.swing_ankle - state.rear_anchor) if state.phase == Phase.DSP else 0.0
         recorder.sample(
             t=state.t, phase=state.phase, stance_leg=state.stance_leg, q=state.q, v=state.v,
             torque=tau, disturbance=disturbance, stance_ankle_x=x_b,
@@ -359,13 +359,13 @@ class Plant:
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
             return "non-finite state"
         if self.physical:
-            rear = measured["rear_force"] if state.phase == PHASE_DSP else None
+            rear = measured["rear_force"] if state.phase == Phase.DSP else None
             reason = contact.cone_violation(measured["stance_force"], measured["ankle_torque"],
                                             self.config.friction_coefficient, self.config.foot_length, rear)
             if reason is not None:
                 return reason
             kin = measured["kinematics"]
-            if (state.phase == PHASE_SSP and contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
+            if (state.phase == Phase.SSP and contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
                     < -GROUND_PENETRATION):
                 return BELOW_GROUND
         if measured["margin"] < -self.config.fall_margin:
@@ -414,18 +414,18 @@ class Plant:
                 tau = _ask(controller, state)
             disturbance = sum((p.torque_at(state.t) for p in pushes), np.zeros(5))
             measured = self.measure(state, tau, disturbance)
-            if (state.phase == PHASE_DSP and measured["rear_force"][1] < 0
+            if (state.phase == Phase.DSP and measured["rear_force"][1] < 0
                     and (self.physical or self.config.end_dsp_on_pull)):
                 # the rear foot would pull: it lifts off now (the sample shows the SSP), and,
                 # as after any phase event, the controller is asked again at once
                 recorder.event(state.t, "liftoff")
-                state = dataclasses.replace(state, phase=PHASE_SSP, rear_anchor=None)
+                state = dataclasses.replace(state, phase=Phase.SSP, rear_anchor=None)
                 tau = _ask(controller, state)
                 measured = self.measure(state, tau, disturbance)
             self.record(recorder, state, tau, disturbance, measured)
             reason = self.fall_reason(state, measured)
             if reason is None and watch.stalled(state.t, (state.phase, state.stance_leg), measured["progress_x"]):
-                reason = STALLED_IN_DSP if state.phase == PHASE_DSP else STALLED
+                reason = STALLED_IN_DSP if state.phase == Phase.DSP else STALLED
             if reason is not None:
                 recorder.event(state.t, "fall")
                 return SimulationResult(state, True, state.t, reason)
@@ -462,9 +462,9 @@ class Plant:
         dt = self.locate_event(state, tau, h, qdd)
         q, v = self.rk4(state, tau, dt, qdd)
         t = state.t + dt
-        if state.phase == PHASE_DSP:
+        if state.phase == Phase.DSP:
             recorder.event(t, "liftoff")
-            return PlantState(t, PHASE_SSP, q, v, state.stance_ankle_x, None, state.stance_leg), None
+            return PlantState(t, Phase.SSP, q, v, state.stance_ankle_x, None, state.stance_leg), None
         recorder.event(t, "impact")
         new_state, outcome = self.impact(state, q, v, t, tau)
         recorder.impact(impact_time=t, impact_rule=outcome.rule, impact_landing_speed=outcome.landing_speed,

@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from biped5.log import PHASE_SSP, POINT_NAMES, WalkLog
+from biped5.log import POINT_NAMES, Phase, WalkLog
 
 #: Limits drawn as dashed reference lines (paper Table II, section IV).
 HIP_BAND = (0.68, 0.72)  # hip height band [m]
@@ -109,7 +109,7 @@ def _shade(ax: Axes, spans: list[tuple[float, float]], color: str, label: str) -
 
 def _time_axis(ax: Axes, ref: WalkLog, ylabel: str) -> None:
     """Shared time-axis set-up: labels, grid, and the reference log's SSP / push shading."""
-    _shade(ax, _intervals(ref.t, ref.phase == PHASE_SSP), "0.8", "SSP (white: DSP)")
+    _shade(ax, _intervals(ref.t, ref.phase == Phase.SSP), "0.8", "SSP (white: DSP)")
     _shade(ax, _intervals(ref.t, np.any(ref.disturbance != 0, axis=1)), "tab:orange", "push")
     ax.set_xlabel("time t [s]")
     ax.set_ylabel(ylabel)

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import dynamics
 from .chain import PlanarChain
-from .log import PHASE_DSP, PHASE_SSP
+from .log import Phase
 from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
 
 #: Columns of ``Rollout.contact_force``: stance (front) foot (x, normal), rear foot (x, normal).
@@ -71,7 +71,7 @@ class Rollout:
         q, v: (n_p, 5) [rad], [rad/s], in the labels of ``phase`` (after a predicted
             impact: the new stance leg's).
         dq_dU, dv_dU: (n_p, 5, n_u) sensitivities, or None.
-        phase: (n_p,) PHASE_SSP / PHASE_DSP of each predicted state.
+        phase: (n_p,) Phase.SSP / Phase.DSP of each predicted state.
         contact_force: (n_f, 4) ground reactions [N] at the start of every substep (the
             first at the measured state; one more right after a predicted impact), columns
             CONTACT_COLUMNS (rear columns zero in SSP); contact_force_dU: (n_f, 4, n_u).
@@ -152,7 +152,7 @@ class Predictor:
         """(qdd, its partials (dq, dv, dtau), rear force (x, z), its partials); None unless
         derivatives; the rear force is zero in SSP."""
         model, data = self.biped.model, self.biped.data
-        if phase == PHASE_SSP:
+        if phase == Phase.SSP:
             if not derivatives:
                 return dynamics.free_acceleration(model, data, q, v, tau), None, np.zeros(2), None
             a, da_dq, da_dv, da_dtau = dynamics.free_acceleration_derivatives(model, data, q, v, tau)
@@ -182,7 +182,7 @@ class Predictor:
         dqs, dvs = (np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))) if derivatives else (None, None)
         samples = _ForceSamples(n_u, derivatives)
         impact, baumgarte = None, None
-        watch_touchdown = through_impact and phase == PHASE_SSP
+        watch_touchdown = through_impact and phase == Phase.SSP
         height_a = self._swing_ankle(q)[1] if watch_touchdown else None  # at the substep's start
         for i in range(n_p):
             j = torque_index(i, self.n_c)
@@ -203,7 +203,7 @@ class Predictor:
                         after = self._selection_after[j]
                         impact, anchor, (q_b, v_b, dq_b, dv_b) = self._impact(
                             i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, after @ U, after)
-                        phase, baumgarte = PHASE_DSP, dynamics.Baumgarte(0.0, 0.0)
+                        phase, baumgarte = Phase.DSP, dynamics.Baumgarte(0.0, 0.0)
                     height_a = height_b
                 q, v, dq, dv = q_b, v_b, dq_b, dv_b
             qs[i], vs[i], phases[i] = q, v, phase
@@ -275,7 +275,7 @@ class Predictor:
         else:
             dq_n = dv_n = None
         anchor = self.chain.evaluate(q_n[None], v_n[None]).position[0, tip]
-        a, da_dU = self._sample(samples, PHASE_DSP, q_n, v_n, dq_n, dv_n, tau, tau_dU, anchor,
+        a, da_dU = self._sample(samples, Phase.DSP, q_n, v_n, dq_n, dv_n, tau, tau_dU, anchor,
                                 dynamics.Baumgarte(0.0, 0.0))
         v_c = v_n + rest * a
         q_c = q_n + rest * v_c

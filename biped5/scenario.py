@@ -11,12 +11,12 @@ import numpy as np
 
 from .controller import NmpcController
 from .errors import ConfigError, is_finite_number
-from .log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog
+from .log import LogRecorder, Phase, WalkLog
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped, double_support_posture, load_model
 from .nmpc import NmpcConfig
 from .plant import Plant, PlantConfig, PlantState, Push, require_finite_positive
 from .plots import step_lengths, step_times
-from .sqp import SqpSettings
+from .sqp import SolveStatus, SqpSettings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,7 +80,7 @@ def initial_state(biped: Biped, config: WalkConfig) -> PlantState:
     """DSP at rest in the configured posture, front ankle at x = 0."""
     q = double_support_posture(config.hip_x, config.hip_height, config.feet_apart)
     anchor = biped.kinematics(q, np.zeros(5)).swing_ankle
-    return PlantState(0.0, PHASE_DSP, q, np.zeros(5), 0.0, anchor, 0)
+    return PlantState(0.0, Phase.DSP, q, np.zeros(5), 0.0, anchor, 0)
 
 
 @dataclasses.dataclass
@@ -156,7 +156,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
                 "step_times": [], "nmpc_solves": 0, "qp_failures": int(qp_failures or 0)}
     t, phase = a["t"], a["phase"]
     theta = a["q"] @ THETA_FROM_Q.T
-    ssp = phase == PHASE_SSP
+    ssp = phase == Phase.SSP
     contact_figures = _contact_summary(log)
     duration = t[-1] - t[0] if t.size > 1 else 0.0
 
@@ -182,9 +182,8 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "dsp_constraint_error_max": float(a["constraint_error"].max()),
         "nmpc_ms": _percentiles(a["nmpc_ms"]),
         "nmpc_solves": int(a["nmpc_ms"].size),
-        "nmpc_status_counts": {name: int(np.sum(a["nmpc_status"] == k))
-                               for k, name in enumerate(("converged", "iteration_cap", "failed"))},
-        "qp_failures": int(qp_failures if qp_failures is not None else np.sum(a["nmpc_status"] == 2)),
+        "nmpc_status_counts": {s.name.lower(): int(np.sum(a["nmpc_status"] == s)) for s in SolveStatus},
+        "qp_failures": int(qp_failures if qp_failures is not None else np.sum(a["nmpc_status"] == SolveStatus.FAILED)),
         "max_constraint_violation": extreme(np.max, a["nmpc_violation"]),
         **contact_figures,
     }
@@ -208,7 +207,7 @@ def _contact_summary(log: WalkLog) -> dict[str, Any]:
     foot_length = plant.get("foot_length", FOOT_LENGTH)
     mass = meta.get("plant_total_mass") or load_model().total_mass
     threshold = LOADED_FRACTION * mass * GRAVITY
-    dsp = a["phase"] == PHASE_DSP
+    dsp = a["phase"] == Phase.DSP
     stance, rear = a["stance_force"], a["rear_force"][dsp]
     stance_loaded, rear_loaded = stance[:, 1] > threshold, rear[:, 1] > threshold
 

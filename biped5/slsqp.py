@@ -25,7 +25,7 @@ import numpy as np
 from scipy.optimize import Bounds, minimize
 
 from .nmpc import Evaluation, HorizonProblem
-from .sqp import STATUS_CONVERGED, STATUS_FAILED, TORQUE_SCALE, SolveReport, objective_scale
+from .sqp import TORQUE_SCALE, SolveReport, SolveStatus, objective_scale
 
 
 def max_rows(problem: HorizonProblem) -> int:
@@ -37,8 +37,8 @@ def max_rows(problem: HorizonProblem) -> int:
 def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: int = 500) -> SolveReport:
     """Solve the horizon problem at its current state with SLSQP from U0 (n_u,) [N m].
 
-    Returns a SolveReport (status STATUS_CONVERGED if SLSQP reports success, else
-    STATUS_FAILED; iterations = SLSQP's nit; qp_iterations = objective evaluations).
+    Returns a SolveReport (status SolveStatus.CONVERGED if SLSQP reports success, else
+    SolveStatus.FAILED; iterations = SLSQP's nit; qp_iterations = objective evaluations).
     """
     start = time.perf_counter()
     cfg = problem.config
@@ -88,6 +88,6 @@ def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: 
     U = np.clip(result.x[:n_u] * TORQUE_SCALE, -limit, limit)
     ev = problem.evaluate(U, derivatives=False)
     finite = bool(np.all(np.isfinite(U)) and np.isfinite(ev.cost()))
-    status = STATUS_CONVERGED if (result.success and finite) else STATUS_FAILED
+    status = SolveStatus.CONVERGED if (result.success and finite) else SolveStatus.FAILED
     return SolveReport(U.copy(), status, int(result.nit), ev.cost(), ev.violation(),
                        1e3 * (time.perf_counter() - start), int(result.nfev), str(result.message))

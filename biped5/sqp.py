@@ -23,6 +23,7 @@ derivatives, and derivatives are computed only at the accepted point.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import time
 
 import numpy as np
@@ -31,7 +32,16 @@ from .errors import ConfigError, SolverError, is_finite_number, is_integer
 from .nmpc import Evaluation, HorizonProblem
 from .qp import QpProblem, QpWorkspace
 
-STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_FAILED = 0, 1, 2
+
+class SolveStatus(enum.IntEnum):
+    """How one solve ended (``SolveReport.status``). The int is what a log stores
+    (``nmpc_status``); ``name.lower()`` is the key of the summaries' status counts."""
+
+    CONVERGED = 0  # a stopping test met
+    ITERATION_CAP = 1  # max_iterations reached; the last iterate is used
+    FAILED = 2  # no usable plan: the controller applies its shifted previous plan
+
+
 TORQUE_SCALE = 100.0  # [N m]: QP torque unit
 INF = 1e20
 #: Price of one unit of constraint violation (a slack) in the scaled QP [-]: the
@@ -101,7 +111,7 @@ class SolveReport:
     """What one NMPC solve did: status, iterations, cost, violation, wall time."""
 
     U: np.ndarray
-    status: int
+    status: SolveStatus
     iterations: int
     cost: float
     violation: float
@@ -243,18 +253,18 @@ class SqpSolver:
         ev = self.problem.evaluate(U)
         evaluations = 1
         if not _finite(ev):
-            return self._report(ev, STATUS_FAILED, 0, start, 0, "non-finite evaluation at the initial guess", evaluations)
+            return self._report(ev, SolveStatus.FAILED, 0, start, 0, "non-finite evaluation at the initial guess", evaluations)
         phi = self.merit(ev)
-        status, message, qp_iterations = STATUS_MAX_ITER, "iteration cap", 0
+        status, message, qp_iterations = SolveStatus.ITERATION_CAP, "iteration cap", 0
         iterations = 0
         for iterations in range(1, s.max_iterations + 1):
             try:
                 dU, decrease, solution = self.qp_step(ev)
             except SolverError as error:
-                return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, str(error), evaluations)
+                return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations, str(error), evaluations)
             qp_iterations += solution.iterations
             if not solution.solved and not (np.all(np.isfinite(dU)) and decrease > 0):
-                return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, f"QP {solution.status}",
+                return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations, f"QP {solution.status}",
                                     evaluations)
             # An elastic QP stopped at its iteration cap still gives a finite step that lowers
             # the merit model: take it (the line search checks it) rather than drop the
@@ -262,11 +272,11 @@ class SqpSolver:
             if s.rti:
                 trial = self.problem.evaluate(np.clip(U + dU, -limit, limit), derivatives=False)
                 if not _finite(trial):
-                    return self._report(ev, STATUS_FAILED, 1, start, qp_iterations,
+                    return self._report(ev, SolveStatus.FAILED, 1, start, qp_iterations,
                                         "non-finite evaluation after the step", evaluations + 1)
-                return self._report(trial, STATUS_CONVERGED, 1, start, qp_iterations, "rti", evaluations + 1)
+                return self._report(trial, SolveStatus.CONVERGED, 1, start, qp_iterations, "rti", evaluations + 1)
             if decrease <= s.tolerance * (1 + abs(phi)):
-                status, message = STATUS_CONVERGED, "merit decrease below tolerance"
+                status, message = SolveStatus.CONVERGED, "merit decrease below tolerance"
                 break
             alpha = 1.0
             while True:
@@ -277,18 +287,18 @@ class SqpSolver:
                 if finite and (trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3):
                     break
                 if alpha < 1e-3:  # no finite point along the step: keep the current iterate
-                    return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations,
+                    return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations,
                                         "non-finite evaluation in the line search", evaluations)
                 alpha *= 0.5
             U, phi = trial.U, trial_phi
             if alpha * np.max(np.abs(dU)) < s.step_tolerance:
                 ev = trial
-                status, message = STATUS_CONVERGED, "step below tolerance"
+                status, message = SolveStatus.CONVERGED, "step below tolerance"
                 break
             ev = self.problem.evaluate(U)  # derivatives only at the accepted point
             evaluations += 1
             if not _finite(ev):
-                return self._report(trial, STATUS_FAILED, iterations, start, qp_iterations,
+                return self._report(trial, SolveStatus.FAILED, iterations, start, qp_iterations,
                                     "non-finite derivatives at the accepted point", evaluations)
         return self._report(ev, status, iterations, start, qp_iterations, message, evaluations)
 

@@ -12,7 +12,7 @@ import pytest
 
 from biped5 import bench
 from biped5.cli import main
-from biped5.log import PHASE_DSP, PHASE_SSP
+from biped5.log import Phase
 from biped5.model import double_support_posture
 from biped5.plant import PlantState
 
@@ -187,17 +187,17 @@ def _recorded(phases):
     q = double_support_posture(-0.10, 0.70, 0.3)
     states = []
     for k, phase in enumerate(phases):
-        anchor = np.array([-0.3, 0.0]) if phase == PHASE_DSP else None
+        anchor = np.array([-0.3, 0.0]) if phase == Phase.DSP else None
         states.append(bench.RecordedState(k, PlantState(0.02 * k, phase, q, np.zeros(5), 0.0, anchor), np.zeros(15), 1.0))
     return states
 
 
 def test_pick_states_splits_the_phases_and_keeps_time_order():
-    states = _recorded([PHASE_DSP] * 10 + [PHASE_SSP] * 3 + [PHASE_DSP] * 20)
+    states = _recorded([Phase.DSP] * 10 + [Phase.SSP] * 3 + [Phase.DSP] * 20)
     picked = bench.pick_states(states, 6)
     assert [s.index for s in picked] == sorted(s.index for s in picked)
     phases = [s.state.phase for s in picked]
-    assert phases.count(PHASE_DSP) == 3 and phases.count(PHASE_SSP) == 3
+    assert phases.count(Phase.DSP) == 3 and phases.count(Phase.SSP) == 3
     assert len(bench.pick_states(states, 10)) == 10  # SSP has only 3: DSP fills the rest
     assert len(bench.pick_states(states, 100)) == len(states)
 
@@ -234,7 +234,7 @@ def recorded_qps():
 
     biped = load_model()
     n_u = HorizonProblem(biped, NmpcConfig()).n_u
-    states = [dataclasses.replace(s, guess=np.zeros(n_u)) for s in _recorded([PHASE_DSP, PHASE_SSP])]
+    states = [dataclasses.replace(s, guess=np.zeros(n_u)) for s in _recorded([Phase.DSP, Phase.SSP])]
     return bench.record_qps(biped, states)
 
 

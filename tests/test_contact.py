@@ -26,7 +26,7 @@ import lagrangian_reference as ref  # noqa: E402
 from biped5 import cli, contact, dynamics  # noqa: E402
 from biped5 import model as bm  # noqa: E402
 from biped5.errors import ConfigError  # noqa: E402
-from biped5.log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog  # noqa: E402
+from biped5.log import LogRecorder, Phase, WalkLog  # noqa: E402
 from biped5.plant import BELOW_GROUND, STALLED, STALLED_IN_DSP, Plant, PlantConfig, PlantState  # noqa: E402
 from biped5.scenario import load_config, summarize  # noqa: E402
 
@@ -102,7 +102,7 @@ CONE_CASES = [  # name, (Ft, Fn) in units of the weight, CoP [m]
 
 @pytest.mark.parametrize("reason, force, cop", CONE_CASES, ids=[c[0] for c in CONE_CASES])
 def test_constant_torque_outside_the_cone_is_a_named_fall(biped, reason, force, cop):
-    state = PlantState(0.0, PHASE_SSP, hover_posture(biped), np.zeros(5))
+    state = PlantState(0.0, Phase.SSP, hover_posture(biped), np.zeros(5))
     tau = torque_for_reaction(biped, state, np.array(force) * weight(biped), cop)
     result, log = run(biped, state, 0.05, lambda t, s: tau)
     assert result.fell and result.fall_reason == reason
@@ -122,7 +122,7 @@ def test_constant_torque_outside_the_cone_is_a_named_fall(biped, reason, force, 
 
 
 def test_reaction_just_inside_the_cone_is_no_fall(biped):
-    state = PlantState(0.0, PHASE_SSP, hover_posture(biped), np.zeros(5))
+    state = PlantState(0.0, Phase.SSP, hover_posture(biped), np.zeros(5))
     tau = torque_for_reaction(biped, state, np.array([0.6, 1.0]) * weight(biped), 0.14)
     result, log = run(biped, state, 0.005, lambda t, s: tau)
     assert not result.fell, result.fall_reason
@@ -139,7 +139,7 @@ def test_fall_at_the_first_sample_the_logged_reaction_leaves_the_cone(biped):
     the ideal plant's logged CoP (-T1/Fn) passes F_L, not before."""
     q = hover_posture(biped)
     tau = gravity(biped, q) + np.array([0.0, 0.0, 0.0, 5.0, 0.0])
-    state = PlantState(0.0, PHASE_SSP, q, np.zeros(5))
+    state = PlantState(0.0, Phase.SSP, q, np.zeros(5))
     _, ideal = run(biped, state, 1.0, lambda t, s: tau, contact="ideal", stall_time=math.inf)
     fn, cop, ratio = cone_measures(ideal.stance_force.T, ideal.torque[:, 0])
     outside = (fn < 0) | (cop > F_L) | (cop < 0) | (ratio > MU)
@@ -165,7 +165,7 @@ def static_dsp(biped, cop=0.07):
     g = gravity(biped, q)
     # front foot: Fn = m g - lz, T1 = g1 - J[1, 0] lz = -cop Fn
     lz = (cop * weight(biped) + g[0]) / (J[1, 0] + cop)
-    return PlantState(0.0, PHASE_DSP, q, np.zeros(5), 0.0, kin.swing_ankle, 0), g - J.T @ np.array([0.0, lz]), lz
+    return PlantState(0.0, Phase.DSP, q, np.zeros(5), 0.0, kin.swing_ankle, 0), g - J.T @ np.array([0.0, lz]), lz
 
 
 def test_rear_foot_slips_and_lifts_in_double_support(biped):
@@ -184,18 +184,18 @@ def test_rear_foot_slips_and_lifts_in_double_support(biped):
     lifting = tau - J.T @ np.array([0.0, -1.2 * lz])
     result, log = run(biped, state, 0.003, lambda t, s: lifting, fall_margin=1.0)
     assert log.event_kind[0] == "liftoff" and log.events("liftoff")[0] == 0.0
-    assert np.all(log.phase == PHASE_SSP) and np.all(log.rear_force == 0)
+    assert np.all(log.phase == Phase.SSP) and np.all(log.rear_force == 0)
     assert result.fall_reason != contact.REAR_SLIPS
 
 
 def test_zero_torque_dsp_falls_by_the_cone_no_later_than_ideal(biped):
     q = bm.double_support_posture(-0.15, 0.70, 0.3)
-    state = PlantState(0.0, PHASE_DSP, q, np.zeros(5), 0.0, biped.kinematics(q, np.zeros(5)).swing_ankle, 0)
+    state = PlantState(0.0, Phase.DSP, q, np.zeros(5), 0.0, biped.kinematics(q, np.zeros(5)).swing_ankle, 0)
     physical, _ = run(biped, state, 1.0, lambda t, s: np.zeros(5))
     ideal, log = run(biped, state, 1.0, lambda t, s: np.zeros(5), contact="ideal")
     assert physical.fell and ideal.fell and physical.fall_time <= ideal.fall_time
     k = int(np.searchsorted(log.t, physical.fall_time))
-    dsp = log.phase[k] == PHASE_DSP
+    dsp = log.phase[k] == Phase.DSP
     fn, cop, ratio = cone_measures(log.stance_force[k], log.torque[k, 0])
     rear_ratio = abs(log.rear_force[k, 0]) / log.rear_force[k, 1] if dsp else 0.0
     assert fn < 0 or ratio > MU or rear_ratio > MU  # zero T1: the CoP stays at the heel
@@ -292,9 +292,9 @@ def test_impact_whose_rear_foot_pushes_keeps_both_feet(biped, floating):
         contact.SLIPS_AT_IMPACT, contact.REAR_SLIPS_AT_IMPACT)
     # the plant: DSP on the new foot, rear anchor at the old stance ankle
     plant = Plant(biped, PlantConfig(friction_coefficient=1.5))
-    new_state, outcome = plant.impact(PlantState(0.0, PHASE_SSP, q, v, 0.2), q, v, 0.0)
+    new_state, outcome = plant.impact(PlantState(0.0, Phase.SSP, q, v, 0.2), q, v, 0.0)
     x_land = biped.kinematics(q, v).swing_ankle[0]
-    assert new_state.phase == PHASE_DSP and new_state.stance_leg == 1
+    assert new_state.phase == Phase.DSP and new_state.stance_leg == 1
     assert new_state.stance_ankle_x == pytest.approx(0.2 + x_land)
     np.testing.assert_allclose(new_state.rear_anchor, [-x_land, 0.0], atol=1e-12)
     # angular momentum about the landing point changes by the rear impulse's moment
@@ -344,13 +344,13 @@ def test_floating_model_equals_the_urdf_with_a_planar_root(biped, floating):
 
 def back_from(biped, q, v, dt=0.005):
     """The zero-torque SSP state dt [s] before (q, v) (RK4 backwards), foot above ground."""
-    start = PlantState(0.0, PHASE_SSP, q, v)
+    start = PlantState(0.0, Phase.SSP, q, v)
     return Plant(biped, PlantConfig(contact="ideal")).rk4(start, np.zeros(5), -dt)
 
 
 def test_plant_lands_straight_in_single_support_and_logs_the_impact(biped, tmp_path):
     q_back, v_back = back_from(biped, *touchdown_state(biped, -0.10, -60))
-    state = PlantState(0.0, PHASE_SSP, q_back, v_back, 0.5, None, 0)
+    state = PlantState(0.0, Phase.SSP, q_back, v_back, 0.5, None, 0)
     assert biped.kinematics(q_back, v_back).swing_ankle[1] > 1e-3
     result, log = run(biped, state, 0.02, lambda t, s: np.zeros(5), fall_margin=1.0, impact_duration=0.0)
     assert not result.fell, result.fall_reason
@@ -358,7 +358,7 @@ def test_plant_lands_straight_in_single_support_and_logs_the_impact(biped, tmp_p
     t_impact = log.impact_time[0]
     assert t_impact == pytest.approx(0.005, abs=1e-4) and log.events("impact")[0] == t_impact
     after = log.t >= t_impact
-    assert np.all(log.phase == PHASE_SSP) and np.all(log.stance_leg[after] == 1)
+    assert np.all(log.phase == Phase.SSP) and np.all(log.stance_leg[after] == 1)
     np.testing.assert_allclose(log.stance_ankle_x[after], 0.5 + 0.3, atol=1e-4)
     assert np.all(log.rear_force == 0)
     rising = log.points[after, 5]  # the old stance ankle, now the swing ankle: it leaves the ground
@@ -379,17 +379,17 @@ def test_plant_lands_straight_in_single_support_and_logs_the_impact(biped, tmp_p
 def test_slip_at_impact_is_a_fall_only_in_the_physical_plant(biped):
     q, v = touchdown_state(biped, 0.0, -29)  # a shallow landing: |P_x| > mu P_z
     q_back, v_back = back_from(biped, q, v)
-    state = PlantState(0.0, PHASE_SSP, q_back, v_back)
+    state = PlantState(0.0, Phase.SSP, q_back, v_back)
     result, log = run(biped, state, 0.02, lambda t, s: np.zeros(5), fall_margin=1.0)
     assert result.fell and result.fall_reason == contact.SLIPS_AT_IMPACT
     assert list(log.event_kind) == ["impact", "fall"] and result.fall_time == log.impact_time[0]
     assert log.impact_friction_ratio[0] > MU and log.impact_landing_impulse[0, 1] > 0
-    assert log.t[-1] == result.fall_time and log.phase[-1] == PHASE_SSP and log.stance_leg[-1] == 0
+    assert log.t[-1] == result.fall_time and log.phase[-1] == Phase.SSP and log.stance_leg[-1] == 0
     ideal, ideal_log = run(biped, state, 0.02, lambda t, s: np.zeros(5), fall_margin=1.0, contact="ideal")
     assert not ideal.fell and list(ideal_log.impact_rule) == ["dsp"]
     assert ideal_log.impact_friction_ratio[0] > MU  # reported only
     # the ideal plant keeps eq. 5 as before: both feet held after the impact
-    assert ideal_log.phase[-1] == PHASE_DSP and ideal_log.impact_rear_impulse[0, 1] != 0
+    assert ideal_log.phase[-1] == Phase.DSP and ideal_log.impact_rear_impulse[0, 1] != 0
 
 
 # ---------------------------------------------------------------------------- stall
@@ -399,7 +399,7 @@ def test_hovering_swing_foot_is_a_stall(biped):
     def hold(t, state):  # gravity compensation + PD: the swing foot hovers 6 cm up
         return gravity(biped, state.q) + 400.0 * (q0 - state.q) - 40.0 * state.v
 
-    state = PlantState(0.0, PHASE_SSP, q0, np.zeros(5))
+    state = PlantState(0.0, Phase.SSP, q0, np.zeros(5))
     for stall_time in (0.5, 0.2):
         result, log = run(biped, state, 2.0, hold, stall_time=stall_time)
         assert result.fell and result.fall_reason == STALLED
@@ -417,7 +417,7 @@ def test_swing_foot_moving_forward_is_no_stall(biped):
         goal = theta_goal - np.array([0, 0, 0, 0.5 * t, 0.5 * t])
         return gravity(biped, state.q) + 400.0 * (bm.q_from_theta(goal) - state.q) - 40.0 * state.v
 
-    result, log = run(biped, PlantState(0.0, PHASE_SSP, q0, np.zeros(5)), 0.7, swing)
+    result, log = run(biped, PlantState(0.0, Phase.SSP, q0, np.zeros(5)), 0.7, swing)
     assert result.fall_reason != STALLED
     assert log.t[-1] > 0.6 and log.points[-1, 5, 0] - log.points[0, 5, 0] > 0.05
 
@@ -431,7 +431,7 @@ def test_still_double_support_is_a_stall(biped):
 
     result, log = run(biped, state, 1.0, hold)
     assert result.fell and result.fall_reason == STALLED_IN_DSP
-    assert 0.5 <= result.fall_time <= 0.52 and np.all(log.phase == PHASE_DSP)
+    assert 0.5 <= result.fall_time <= 0.52 and np.all(log.phase == Phase.DSP)
     assert np.ptp(log.com[:, 0]) < 0.005 and log.rear_force[:, 1].min() > 0.3 * weight(biped)
     never, _ = run(biped, state, 0.6, hold, stall_time=math.inf)
     assert not never.fell
@@ -443,7 +443,7 @@ def test_swing_foot_through_the_floor_is_a_fall_in_the_physical_plant(biped):
     def drop(t, state):  # the stance side is held, the swing leg is let go: its foot drops
         return np.r_[(gravity(biped, state.q) + 400.0 * (q0 - state.q) - 40.0 * state.v)[:3], 0.0, 0.0]
 
-    state = PlantState(0.0, PHASE_SSP, q0, np.zeros(5))
+    state = PlantState(0.0, Phase.SSP, q0, np.zeros(5))
     result, log = run(biped, state, 0.5, drop, fall_margin=1.0)
     assert result.fell and result.fall_reason == BELOW_GROUND
     assert -2e-3 < log.points[-1, 5, 1] < -1e-3 and log.points[-1, 5, 0] < 0  # behind, 1 mm down
@@ -489,9 +489,9 @@ def synthetic_log(biped, impacts=True):
     recorder = LogRecorder()
     w = weight(biped)
     rows = [  # phase, stance force, T1, rear force
-        (PHASE_SSP, (0.1 * w, w), -0.05 * w, (0.0, 0.0)),
-        (PHASE_SSP, (3.0, 1.0), 10.0, (0.0, 0.0)),  # 1 N: CoP -10 m, ratio 3, left out
-        (PHASE_DSP, (0.2 * w, 0.5 * w), -0.07 * 0.5 * w, (-0.3 * 0.5 * w, 0.5 * w)),
+        (Phase.SSP, (0.1 * w, w), -0.05 * w, (0.0, 0.0)),
+        (Phase.SSP, (3.0, 1.0), 10.0, (0.0, 0.0)),  # 1 N: CoP -10 m, ratio 3, left out
+        (Phase.DSP, (0.2 * w, 0.5 * w), -0.07 * 0.5 * w, (-0.3 * 0.5 * w, 0.5 * w)),
     ]
     for k, (phase, force, t1, rear) in enumerate(rows):
         recorder.sample(t=k * 1e-3, phase=phase, stance_leg=0, q=np.zeros(5), v=np.zeros(5),

@@ -11,13 +11,13 @@ from biped5 import qp as qp_module
 from biped5.controller import NmpcController
 from biped5.dynamics import bias_forces
 from biped5.errors import ConfigError, SolverError
-from biped5.log import PHASE_DSP, PHASE_SSP
+from biped5.log import Phase
 from biped5.model import FOOT_LENGTH, double_support_posture, load_model
 from biped5.nmpc import HorizonProblem, NmpcConfig
 from biped5.plant import Plant, PlantState
 from biped5.prediction import Predictor
 from biped5.slsqp import solve_slsqp
-from biped5.sqp import STATUS_CONVERGED, STATUS_FAILED, SolveReport, SqpSettings, SqpSolver
+from biped5.sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
 
 CONFIG = NmpcConfig()
 
@@ -34,20 +34,20 @@ def states(biped):
     q0 = double_support_posture(-0.10, 0.70, 0.3)
     zero = np.zeros(5)
     anchor = biped.kinematics(q0, zero).swing_ankle
-    dsp = PlantState(0.0, PHASE_DSP, q0, zero, 0.0, anchor, 0)
+    dsp = PlantState(0.0, Phase.DSP, q0, zero, 0.0, anchor, 0)
     plant, controller = Plant(biped), NmpcController(biped)
     found = {}
     state = dsp
     history = []
-    while state.phase == PHASE_DSP or not (state.phase == PHASE_DSP and "ssp_passed" in found):
+    while state.phase == Phase.DSP or not (state.phase == Phase.DSP and "ssp_passed" in found):
         run = plant.simulate(controller, state, 0.02)  # walk in 20 ms chunks to the first landing
         assert not run.fell, run.fall_reason
-        if run.final_state.phase == PHASE_DSP and state.phase == PHASE_SSP:
+        if run.final_state.phase == Phase.DSP and state.phase == Phase.SSP:
             break
         state = run.final_state
         history.append(state)
         tip = biped.kinematics(state.q, state.v).swing_ankle
-        if state.phase == PHASE_SSP and tip[1] > 0.01:
+        if state.phase == Phase.SSP and tip[1] > 0.01:
             found.setdefault("ssp_passed" if tip[0] >= 0.02 else "ssp_behind", state)
         assert state.t < 1.5, "the closed-loop run should take its first step"
     assert len(found) == 2, "the closed-loop run should swing its foot past the stance foot"
@@ -107,7 +107,7 @@ def test_rollout_sensitivities_match_finite_differences(biped, states, name):
     # Moves beyond the prediction's reach have no effect on the first interval.
     assert np.all(rollout.dq_dU[0][:, 5:5 * CONFIG.n_c] == 0)
     if name == "ssp_landing":  # the horizon crosses the impact: event time, eq. (5), relabelling
-        assert rollout.impact is not None and np.any(rollout.phase == PHASE_DSP)
+        assert rollout.impact is not None and np.any(rollout.phase == Phase.DSP)
         for field in ("landing", "landing_velocity", "landing_impulse", "rear_impulse"):
             assert_jacobian_close(getattr(rollout.impact, field + "_dU"),
                                   central_difference(lambda x: getattr(run(x).impact, field), U, eps))
@@ -115,10 +115,10 @@ def test_rollout_sensitivities_match_finite_differences(biped, states, name):
     # ground reactions on both feet (contact-cone rows) and their sensitivities
     assert_jacobian_close(rollout.contact_force_dU, central_difference(lambda x: run(x).contact_force, U, eps))
     assert np.all(rollout.contact_force[:, 1] > 0)  # the stance foot carries the robot
-    if state.phase == PHASE_DSP:
+    if state.phase == Phase.DSP:
         assert np.all(rollout.rear_normal_force > 0)  # at rest on both feet
     else:
-        assert np.all(rollout.contact_force[rollout.force_phase == PHASE_SSP, 2:] == 0)
+        assert np.all(rollout.contact_force[rollout.force_phase == Phase.SSP, 2:] == 0)
 
 
 @pytest.mark.parametrize("name", ALL_STATES)
@@ -138,7 +138,7 @@ def test_problem_jacobians_match_finite_differences(biped, states, name):
     n_a, n_g = ev.abs_residual.size, ev.constraint.size
     assert_jacobian_close(ev.abs_jac, numeric[:n_a])
     assert_jacobian_close(ev.constraint_jac, numeric[n_a:n_a + n_g])
-    if states[name].phase == PHASE_DSP:
+    if states[name].phase == Phase.DSP:
         assert np.all(ev.linear_grad == 0) and np.all(numeric[-1] == 0)
     else:
         assert_jacobian_close(ev.linear_grad, numeric[-1])
@@ -195,8 +195,8 @@ def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, setting
     check_report(report, problem)
     check_report(reference, problem)
     if name == "dsp":  # no touchdown in the horizon: a smooth NLP, SLSQP must converge
-        assert reference.status == STATUS_CONVERGED, reference.message
-    assert report.status != STATUS_FAILED, report.message
+        assert reference.status == SolveStatus.CONVERGED, reference.message
+    assert report.status != SolveStatus.FAILED, report.message
     sqp_merit = solver.merit(problem.evaluate(report.U, derivatives=False))
     slsqp_merit = solver.merit(problem.evaluate(reference.U, derivatives=False))
     # the same NLP: SQP reaches SLSQP's optimum or a better one (the hybrid horizon may have
@@ -207,7 +207,7 @@ def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, setting
 def test_slsqp_respects_iteration_cap(biped, states):
     problem = problem_at(biped, states["ssp_behind"])
     report = solve_slsqp(problem, gravity_guess(biped, states["ssp_behind"]), max_iter=2)
-    assert report.status == STATUS_FAILED and report.iterations <= 2
+    assert report.status == SolveStatus.FAILED and report.iterations <= 2
     assert math.isfinite(report.cost) and report.wall_ms > 0
 
 
@@ -253,7 +253,7 @@ def test_controller_falls_back_on_failed_status(biped, states, monkeypatch):
     controller.plan = np.append(plan.ravel(), 7.0)
 
     def failed(U0):
-        return SolveReport(np.full(16, np.nan), STATUS_FAILED, 1, math.inf, 0.0, 0.1, 0, "forced failure")
+        return SolveReport(np.full(16, np.nan), SolveStatus.FAILED, 1, math.inf, 0.0, 0.1, 0, "forced failure")
 
     monkeypatch.setattr(controller.solver, "solve", failed)
     torque = controller(0.0, states["dsp"])
@@ -278,7 +278,7 @@ def test_controller_falls_back_when_qp_raises(biped, states, monkeypatch):
     np.testing.assert_array_equal(torque, plan[1])
     assert controller.failures == 1
     report = controller.reports[-1]
-    assert report.status == STATUS_FAILED and "forced QP failure" in report.message
+    assert report.status == SolveStatus.FAILED and "forced QP failure" in report.message
     assert report.iterations >= 1 and report.wall_ms > 0 and math.isfinite(report.cost)
 
 

@@ -23,7 +23,7 @@ import lagrangian_reference as ref  # noqa: E402
 from biped5 import dynamics  # noqa: E402
 from biped5 import model as bm  # noqa: E402
 from biped5.errors import ConfigError, StateError  # noqa: E402
-from biped5.log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog  # noqa: E402
+from biped5.log import LogRecorder, Phase, WalkLog  # noqa: E402
 from biped5.plant import Plant, PlantConfig, PlantState, Push  # noqa: E402
 
 
@@ -64,7 +64,7 @@ def swinging_leg_state():
     omegas = np.sqrt(-w[:2])
     q = 0.15 * (modes[0] - modes[1])
     v = 0.15 * (omegas[0] * modes[0] + omegas[1] * modes[1])
-    return PlantState(0.0, PHASE_SSP, q, v)
+    return PlantState(0.0, Phase.SSP, q, v)
 
 
 def test_ssp_zero_torque_conserves_energy_at_rk4_order(biped):
@@ -76,7 +76,7 @@ def test_ssp_zero_torque_conserves_energy_at_rk4_order(biped):
         result, log = run(biped, state, 1.0, step=step, stall_time=math.inf)
         assert not result.fell and len(log.event_time) == 0, (result.fall_reason, log.event_kind)
         assert result.final_state.t == pytest.approx(1.0, abs=1e-12)
-        assert np.all(log.phase == PHASE_SSP)
+        assert np.all(log.phase == Phase.SSP)
         energies = [total_energy(biped, q, v) for q, v in zip(log.q, log.v)]
         energies.append(total_energy(biped, result.final_state.q, result.final_state.v))
         drifts[step] = np.max(np.abs(np.array(energies) - e0))
@@ -94,7 +94,7 @@ def pd_controller(biped, reference, rear_push=300.0, kp=800.0, kd=80.0):
     carry rear_push [N] so that it never pulls."""
 
     def controller(t, state):
-        if state.phase != PHASE_DSP:
+        if state.phase != Phase.DSP:
             return np.zeros(5)
         gravity = dynamics.bias_forces(biped.model, biped.data, state.q, np.zeros(5))
         J = biped.kinematics(state.q, state.v).swing_ankle_jacobian
@@ -105,7 +105,7 @@ def pd_controller(biped, reference, rear_push=300.0, kp=800.0, kd=80.0):
 
 def dsp_state(biped, q):
     anchor = biped.kinematics(q, np.zeros(5)).swing_ankle
-    return PlantState(0.0, PHASE_DSP, q, np.zeros(5), 0.0, anchor, 0)
+    return PlantState(0.0, Phase.DSP, q, np.zeros(5), 0.0, anchor, 0)
 
 
 @pytest.mark.slow
@@ -119,7 +119,7 @@ def test_dsp_pd_keeps_constraint(biped):
     result, log = run(biped, state, 5.0, pd_controller(biped, reference), contact="ideal", stall_time=math.inf)
     assert not result.fell, result.fall_reason
     assert result.final_state.t == pytest.approx(5.0)
-    assert np.all(log.phase == PHASE_DSP) and len(log.event_time) == 0
+    assert np.all(log.phase == Phase.DSP) and len(log.event_time) == 0
     assert log.constraint_error.max() < 1e-6
     # the rear ankle stays where it was put (world frame) and the motion is non-trivial
     np.testing.assert_allclose(log.points[:, 5], np.tile(state.rear_anchor, (log.n_samples, 1)), atol=1e-6)
@@ -179,7 +179,7 @@ def test_impact_time_events_and_relabelling(biped):
     landing = ref.point("swing_ankle", q_hit)
     assert abs(landing[1]) < 1e-9 and 0.05 < t_ref < 0.25
 
-    state = PlantState(0.0, PHASE_SSP, q, v, stance_ankle_x=0.5, stance_leg=0)
+    state = PlantState(0.0, Phase.SSP, q, v, stance_ankle_x=0.5, stance_leg=0)
     calls = []
 
     def controller(t, s):
@@ -194,7 +194,7 @@ def test_impact_time_events_and_relabelling(biped):
 
     before, after = log.t < t_impact, log.t >= t_impact
     assert before.sum() > 50 and after.sum() > 5
-    assert np.all(log.phase[before] == PHASE_SSP) and np.all(log.phase[after] == PHASE_DSP)
+    assert np.all(log.phase[before] == Phase.SSP) and np.all(log.phase[after] == Phase.DSP)
     assert np.all(log.stance_leg[before] == 0) and np.all(log.stance_leg[after] == 1)
     np.testing.assert_allclose(log.stance_ankle_x[before], 0.5)
     np.testing.assert_allclose(log.stance_ankle_x[after], 0.5 + landing[0], atol=1e-5)
@@ -206,7 +206,7 @@ def test_impact_time_events_and_relabelling(biped):
     np.testing.assert_allclose(log.points[first], log.points[first - 1][mapping], atol=0.01)
     # the new rear foot is the old stance ankle, at rest; the old swing foot stopped too
     final = result.final_state
-    assert final.phase == PHASE_DSP and final.stance_leg == 1
+    assert final.phase == Phase.DSP and final.stance_leg == 1
     np.testing.assert_allclose(final.rear_anchor, (-landing[0], 0.0), atol=1e-5)
     post = biped.kinematics(log.q[first], log.v[first])
     np.testing.assert_allclose(post.swing_ankle_velocity, 0, atol=1e-9)
@@ -218,7 +218,7 @@ def test_impact_time_events_and_relabelling(biped):
     call_times = np.array([c[0] for c in calls])
     expected = np.sort(np.concatenate((np.arange(0, result.final_state.t - 1e-9, 0.02), [t_impact])))
     np.testing.assert_allclose(call_times, expected, atol=1e-12)
-    assert [c[1] for c in calls if c[0] >= t_impact] == [PHASE_DSP] * int(np.sum(call_times >= t_impact))
+    assert [c[1] for c in calls if c[0] >= t_impact] == [Phase.DSP] * int(np.sum(call_times >= t_impact))
     # energy: conserved in flight, lost at the impact
     e0 = total_energy(biped, q, v)
     flight = [total_energy(biped, a, b) for a, b in zip(log.q[before], log.v[before])]
@@ -238,7 +238,7 @@ def test_liftoff_when_com_reaches_front_foot(biped, dx):
     assert "liftoff" in list(log.event_kind)
     t_lift = log.events("liftoff")[0]
     dsp, ssp = log.t < t_lift, log.t >= t_lift
-    assert np.all(log.phase[dsp] == PHASE_DSP) and log.phase[np.argmax(ssp)] == PHASE_SSP
+    assert np.all(log.phase[dsp] == Phase.DSP) and log.phase[np.argmax(ssp)] == Phase.SSP
     assert np.all(log.com[dsp, 0] < dx) and np.all(log.rear_force[dsp, 1] > 0)
     # lift-off was located, not just detected at the next sample
     first = np.argmax(ssp)
@@ -288,11 +288,11 @@ def test_push_validation():
 
 def test_plant_state_validation():
     with pytest.raises(StateError, match="finite"):
-        PlantState(0.0, PHASE_SSP, np.array([0, np.nan, 0, 0, 0]), np.zeros(5))
+        PlantState(0.0, Phase.SSP, np.array([0, np.nan, 0, 0, 0]), np.zeros(5))
     with pytest.raises(StateError, match="finite"):
-        PlantState(0.0, PHASE_SSP, np.zeros(5), np.array([0, 0, 0, np.inf, 0]))
+        PlantState(0.0, Phase.SSP, np.zeros(5), np.array([0, 0, 0, np.inf, 0]))
     with pytest.raises(StateError, match="rear_anchor"):
-        PlantState(0.0, PHASE_DSP, np.zeros(5), np.zeros(5))
+        PlantState(0.0, Phase.DSP, np.zeros(5), np.zeros(5))
     with pytest.raises(StateError, match="phase"):
         PlantState(0.0, 7, np.zeros(5), np.zeros(5))
 

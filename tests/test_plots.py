@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from biped5.log import PHASE_DSP, PHASE_SSP, LogRecorder, WalkLog
+from biped5.log import LogRecorder, Phase, WalkLog
 from biped5.plots import FILE_NAMES, plot_walk, step_lengths, step_times
 
 DT = 0.005  # sample period [s]
@@ -48,7 +48,7 @@ def synthetic_log(t_end: float = 2.2, fall: bool = False, with_events: bool = Tr
         bad = fall and t >= t_end - DT / 2  # last sample of a fall is non-finite
         rec.sample(
             t=t,
-            phase=PHASE_SSP if ssp else PHASE_DSP,
+            phase=Phase.SSP if ssp else Phase.DSP,
             stance_leg=n % 2,
             q=np.zeros(5),
             v=np.zeros(5),

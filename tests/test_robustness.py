@@ -27,13 +27,13 @@ from biped5 import qp as qp_module
 from biped5.cli import main
 from biped5.controller import NmpcController
 from biped5.errors import ConfigError, ModelError, SolverError
-from biped5.log import PHASE_DSP, LogRecorder, WalkLog
+from biped5.log import LogRecorder, Phase, WalkLog
 from biped5.model import default_urdf_path, double_support_posture, load_model
 from biped5.nmpc import HorizonProblem
 from biped5.plant import Plant, PlantConfig, PlantState
 from biped5.prediction import Predictor
 from biped5.qp import QpSolution, QpWorkspace
-from biped5.sqp import STATUS_FAILED, SqpSettings
+from biped5.sqp import SolveStatus, SqpSettings
 
 #: Log arrays that are wall-clock measurements, hence never equal between two runs.
 TIMINGS = {"nmpc_ms"}
@@ -134,11 +134,11 @@ def assert_failures_reported(result, expected: int | None = None, message: str =
     assert not summary["fell"], summary["fall_reason"]
     assert log.t[-1] == pytest.approx(SHORT - 1e-3)  # the whole run, no early stop
     assert np.all(np.isfinite(log.torque))
-    failed = [r for r in controller.reports if r.status == STATUS_FAILED]
+    failed = [r for r in controller.reports if r.status == SolveStatus.FAILED]
     assert controller.failures == len(failed) >= 1
     assert summary["qp_failures"] == controller.failures
     assert summary["nmpc_status_counts"]["failed"] == controller.failures
-    assert int(np.sum(log.nmpc_status == STATUS_FAILED)) == controller.failures
+    assert int(np.sum(log.nmpc_status == SolveStatus.FAILED)) == controller.failures
     assert summary["nmpc_solves"] == len(controller.reports)
     # every failure is the injected kind, or (rarely) a QP the solver could not finish
     assert any(message in r.message for r in failed), [r.message for r in failed]
@@ -295,7 +295,7 @@ def dsp_start():
     biped = load_model()
     q = double_support_posture(-0.15, 0.70, 0.3)
     anchor = biped.kinematics(q, np.zeros(5)).swing_ankle
-    return biped, PlantState(0.0, PHASE_DSP, q, np.zeros(5), 0.0, anchor, 0)
+    return biped, PlantState(0.0, Phase.DSP, q, np.zeros(5), 0.0, anchor, 0)
 
 
 def test_simulate_keeps_the_samples_when_the_controller_raises():

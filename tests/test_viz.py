@@ -15,7 +15,7 @@ import pytest
 import umsgpack
 
 from biped5 import viz
-from biped5.log import PHASE_DSP, PHASE_SSP, POINT_NAMES, LogRecorder
+from biped5.log import POINT_NAMES, LogRecorder, Phase
 
 LENGTHS = (0.41, 0.41, 0.50, 0.41, 0.41)  # l_i [m], SPEC section 1
 MASSES = (5.93, 10.9, 48.0, 10.9, 5.93)  # m_i [kg]
@@ -59,8 +59,8 @@ def make_log(duration: float, dt: float):
         theta[2] = 0.03 * np.sin(2 * np.pi * t)
         theta[4] += 0.6 * np.sin(np.pi * s)
         points, com = _chain(theta, x_b)
-        phase = PHASE_DSP if s < 0.1 else PHASE_SSP
-        support_min = points[5, 0] if phase == PHASE_DSP else x_b
+        phase = Phase.DSP if s < 0.1 else Phase.SSP
+        support_min = points[5, 0] if phase == Phase.DSP else x_b
         pushed = PUSH[0] <= t < PUSH[1]
         rec.sample(
             t=t,

@@ -9,7 +9,9 @@ import pytest
 
 from biped5 import NmpcConfig, WalkConfig, run_walk
 from biped5.cli import main
+from biped5.log import Phase
 from biped5.model import FOOT_LENGTH
+from biped5.sqp import SolveStatus
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +42,27 @@ def test_one_step_lands_ahead_with_limits_held(one_step):
     cop = log.stance_cop_x - log.stance_ankle_x
     assert np.all((cop >= 0) & (cop <= FOOT_LENGTH))
     assert s["landing_speed_max"] <= 0.6 and s["impact_friction_ratio_max"] <= 0.7
+
+
+def test_phase_and_status_enums_keep_the_logged_ints():
+    """Logs store the enums as these ints (NPZ format unchanged, old logs read the same)."""
+    assert [(p.name, int(p)) for p in Phase] == [("DSP", 0), ("SSP", 1)]
+    assert [(s.name, int(s)) for s in SolveStatus] == [("CONVERGED", 0), ("ITERATION_CAP", 1), ("FAILED", 2)]
+
+
+@pytest.mark.slow
+def test_logged_phase_and_status_are_the_enums_values(one_step):
+    log, reports = one_step.log, one_step.controller.reports
+    assert log.phase.dtype == np.int8 and log.nmpc_status.dtype == np.int8
+    assert all(isinstance(r.status, SolveStatus) for r in reports)
+    assert [int(r.status) for r in reports] == log.nmpc_status.tolist()
+    # the walk starts in DSP at rest and lifts off into SSP before its impact
+    liftoff, impact = log.events("liftoff")[0], log.events("impact")[0]
+    assert log.phase[0] == Phase.DSP
+    assert np.all(log.phase[(log.t > liftoff) & (log.t < impact)] == Phase.SSP)
+    counts = one_step.summary["nmpc_status_counts"]
+    assert list(counts) == ["converged", "iteration_cap", "failed"]
+    assert counts == {s.name.lower(): sum(r.status == s for r in reports) for s in SolveStatus}
 
 
 @pytest.mark.slow
