@@ -28,6 +28,10 @@ class Phase(enum.IntEnum):
     DSP = 0  # double support: both feet on the ground
     SSP = 1  # single support: the swing foot in the air
 
+#: [m] a jump of ``stance_ankle_x`` larger than this is a step (it is piecewise
+#: constant: only an impact's relabelling moves it).
+STEP_JUMP_TOLERANCE = 1e-9
+
 #: Order of the rows of ``points``: SPEC section 1's chain from the stance ankle.
 POINT_NAMES = ("stance_ankle", "stance_knee", "hip", "torso_top", "swing_knee", "swing_ankle")
 
@@ -98,6 +102,42 @@ class WalkLog:
     def events(self, kind: str) -> np.ndarray:
         """Times [s] of the events of one kind."""
         return self.arrays["event_time"][self.arrays["event_kind"] == kind]
+
+    def _step_indices(self) -> np.ndarray:
+        """Indices ``k`` such that ``stance_ankle_x`` changes between samples k and k + 1."""
+        return np.flatnonzero(np.abs(np.diff(self.stance_ankle_x)) > STEP_JUMP_TOLERANCE)
+
+    def step_lengths(self) -> np.ndarray:
+        """Length of every completed step, in walking order.
+
+        A step is an impact relabelling: L = x_b(after) - x_b(before) (SPEC section 5),
+        read as the jumps of the piecewise-constant ``stance_ankle_x`` between
+        consecutive samples.
+
+        Returns:
+            Step lengths [m], shape (n_steps,). Empty if the robot never landed a step.
+        """
+        return np.diff(self.stance_ankle_x)[self._step_indices()]
+
+    def step_times(self) -> np.ndarray:
+        """Time of every completed step, matching ``step_lengths`` one to one.
+
+        Each jump of ``stance_ankle_x`` between samples k and k + 1 is dated by the
+        recorded ``impact`` event inside [t_k, t_k+1] (the located impact time); if the
+        log has no such event, by t_k+1, the first sample after the jump.
+
+        Returns:
+            Step times [s], shape (n_steps,).
+        """
+        jumps = self._step_indices()
+        before, after = self.t[jumps], self.t[jumps + 1]
+        impacts = np.sort(self.events("impact"))
+        if impacts.size == 0:
+            return after.astype(float)
+        latest = np.searchsorted(impacts, after, side="right") - 1  # last impact <= t_k+1
+        candidate = impacts[np.maximum(latest, 0)]
+        matched = (latest >= 0) & (candidate >= before)
+        return np.where(matched, candidate, after)
 
     def save(self, path: str | Path) -> Path:
         """Write an NPZ (no pickled objects; ``meta`` stored as a JSON string)."""

@@ -6,8 +6,7 @@ state), so it runs headless and is safe to call from worker threads.
 
 Time plots share one set-up (``_time_axis``): the first log's SSP intervals and push
 intervals are shaded in the background, and every curve of a log that fell ends in an
-``X`` at the fall time. The step helpers ``step_lengths`` / ``step_times`` read the jumps of
-``stance_ankle_x`` (SPEC section 5: L = x_b(after) - x_b(before)).
+``X`` at the fall time. Step lengths come from ``WalkLog.step_lengths``.
 """
 
 from __future__ import annotations
@@ -41,54 +40,6 @@ LOG_LINESTYLES = ("-", "-.", ":", "--")  # one per overlaid log
 
 _HIP = POINT_NAMES.index("hip")
 _SWING = POINT_NAMES.index("swing_ankle")
-_JUMP_TOL = 1e-9  # [m]; stance_ankle_x is piecewise constant, only impacts move it
-
-
-# ----------------------------------------------------------------------------- steps
-
-
-def _jump_indices(log: WalkLog) -> np.ndarray:
-    """Indices ``k`` such that ``stance_ankle_x`` changes between samples k and k + 1."""
-    return np.flatnonzero(np.abs(np.diff(log.stance_ankle_x)) > _JUMP_TOL)
-
-
-def step_lengths(log: WalkLog) -> np.ndarray:
-    """Length of every completed step, in walking order.
-
-    A step is an impact relabelling: L = x_b(after) - x_b(before), read as the jumps of
-    the piecewise-constant ``stance_ankle_x`` between consecutive samples.
-
-    Args:
-        log: A walk log.
-
-    Returns:
-        Step lengths [m], shape (n_steps,). Empty if the robot never landed a step.
-    """
-    return np.diff(log.stance_ankle_x)[_jump_indices(log)]
-
-
-def step_times(log: WalkLog) -> np.ndarray:
-    """Time of every completed step, matching ``step_lengths`` one to one.
-
-    Each jump of ``stance_ankle_x`` between samples k and k + 1 is dated by the recorded
-    ``impact`` event inside [t_k, t_k+1] (the located impact time); if the log has no such
-    event, by t_k+1, the first sample after the jump.
-
-    Args:
-        log: A walk log.
-
-    Returns:
-        Step times [s], shape (n_steps,).
-    """
-    jumps = _jump_indices(log)
-    before, after = log.t[jumps], log.t[jumps + 1]
-    impacts = np.sort(log.events("impact"))
-    if impacts.size == 0:
-        return after.astype(float)
-    latest = np.searchsorted(impacts, after, side="right") - 1  # last impact <= t_k+1
-    candidate = impacts[np.maximum(latest, 0)]
-    matched = (latest >= 0) & (candidate >= before)
-    return np.where(matched, candidate, after)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -229,7 +180,7 @@ def _speed_figure(logs, labels, path: Path) -> Path:
     width = 0.8 / len(logs)
     for i, (log, label, ls) in enumerate(_runs(logs, labels)):
         _curve(ax_speed, log, log.com_velocity[:, 0], label, color=f"C{i}", ls=ls)
-        lengths = step_lengths(log)
+        lengths = log.step_lengths()
         bars = ax_steps.bar(np.arange(1, len(lengths) + 1) + (i - (len(logs) - 1) / 2) * width,
                             lengths, width, color=f"C{i}", label=label)
         ax_steps.bar_label(bars, fmt="%.3f", fontsize="small")

@@ -15,7 +15,6 @@ from .log import LogRecorder, Phase, WalkLog
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped, double_support_posture, load_model
 from .nmpc import NmpcConfig
 from .plant import Plant, PlantConfig, PlantState, Push, require_finite_positive
-from .plots import step_lengths, step_times
 from .sqp import SolveStatus, SqpSettings
 
 
@@ -168,8 +167,8 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "fall_time": log.meta.get("fall_time"),
         "fall_reason": log.meta.get("fall_reason"),
         "duration": float(duration),
-        "step_lengths": [float(x) for x in step_lengths(log)],
-        "step_times": [float(x) for x in step_times(log)],
+        "step_lengths": [float(x) for x in log.step_lengths()],
+        "step_times": [float(x) for x in log.step_times()],
         "mean_speed": float((a["com"][-1, 0] - a["com"][0, 0]) / duration) if duration > 0 else 0.0,
         "max_abs_torque": float(np.abs(a["torque"]).max()),
         "hip_height_min": float(a["points"][:, 2, 1].min()),

@@ -86,8 +86,6 @@ def gait_cycle(log, mode: str, first: int = 0) -> GaitCycle:
     Raises:
         ConfigError: the run did not make the two impacts with a lift-off between them.
     """
-    from .plots import step_lengths
-
     times = np.asarray(log.arrays["event_time"], float)
     kinds = np.asarray(log.arrays["event_kind"]).astype(str)
     impacts = np.sort(times[kinds == "impact"])
@@ -99,7 +97,7 @@ def gait_cycle(log, mode: str, first: int = 0) -> GaitCycle:
     if between.size != 1:
         raise ConfigError(f"the undisturbed {mode} run has {between.size} lift-offs between its impacts at "
                           f"{start:.3f} s and {end:.3f} s; expected one")
-    lengths = step_lengths(log)
+    lengths = log.step_lengths()
     length = float(lengths[first + 1]) if lengths.size > first + 1 else None
     return GaitCycle(mode, float(start), float(between[0]), float(end), length)
 

@@ -7,7 +7,7 @@ import pytest
 from matplotlib.image import imread
 
 from biped5.log import LogRecorder, Phase, WalkLog
-from biped5.plots import FILE_NAMES, plot_walk, step_lengths, step_times
+from biped5.plots import FILE_NAMES, plot_walk
 
 DT = 0.005  # sample period [s]
 FOOT = 0.15  # F_L [m]
@@ -97,30 +97,30 @@ def assert_pngs(paths, out_dir) -> None:
 
 
 def test_step_lengths_exact(walk):
-    assert np.array_equal(step_lengths(walk), np.array(LENGTHS))
+    assert np.array_equal(walk.step_lengths(), np.array(LENGTHS))
 
 
 def test_step_times_are_the_impact_events(walk):
-    assert np.array_equal(step_times(walk), np.array(IMPACTS))
+    assert np.array_equal(walk.step_times(), np.array(IMPACTS))
 
 
 def test_step_times_without_events_use_the_first_sample_after_the_jump():
     log = synthetic_log(with_events=False)
     expected = [log.t[np.flatnonzero(log.t > t)[0]] for t in IMPACTS]
-    assert np.array_equal(step_times(log), expected)
-    assert np.array_equal(step_lengths(log), np.array(LENGTHS))
+    assert np.array_equal(log.step_times(), expected)
+    assert np.array_equal(log.step_lengths(), np.array(LENGTHS))
 
 
 def test_no_step_before_the_first_impact():
     log = synthetic_log(t_end=0.5)
-    assert step_lengths(log).shape == (0,) and step_times(log).shape == (0,)
+    assert log.step_lengths().shape == (0,) and log.step_times().shape == (0,)
 
 
 def test_paper_like_lengths_to_rounding():
     log = synthetic_log()
     log.arrays["stance_ankle_x"] = np.where(log.t < IMPACTS[0], 0.0,
                                             np.where(log.t < IMPACTS[1], 0.43, 0.75))
-    assert np.allclose(step_lengths(log), [0.43, 0.32], rtol=0, atol=1e-12)
+    assert np.allclose(log.step_lengths(), [0.43, 0.32], rtol=0, atol=1e-12)
 
 
 def test_plot_one_log(walk, tmp_path):
