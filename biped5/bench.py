@@ -21,8 +21,8 @@
    outputs and constraints, QP assembly, QP solve and the rest.
 
 Nothing here is asserted against a time: speed is measured, not tested. Only public API
-is used: the QPs are collected by a subclass of ``SqpSolver`` that keeps ``last_qp`` after
-each ``qp_step``, and the time split comes from cProfile, grouped by module file.
+is used: the QPs are collected through ``SqpSolver``'s ``on_qp`` hook (``QpRecorder``),
+and the time split comes from cProfile, grouped by module file.
 """
 
 from __future__ import annotations
@@ -171,18 +171,21 @@ class RecordedQp:
     n_u: int  # torque variables: x[:n_u] * TORQUE_SCALE [N m]
 
 
-class RecordingSqpSolver(SqpSolver):
-    """An SqpSolver that keeps every SQP iteration's QP: ``last_qp`` after each ``qp_step``
-    (the QP whose solution gave the step), with the QP solution, in ``recorded``."""
+class QpRecorder:
+    """An ``SqpSolver`` ``on_qp`` hook that keeps every SQP iteration's QP (the QP whose
+    solution gave the step) with its QP solution, in ``recorded``."""
 
-    def __init__(self, problem: HorizonProblem, settings: SqpSettings = SqpSettings()) -> None:
-        super().__init__(problem, settings)
+    def __init__(self) -> None:
         self.recorded: list[tuple[QpProblem, QpSolution]] = []
 
-    def qp_step(self, ev):
-        dU, decrease, solution = super().qp_step(ev)
-        self.recorded.append((self.last_qp, solution))
-        return dU, decrease, solution
+    def __call__(self, qp: QpProblem, solution: QpSolution) -> None:
+        self.recorded.append((qp, solution))
+
+
+def recording_solver(problem: HorizonProblem, settings: SqpSettings = SqpSettings()) -> tuple[SqpSolver, QpRecorder]:
+    """An SqpSolver whose every SQP iteration's QP lands in the returned recorder."""
+    recorder = QpRecorder()
+    return SqpSolver(problem, settings, on_qp=recorder), recorder
 
 
 def record_qps(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig(),
@@ -190,13 +193,13 @@ def record_qps(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig
     """Solve the states in order with one (recording) SQP solver, as the controller would
     (workspaces warm across SQP iterations and states); return every iteration's QP."""
     problem = HorizonProblem(biped, nmpc)
-    solver = RecordingSqpSolver(problem, settings)
+    solver, recorder = recording_solver(problem, settings)
     out = []
     for rec in states:
         problem.set_state(rec.state)
-        solver.recorded.clear()
+        recorder.recorded.clear()
         solver.solve(rec.guess)
-        out += [RecordedQp(qp, solution, rec.index, rec.state.phase, problem.n_u) for qp, solution in solver.recorded]
+        out += [RecordedQp(qp, solution, rec.index, rec.state.phase, problem.n_u) for qp, solution in recorder.recorded]
     return out
 
 
@@ -555,10 +558,10 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
             settings = dataclasses.replace(settings, max_iterations=long_horizon_iterations)
         chosen = pick_states(base, long_horizon_states) if large else base
         problem = HorizonProblem(biped, config)
-        solver = RecordingSqpSolver(problem, settings)
+        solver, recorder = recording_solver(problem, settings)
         problem.set_state(chosen[0].state)  # warm-up: ProxQP workspace creation, untimed
         solver.solve(adapt_guess(chosen[0].guess, n_c, problem.n_u))
-        solver.recorded.clear()
+        recorder.recorded.clear()
         times, iterations, qp_iterations, statuses = [], [], 0, []
         for rec in chosen:
             problem.set_state(rec.state)
@@ -568,7 +571,7 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
             iterations.append(report.iterations)
             qp_iterations += report.qp_iterations
             statuses.append(report.status)
-        qp_sizes = sorted({(qp.n, qp.n_in) for qp, _ in solver.recorded})  # (variables, rows) of the QPs used
+        qp_sizes = sorted({(qp.n, qp.n_in) for qp, _ in recorder.recorded})  # (variables, rows) of the QPs used
         stats, _, _ = _profiled(solver, chosen, adapt=True)
         groups = profile_split(stats)
         qp_solves = max(1, _qp_solve_calls(stats))

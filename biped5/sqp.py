@@ -25,12 +25,13 @@ from __future__ import annotations
 import dataclasses
 import enum
 import time
+from typing import Callable
 
 import numpy as np
 
 from .errors import ConfigError, SolverError, is_finite_number, is_integer
 from .nmpc import Evaluation, HorizonProblem
-from .qp import QpProblem, QpWorkspace
+from .qp import QpProblem, QpSolution, QpWorkspace
 
 
 class SolveStatus(enum.IntEnum):
@@ -166,10 +167,21 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
 
 class SqpSolver:
     """SQP on one HorizonProblem; one QP workspace per problem size, reused (warm-started
-    across SQP iterations and control steps)."""
+    across SQP iterations and control steps).
 
-    def __init__(self, problem: HorizonProblem, settings: SqpSettings = SqpSettings()) -> None:
+    Args:
+        problem: the horizon problem (its state set with ``problem.set_state``).
+        settings: termination and globalisation.
+        on_qp: called as ``on_qp(qp, solution)`` after every SQP iteration's QP step
+            with the QP whose solution gave the step (``last_qp``) and that
+            ``QpSolution``; a logging hook (the bench records the QPs with it), it must
+            not change either.
+    """
+
+    def __init__(self, problem: HorizonProblem, settings: SqpSettings = SqpSettings(),
+                 on_qp: Callable[[QpProblem, QpSolution], None] | None = None) -> None:
         self.problem, self.settings = problem, settings
+        self.on_qp = on_qp
         self._workspaces: dict[tuple[int, int], QpWorkspace] = {}
         self.last_qp: QpProblem | None = None  # the latest QP (benchmarks replay them)
         self._elastic = False  # this solve's QPs go straight to the elastic form
@@ -262,6 +274,8 @@ class SqpSolver:
                 dU, decrease, solution = self.qp_step(ev)
             except SolverError as error:
                 return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations, str(error), evaluations)
+            if self.on_qp is not None:
+                self.on_qp(self.last_qp, solution)
             qp_iterations += solution.iterations
             if not solution.solved and not (np.all(np.isfinite(dU)) and decrease > 0):
                 return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations, f"QP {solution.status}",

@@ -204,6 +204,20 @@ def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, setting
     assert sqp_merit <= slsqp_merit + 0.01 * abs(slsqp_merit), (sqp_merit, slsqp_merit)
 
 
+def test_on_qp_hook_sees_every_sqp_iteration_and_changes_nothing(biped, states):
+    """The public logging hook: one call per SQP iteration, with the QP of that step
+    (the last one is ``last_qp``), and the same solve as without it."""
+    guess = gravity_guess(biped, states["ssp_behind"])
+    plain = SqpSolver(problem_at(biped, states["ssp_behind"])).solve(guess)
+    seen = []
+    hooked_solver = SqpSolver(problem_at(biped, states["ssp_behind"]), on_qp=lambda qp, sol: seen.append((qp, sol)))
+    hooked = hooked_solver.solve(guess)
+    assert len(seen) == hooked.iterations >= 1
+    assert seen[-1][0] is hooked_solver.last_qp
+    assert sum(sol.iterations for _, sol in seen) == hooked.qp_iterations
+    assert np.array_equal(hooked.U, plain.U) and hooked.status == plain.status
+
+
 def test_slsqp_respects_iteration_cap(biped, states):
     problem = problem_at(biped, states["ssp_behind"])
     report = solve_slsqp(problem, gravity_guess(biped, states["ssp_behind"]), max_iter=2)
