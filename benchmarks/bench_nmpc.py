@@ -1,6 +1,6 @@
 """Benchmark: NMPC solve time (SQP, RTI vs SciPy SLSQP), the SQP's QPs on ProxQP cold/warm
 and optional backends, real-time factor, horizon scaling and a profile, in one process.
-A thin wrapper around ``biped5 bench`` (biped5.bench).
+A thin wrapper around ``biped5 bench`` (biped5.studies.bench).
 
 Run: python benchmarks/bench_nmpc.py [n_states] [--quick] [--json PATH] [--qp daqp piqp]
 """

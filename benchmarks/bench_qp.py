@@ -3,7 +3,7 @@
 Usage: python benchmarks/bench_qp.py [--states N] [--record-duration S] [--qp NAME ...] [--json PATH]
 
 Records a walk, solves N of its states with the default SQP, keeps the QP of every SQP
-iteration (``biped5.bench.record_qps``) and replays them on ProxQP cold, ProxQP warm and
+iteration (``biped5.studies.bench.record_qps``) and replays them on ProxQP cold, ProxQP warm and
 each named backend (default: every installed one; DAQP and PIQP come with
 ``pip install biped5[bench]``). Prints the same table as ``biped5 bench``'s QP section.
 """
@@ -19,7 +19,7 @@ try:
 except ImportError:  # run from a source checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from biped5 import bench  # noqa: E402
+from biped5.studies import bench  # noqa: E402
 from biped5.model import load_model  # noqa: E402
 
 
@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     replay = bench.replay_qps(records, names)
     print("\n".join(bench.format_qp_replay(replay)))
     if args.json is not None:
-        print(f"wrote {bench.write_json(replay, args.json)}")
+        print(f"wrote {bench.write_result(replay, args.json)}")
     return 0
 
 

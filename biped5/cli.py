@@ -131,10 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("logs", nargs="+", metavar="LOG.npz")
     plot.add_argument("--out", type=Path, default=Path("figs"))
     plot.set_defaults(func=cmd_plot)
-    from . import bench, sweep  # each module adds its own subcommand
+    from .studies.cli import add_subcommands  # bench, sweep, long-walk, mismatch
 
-    for module in (bench, sweep):
-        module.add_subcommand(sub)
+    add_subcommands(sub)
     return parser
 
 

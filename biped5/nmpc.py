@@ -21,6 +21,10 @@ from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
 from .plant import PlantState
 from .prediction import Predictor
 
+#: Foot-placement modes of the controller (``NmpcConfig.mode``): "adaptive", eq. 8's
+#: weight on the step; "fixed", a prescribed step length.
+MODES = ("adaptive", "fixed")
+
 
 @dataclasses.dataclass(frozen=True)
 class NmpcConfig:
@@ -135,7 +139,7 @@ class NmpcConfig:
             require(is_integer(value) and 1 <= value <= 200,
                  f"{name} must be an integer in [1, 200], got {value!r}")
         require(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
-        require(self.mode in ("adaptive", "fixed"), f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
+        require(self.mode in MODES, f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
         for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32", "liftoff_offset"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be finite, got {value!r}")

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from biped5 import bench
+from biped5.studies import bench
 from biped5.cli import main
 from biped5.log import Phase
 from biped5.model import double_support_posture

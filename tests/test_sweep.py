@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from biped5 import NmpcConfig, WalkConfig, run_walk
-from biped5 import sweep
 from biped5.cli import main
+from biped5.errors import ConfigError
 from biped5.log import WalkLog
-from biped5.sweep import GaitCycle, PushCase
+from biped5.studies import executor, mismatch, push_sweep
+from biped5.studies.push_sweep import GaitCycle, PushCase
 
 
 def _events_log(events):
@@ -21,18 +22,18 @@ def _events_log(events):
 def test_gait_cycle_from_events_and_onsets():
     log = _events_log([(0.31, "liftoff"), (0.69, "impact"), (0.70, "push_start"), (1.31, "liftoff"),
                        (1.67, "impact"), (2.27, "liftoff")])
-    cycle = sweep.gait_cycle(log, "fixed")
+    cycle = push_sweep.gait_cycle(log, "fixed")
     assert (cycle.impact, cycle.liftoff, cycle.next_impact) == (0.69, 1.31, 1.67)
     assert cycle.period == pytest.approx(0.98)
     onsets = cycle.onsets(2, 1)
     assert onsets == [0.845, 1.155, 1.49]
     assert [cycle.phase(t)[1] for t in onsets] == ["DSP", "DSP", "SSP"]
-    cases = sweep.build_cases({"fixed": {**cycle.__dict__}}, [-100.0, 100.0], 2, 1, after=1.5)
+    cases = push_sweep.build_cases({"fixed": {**cycle.__dict__}}, [-100.0, 100.0], 2, 1, after=1.5)
     assert len(cases) == 6
     assert {c.duration for c in cases if c.onset == 1.49} == {round(1.49 + 0.2 + 1.5, 3)}
     assert cases[-1].phase == pytest.approx((1.49 - 0.69) / 0.98, abs=1e-3) and cases[-1].support == "SSP"
-    with pytest.raises(sweep.ConfigError):
-        sweep.gait_cycle(_events_log([(0.31, "liftoff"), (0.69, "impact")]), "fixed")
+    with pytest.raises(ConfigError):
+        push_sweep.gait_cycle(_events_log([(0.31, "liftoff"), (0.69, "impact")]), "fixed")
 
 
 def _record(mode, torque, onset, fell, error=None):
@@ -43,7 +44,7 @@ def test_max_survivable_is_the_envelope_of_consecutive_survivors():
     records = [_record("adaptive", t, 1.0, fell) for t, fell in
                ((-300, True), (-200, False), (-100, False), (100, False), (200, True), (300, False))]
     records += [_record("fixed", 100, 1.0, None, error="boom"), _record("fixed", -100, 1.0, True)]
-    table = sweep.max_survivable(records)
+    table = push_sweep.max_survivable(records)
     assert table["adaptive"]["p1.0"] == {"positive": 100, "negative": -200}  # 300 survived past a fall: not counted
     assert table["fixed"]["p1.0"] == {"positive": 0.0, "negative": 0.0}
 
@@ -54,8 +55,8 @@ def test_sweep_markdown_compares_modes_by_onset_slot():
              for mode, onset, phase, support, slot in (("adaptive", 0.8, 0.2, "DSP", "DSP 1/1"), ("adaptive", 1.4, 0.85, "SSP", "SSP 1/1"),
                                                        ("fixed", 0.9, 0.3, "DSP", "DSP 1/1"), ("fixed", 1.5, 0.8, "SSP", "SSP 1/1"))
              for t, fell in ((-200.0, False), (200.0, mode == "fixed"))]
-    report = sweep.sweep_report(cases, {}, len(cases))
-    lines = sweep.sweep_markdown(report).splitlines()
+    report = push_sweep.sweep_report(cases, {}, len(cases))
+    lines = push_sweep.sweep_markdown(report).splitlines()
     assert lines[2] == "| DSP 1/1 | 0.20 (DSP), 0.800 | -200 / +200 | 0.30 (DSP), 0.900 | -200 / +0 |"
     assert lines[3].startswith("| SSP 1/1 | 0.85 (SSP), 1.400 |")
     assert "| fixed | 2 | 2 | 0 |" in lines
@@ -63,7 +64,7 @@ def test_sweep_markdown_compares_modes_by_onset_slot():
 
 def test_failing_case_is_recorded_and_the_rest_still_runs():
     bad = PushCase("no-such-mode", 100.0, 0.05, 0.1)
-    record = sweep.run_case(bad)
+    record = push_sweep.run_case(bad)
     assert record["error"].startswith("ConfigError") and record["fell"] is None
 
     def flaky(x):
@@ -71,7 +72,7 @@ def test_failing_case_is_recorded_and_the_rest_still_runs():
             raise RuntimeError("worker died")
         return {"x": x}
 
-    out = sweep.run_parallel(flaky, [1, 2, 3], None, progress=False)
+    out = executor.run_parallel(flaky, [1, 2, 3], None, progress=False)
     assert [r.get("x") for r in out] == [1, None, 3] and "worker died" in out[1]["error"]
 
 
@@ -84,24 +85,24 @@ def test_partial_results_are_written_as_cases_finish(tmp_path, monkeypatch):
         calls.append(case)
         if len(calls) == 2 and interrupt and interrupt.pop():
             raise KeyboardInterrupt
-        return {**sweep.case_record(case), "fell": False}
+        return {**push_sweep.case_record(case), "fell": False}
 
-    monkeypatch.setattr(sweep, "run_case", fake)
+    monkeypatch.setattr(push_sweep, "run_case", fake)
     with pytest.raises(KeyboardInterrupt):
-        sweep.run_sweep(cases, None, tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png", progress=False)
+        push_sweep.run_sweep(cases, None, tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png", progress=False)
     report = json.loads((tmp_path / "s.json").read_text())
     assert report["n_done"] == 1 and not report["complete"] and report["cases"][0]["torque"] == 100.0
     assert (tmp_path / "s.png").is_file()
     # --resume keeps the finished case and runs the others only
     calls.clear()
-    report = sweep.run_sweep(cases, None, tmp_path / "s.json", progress=False, done=report["cases"])
+    report = push_sweep.run_sweep(cases, None, tmp_path / "s.json", progress=False, done=report["cases"])
     assert [c.torque for c in calls] == [200.0, 300.0] and report["complete"]
 
 
 def test_perturbed_biped_changes_only_what_it_says():
-    nominal = sweep.perturbed_biped()
-    heavy = sweep.perturbed_biped(torso_mass_scale=1.1)
-    soft = sweep.perturbed_biped(inertia_scale=0.8)
+    nominal = mismatch.perturbed_biped()
+    heavy = mismatch.perturbed_biped(torso_mass_scale=1.1)
+    soft = mismatch.perturbed_biped(inertia_scale=0.8)
     torso = nominal.model.getJointId("stance_hip")
     assert nominal.model.names[torso] == "stance_hip" and torso == 3
     assert heavy.model.inertias[torso].mass == pytest.approx(1.1 * nominal.model.inertias[torso].mass)
@@ -118,9 +119,9 @@ def test_perturbed_biped_changes_only_what_it_says():
 def test_nominal_models_reproduce_run_walk_and_a_mismatch_changes_the_plant():
     config = WalkConfig(duration=0.15)
     direct = run_walk(config).log
-    same = sweep.run_with_models(config).log
+    same = mismatch.run_with_models(config).log
     np.testing.assert_array_equal(direct.q, same.q)
-    heavy = sweep.run_with_models(config, plant_biped=sweep.perturbed_biped(torso_mass_scale=1.1)).log
+    heavy = mismatch.run_with_models(config, plant_biped=mismatch.perturbed_biped(torso_mass_scale=1.1)).log
     assert np.abs(heavy.q - direct.q).max() > 1e-6
 
 
@@ -153,8 +154,8 @@ def _check_outputs(tmp_path, report, direct_fell):
 @pytest.mark.slow
 def test_tiny_sweep_on_processes_matches_direct_runs(tmp_path, direct_fell):
     assert direct_fell == [True, False]  # one fall, one recovery: the comparison means something
-    with sweep.make_executor(None, max_workers=2) as executor:
-        report = sweep.run_sweep(TINY, executor, tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png",
+    with executor.make_executor(None, max_workers=2) as pool:
+        report = push_sweep.run_sweep(TINY, pool, tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png",
                                  progress=False)
     _check_outputs(tmp_path, report, direct_fell)
 
@@ -164,7 +165,7 @@ def test_tiny_sweep_on_dask_matches_direct_runs(tmp_path, direct_fell):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
-        report = sweep.run_sweep(TINY, sweep.dask_executor(client), tmp_path / "s.json", tmp_path / "s.csv",
+        report = push_sweep.run_sweep(TINY, executor.dask_executor(client), tmp_path / "s.json", tmp_path / "s.csv",
                                  tmp_path / "s.png", progress=False)
     _check_outputs(tmp_path, report, direct_fell)
 
@@ -186,7 +187,7 @@ def test_mismatch_markdown_table():
                 "step_period_mean": None, "mean_speed": 0.2, "fall_time": 2.5, "error": None},
                {"name": "nominal", "mode": "adaptive", "walks": True, "n_steps": 6, "step_length_mean": 0.31,
                 "step_period_mean": 0.93, "mean_speed": 0.3, "fall_time": None, "error": None}]
-    lines = sweep.mismatch_markdown(records).splitlines()
+    lines = mismatch.mismatch_markdown(records).splitlines()
     assert lines[2].startswith("| nominal | adaptive | yes | 6 | 0.310 | - | 0.930 |")
     assert lines[3].startswith("| inertias +20 % | fixed | no | 2 | 0.300 | 0.250 - 0.350 | - |")
     assert lines[3].endswith("2.500 |")
@@ -195,6 +196,6 @@ def test_mismatch_markdown_table():
 @pytest.mark.slow
 def test_dask_local_executor_runs_a_map():
     pytest.importorskip("distributed")
-    with sweep.make_executor("local", max_workers=1) as executor:
-        out = sweep.run_parallel(dict, [[("x", 1)], [("x", 2)]], executor, progress=False)
+    with executor.make_executor("local", max_workers=1) as pool:
+        out = executor.run_parallel(dict, [[("x", 1)], [("x", 2)]], pool, progress=False)
     assert sorted(r["x"] for r in out) == [1, 2]

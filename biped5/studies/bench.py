@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import cProfile
 import dataclasses
-import json
-import math
 import platform
 import pstats
 import sys
@@ -41,12 +39,13 @@ from typing import Any
 
 import numpy as np
 
-from .controller import shift_plan
-from .log import Phase
-from .nmpc import HorizonProblem, NmpcConfig
-from .plant import PlantState
-from .qp import BACKENDS, QpProblem, QpSolution, QpWorkspace
-from .sqp import TORQUE_SCALE, SolveStatus, SqpSettings, SqpSolver, objective_scale
+from ..controller import shift_plan
+from ..log import Phase
+from ..nmpc import HorizonProblem, NmpcConfig
+from ..plant import PlantState
+from ..qp import BACKENDS, QpProblem, QpSolution, QpWorkspace
+from ..sqp import TORQUE_SCALE, SolveStatus, SqpSettings, SqpSolver, objective_scale
+from .writers import write_json
 
 HORIZONS = (5, 10, 20, 40)
 #: SQP iteration cap for n_c = n_p >= 20 in the full run (a 40 x 40 QP can take seconds).
@@ -84,7 +83,7 @@ def _bar(iterable, progress: bool, desc: str, total: int | None = None):
 def record_states(duration: float, progress: bool = False) -> Recording:
     """Run the undisturbed walk ``run_walk(WalkConfig(duration=duration))`` and return the
     controller's problem state and warm start at every control step."""
-    from .scenario import WalkConfig, run_walk
+    from ..scenario import WalkConfig, run_walk
 
     config = WalkConfig(duration=duration)
     start = time.perf_counter()
@@ -205,7 +204,7 @@ def record_qps(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig
 
 def known_qp_backends() -> dict[str, str]:
     """Every QP backend name ``--qp`` accepts, with "installed" or why not."""
-    from . import qp_backends  # registers the optional backends that import
+    from .. import qp_backends  # registers the optional backends that import
 
     names = {name: "installed" for name in BACKENDS}
     for name, package in qp_backends.OPTIONAL.items():
@@ -319,7 +318,7 @@ def replay_qps(records: list[RecordedQp], backends=(), eps_abs: float = SqpSetti
 def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig(),
                     slsqp_tol: float | None = None, progress: bool = False) -> dict[str, Any]:
     """SQP, RTI and SLSQP on each state from the same warm start; times [ms] and optima."""
-    from .slsqp import solve_slsqp
+    from ..slsqp import solve_slsqp
 
     problem = HorizonProblem(biped, nmpc)
     sqp = SqpSolver(problem, SqpSettings())
@@ -393,7 +392,7 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
 # ------------------------------------------------------------------ 3. scenario
 def measure_scenario(duration: float | None = None, progress: bool = False) -> dict[str, Any]:
     """Wall time of ``run_walk(paper_scenario('adaptive'))`` (duration overridden if given)."""
-    from .scenario import paper_scenario, run_walk
+    from ..scenario import paper_scenario, run_walk
 
     config = paper_scenario("adaptive")
     if duration is not None:
@@ -626,7 +625,7 @@ def code_version() -> dict[str, Any]:
     (None outside a git checkout)."""
     import subprocess
 
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]  # biped5/studies/bench.py -> the checkout
 
     def git(*args):
         return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10,
@@ -679,7 +678,7 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
             the QP backends to replay the recorded QPs on besides ProxQP cold and warm
             (``known_qp_backends``; "daqp", "piqp" when installed).
     """
-    from .model import load_model
+    from ..model import load_model
 
     if not (isinstance(states, int) and states >= 1):
         raise ValueError(f"states must be an integer >= 1, got {states!r}")
@@ -851,73 +850,7 @@ def _json_default(value):
     raise TypeError(f"not JSON-able: {type(value).__name__}")
 
 
-def write_json(result: dict[str, Any], path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2, default=_json_default, allow_nan=False))
-    return path
-
-
-def cmd_bench(args) -> int:
-    result = run_benchmark(states=args.states, quick=args.quick, progress=not args.quiet,
-                           record_duration=args.record_duration, slsqp_tol=args.slsqp_tol,
-                           qp_backends=args.qp or ())
-    print(format_table(result))
-    if args.json is not None:
-        print(f"wrote {write_json(result, args.json)}")
-    return 0
-
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    import argparse
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {value}")
-    return value
-
-
-def _qp_backend(text: str) -> str:
-    """An installed QP backend name (argparse type of --qp)."""
-    import argparse
-
-    try:
-        return check_qp_backends([text])[0]
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
-
-
-def add_subcommand(sub) -> None:
-    """Register ``biped5 bench`` on the CLI's subparsers."""
-    bench = sub.add_parser("bench", help="NMPC speed: SQP, RTI vs SLSQP, QP backends, real time, horizon "
-                                         "scaling, profile",
-                           description=__doc__.split("\n\n")[0])
-    bench.add_argument("--states", type=_positive_int, default=30, metavar="N",
-                       help="number of recorded states for the solver comparison (default 30)")
-    bench.add_argument("--quick", action="store_true",
-                       help="small run (few states, short walks, no n_p = 40, n_c = n_p only up to 10)")
-    bench.add_argument("--json", type=Path, metavar="PATH", help="write every figure as JSON here")
-    bench.add_argument("--record-duration", type=_positive_float, metavar="S",
-                       help="simulated time of the walk the states are recorded from (default 3 s, quick 0.5 s)")
-    bench.add_argument("--slsqp-tol", type=_positive_float, metavar="FTOL",
-                       help="SLSQP ftol (default: the SQP's tolerance mapped into SLSQP's units per state)")
-    bench.add_argument("--qp", nargs="+", type=_qp_backend, metavar="NAME",
-                       help="also replay the SQP's recorded QPs on these backends (proxqp, and daqp, piqp when "
-                            "installed: pip install biped5[bench]); ProxQP cold and warm always run")
-    bench.add_argument("--quiet", action="store_true", help="no progress bars")
-    bench.set_defaults(func=cmd_bench)
+def write_result(result: dict[str, Any], path: str | Path) -> Path:
+    """Write a benchmark result (``run_benchmark``, ``replay_qps``) as JSON: numpy values
+    as plain numbers and lists, no NaN."""
+    return write_json(path, result, indent=2, default=_json_default, allow_nan=False)

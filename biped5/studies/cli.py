@@ -1,0 +1,284 @@
+"""The studies' subcommands: ``biped5 sweep``, ``long-walk``, ``mismatch`` and ``bench``.
+
+``biped5.cli`` calls ``add_subcommands`` on its subparsers; the studies import only public
+biped5 API, and the core package imports nothing from here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from ..errors import ConfigError
+from ..nmpc import MODES
+from . import bench
+from .executor import make_executor, run_parallel
+from .long_walk import long_walk_report
+from .mismatch import MISMATCH_CASES, MismatchCase, mismatch_markdown, mismatch_record, run_mismatch_case
+from .push_sweep import (AFTER_PUSH, GRIDS, PUSH_DURATION, GaitCycle, build_cases, format_signed, measure_gait,
+                         run_sweep, sweep_markdown)
+from .writers import write_json, write_text
+
+
+def add_subcommands(sub) -> None:
+    """Register every study's subcommand on the ``biped5`` CLI's subparsers."""
+    add_bench_subcommand(sub)
+    add_study_subcommands(sub)
+
+
+# ------------------------------------------------------------ sweep, long walk, mismatch
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _modes(text: str) -> list[str]:
+    modes = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in modes if m not in MODES]
+    if bad or not modes:
+        raise argparse.ArgumentTypeError(f"modes must be from {MODES}, got {text!r}")
+    return modes
+
+
+def _add_parallel_options(parser) -> None:
+    parser.add_argument("--workers", type=int, default=2, metavar="N", help="local worker processes (default 2)")
+    parser.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler at ADDRESS, or 'local' for a LocalCluster")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_contact_option(parser) -> None:
+    parser.add_argument("--contact", choices=("physical", "ideal"), default="physical",
+                         help="plant contact model (docs/contact.md; default physical)")
+
+
+def _check_workers(args) -> None:
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+
+
+def cmd_sweep(args) -> int:
+    _check_workers(args)
+    torques, n_dsp, n_ssp = GRIDS[args.grid]
+    torques = args.torques if args.torques is not None else list(torques)
+    n_dsp = args.dsp_onsets if args.dsp_onsets is not None else n_dsp
+    n_ssp = args.ssp_onsets if args.ssp_onsets is not None else n_ssp
+    if n_dsp < 0 or n_ssp < 0 or n_dsp + n_ssp == 0 or any(t == 0 or not math.isfinite(t) for t in torques):
+        raise ConfigError("need at least one onset and non-zero finite torques")
+    out = Path(args.out)
+    json_path, csv_path, png_path = (args.json or out / "sweep.json", args.csv or out / "sweep.csv",
+                                     args.png or out / "sweep.png")
+    done: list[dict] = []
+    gaits = None
+    if args.resume and Path(json_path).is_file():
+        previous = json.loads(Path(json_path).read_text())
+        earlier = previous.get("meta", {}).get("contact", "ideal")  # sweeps before contact modes: ideal
+        if earlier != args.contact:
+            raise ConfigError(f"--resume: {json_path} holds a '{earlier}' contact sweep, not '{args.contact}'")
+        done = [r for r in previous.get("cases", []) if not r.get("error")]
+        gaits = previous.get("gait")
+    with make_executor(args.dask, args.workers) as executor:
+        if not gaits or any(m not in gaits for m in args.modes):
+            print(f"measuring the undisturbed gait cycle ({', '.join(args.modes)}) ...", file=sys.stderr)
+            cycles = run_parallel(functools.partial(_gait_or_error, contact=args.contact), list(args.modes),
+                                  executor, progress=False)
+            errors = [c["error"] for c in cycles if c.get("error")]
+            if errors:
+                raise ConfigError("; ".join(errors))
+            gaits = {c["mode"]: {k: c[k] for k in ("mode", "impact", "liftoff", "next_impact", "step_length")} for c in cycles}
+        gaits = {m: gaits[m] for m in args.modes}
+        for mode, g in gaits.items():
+            cycle = GaitCycle(**g)
+            print(f"{mode}: cycle {cycle.impact:.3f} -> {cycle.next_impact:.3f} s (period {cycle.period:.3f} s, "
+                  f"DSP {cycle.dsp_fraction:.0%}), onsets {cycle.onsets(n_dsp, n_ssp)}", file=sys.stderr)
+        cases = build_cases(gaits, torques, n_dsp, n_ssp, args.after, args.push_duration, args.contact)
+        meta = {"kind": "biped5 push sweep", "contact": args.contact, "grid": args.grid, "torques": torques, "dsp_onsets": n_dsp,
+                "ssp_onsets": n_ssp, "push_duration": args.push_duration, "after_push": args.after,
+                "gait": gaits, "executor": "dask " + args.dask if args.dask else f"processes x{args.workers}"}
+        start = time.perf_counter()
+        try:
+            report = run_sweep(cases, executor, json_path, csv_path, png_path, meta, not args.quiet, done)
+        except KeyboardInterrupt:
+            print(f"interrupted; partial results in {json_path}, {csv_path}", file=sys.stderr)
+            return 130
+    print(f"{report['n_done']}/{report['n_cases']} cases in {time.perf_counter() - start:.0f} s wall: "
+          f"{json.dumps(report['counts'])}")
+    for mode, phases in report["max_survivable"].items():
+        cells = ", ".join(f"{label}: {format_signed(v['negative'])}/{format_signed(v['positive'])}" for label, v in phases.items())
+        print(f"largest survivable push (negative/positive) [N m], {mode}: {cells}")
+    if args.markdown:
+        write_text(Path(args.markdown), sweep_markdown(report))
+    print(f"wrote {json_path}, {csv_path}, {png_path}" + (f", {args.markdown}" if args.markdown else ""))
+    return 0
+
+
+def _gait_or_error(mode: str, contact: str = "physical") -> dict:
+    try:
+        return measure_gait(mode, contact=contact)
+    except Exception as error:
+        return {"mode": mode, "error": f"{mode}: {type(error).__name__}: {error}"}
+
+
+def cmd_long_walk(args) -> int:
+    from ..nmpc import NmpcConfig
+    from ..plant import PlantConfig
+    from ..scenario import WalkConfig, run_walk
+
+    config = WalkConfig(duration=args.duration, nmpc=NmpcConfig(mode=args.mode), plant=PlantConfig(contact=args.contact))
+    start = time.perf_counter()
+    result = run_walk(config, progress=not args.quiet)
+    report = {"kind": "biped5 long walk", "mode": args.mode, "contact": args.contact, **long_walk_report(result.summary, result.log, args.skip_steps),
+              "wall_s": time.perf_counter() - start}
+    if args.json:
+        write_json(Path(args.json), report)
+    if args.log:
+        result.log.save(args.log)
+    status = f"fell at {report['fall_time']:.3f} s ({report['fall_reason']})" if report["fell"] else "did not fall"
+    L, T = report["step_length"], report["step_period"]
+    print(f"{args.mode}, {args.duration:g} s: {status}; {report['n_steps']} steps")
+    if L["n"]:
+        print(f"step length [m]: mean {L['mean']:.4f} std {L['std']:.4f} min {L['min']:.4f} max {L['max']:.4f}")
+    if T["n"]:
+        print(f"step period [s]: mean {T['mean']:.4f} std {T['std']:.4f} min {T['min']:.4f} max {T['max']:.4f}")
+    print(f"mean speed {report['mean_speed']:.3f} m/s; wall {report['wall_s']:.0f} s")
+    return 0
+
+
+def cmd_mismatch(args) -> int:
+    _check_workers(args)
+    cases = [MismatchCase(name, mode, mass, inertia, args.duration, args.contact)
+             for name, mass, inertia in MISMATCH_CASES for mode in args.modes]
+    records: list[dict] = []
+
+    def save() -> None:
+        report = {"kind": "biped5 model mismatch", "duration": args.duration,
+                  "note": "plant: modified model; controller: nominal model", "n_cases": len(cases),
+                  "n_done": len(records), "cases": sorted(records, key=lambda r: (r["name"], r["mode"]))}
+        if args.json:
+            write_json(Path(args.json), report)
+        if args.markdown:
+            write_text(Path(args.markdown), mismatch_markdown(records))
+
+    with make_executor(args.dask, args.workers) as executor:
+        try:
+            run_parallel(run_mismatch_case, cases, executor, on_result=lambda r: (records.append(r), save()),
+                         progress=not args.quiet, desc="mismatch",
+                         error_record=lambda case, message: {**mismatch_record(case), "error": message})
+        except KeyboardInterrupt:
+            save()
+            print("interrupted; partial results written", file=sys.stderr)
+            return 130
+    save()
+    print(mismatch_markdown(records), end="")
+    return 0
+
+
+def add_study_subcommands(sub) -> None:
+    """Register ``biped5 sweep``, ``biped5 long-walk`` and ``biped5 mismatch``."""
+    sweep = sub.add_parser("sweep", help="push-recovery envelope: torque x onset phase x mode",
+                           description="Each case is a full closed-loop run with a push on joint 1; onsets "
+                                       "are spread over one gait cycle (1st to 2nd impact) of each mode's "
+                                       "undisturbed walk.")
+    sweep.add_argument("--grid", choices=tuple(GRIDS), default="small",
+                       help="small: 3 torques x 2 onsets (minutes); paper: +-100..600 N m x 8 onsets")
+    sweep.add_argument("--torques", type=_floats, metavar="T1,T2,...", help="override the grid's torques [N m]")
+    sweep.add_argument("--dsp-onsets", type=int, metavar="N", help="onsets inside the DSP (override)")
+    sweep.add_argument("--ssp-onsets", type=int, metavar="N", help="onsets inside the SSP (override)")
+    sweep.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2")
+    sweep.add_argument("--push-duration", type=float, default=PUSH_DURATION, metavar="S")
+    sweep.add_argument("--after", type=float, default=AFTER_PUSH, metavar="S", help="simulated time after the push ends")
+    sweep.add_argument("--out", type=Path, default=Path("out/sweep"), metavar="DIR",
+                       help="default folder of the outputs (sweep.json, sweep.csv, sweep.png)")
+    sweep.add_argument("--json", type=Path, metavar="PATH")
+    sweep.add_argument("--csv", type=Path, metavar="PATH")
+    sweep.add_argument("--png", type=Path, metavar="PATH")
+    sweep.add_argument("--markdown", type=Path, metavar="PATH", help="largest survivable push per onset (markdown table)")
+    sweep.add_argument("--resume", action="store_true", help="keep the finished cases of an existing --json file")
+    _add_contact_option(sweep)
+    _add_parallel_options(sweep)
+    sweep.set_defaults(func=cmd_sweep)
+
+    long = sub.add_parser("long-walk", help="long undisturbed walk: spread of step length and period")
+    long.add_argument("--duration", type=float, default=60.0, metavar="S")
+    long.add_argument("--mode", choices=MODES, default="adaptive")
+    long.add_argument("--skip-steps", type=int, default=2, metavar="N", help="start-up steps left out of 'steady'")
+    long.add_argument("--json", type=Path, metavar="PATH")
+    long.add_argument("--log", type=Path, metavar="PATH.npz")
+    long.add_argument("--quiet", action="store_true")
+    _add_contact_option(long)
+    long.set_defaults(func=cmd_long_walk)
+
+    mismatch = sub.add_parser("mismatch", help="plant model != controller model (torso mass, inertias)")
+    mismatch.add_argument("--duration", type=float, default=6.0, metavar="S")
+    mismatch.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2")
+    mismatch.add_argument("--json", type=Path, metavar="PATH")
+    mismatch.add_argument("--markdown", type=Path, metavar="PATH")
+    _add_contact_option(mismatch)
+    _add_parallel_options(mismatch)
+    mismatch.set_defaults(func=cmd_mismatch)
+
+
+# ------------------------------------------------------------------------------ bench
+def cmd_bench(args) -> int:
+    result = bench.run_benchmark(states=args.states, quick=args.quick, progress=not args.quiet,
+                                 record_duration=args.record_duration, slsqp_tol=args.slsqp_tol,
+                                 qp_backends=args.qp or ())
+    print(bench.format_table(result))
+    if args.json is not None:
+        print(f"wrote {bench.write_result(result, args.json)}")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {value}")
+    return value
+
+
+def _qp_backend(text: str) -> str:
+    """An installed QP backend name (argparse type of --qp)."""
+    try:
+        return bench.check_qp_backends([text])[0]
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def add_bench_subcommand(sub) -> None:
+    """Register ``biped5 bench`` on the CLI's subparsers."""
+    parser = sub.add_parser("bench", help="NMPC speed: SQP, RTI vs SLSQP, QP backends, real time, horizon "
+                                          "scaling, profile",
+                            description=bench.__doc__.split("\n\n")[0])
+    parser.add_argument("--states", type=_positive_int, default=30, metavar="N",
+                        help="number of recorded states for the solver comparison (default 30)")
+    parser.add_argument("--quick", action="store_true",
+                        help="small run (few states, short walks, no n_p = 40, n_c = n_p only up to 10)")
+    parser.add_argument("--json", type=Path, metavar="PATH", help="write every figure as JSON here")
+    parser.add_argument("--record-duration", type=_positive_float, metavar="S",
+                        help="simulated time of the walk the states are recorded from (default 3 s, quick 0.5 s)")
+    parser.add_argument("--slsqp-tol", type=_positive_float, metavar="FTOL",
+                        help="SLSQP ftol (default: the SQP's tolerance mapped into SLSQP's units per state)")
+    parser.add_argument("--qp", nargs="+", type=_qp_backend, metavar="NAME",
+                        help="also replay the SQP's recorded QPs on these backends (proxqp, and daqp, piqp when "
+                             "installed: pip install biped5[bench]); ProxQP cold and warm always run")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.set_defaults(func=cmd_bench)
