@@ -85,12 +85,14 @@ def cmd_plot(args) -> int:
     from .log import WalkLog
     from .plots import plot_walk
 
+    if args.labels is not None and len(args.labels) != len(args.logs):
+        raise Biped5Error(f"--labels: {len(args.labels)} labels for {len(args.logs)} logs; give one per log")
     logs = []
     for path in args.logs:
         if not Path(path).is_file():
             raise Biped5Error(f"log file not found: {path}")
         logs.append(WalkLog.load(path))
-    for path in plot_walk(logs, args.out):
+    for path in plot_walk(logs, args.out, labels=args.labels):
         print(path)
     return 0
 
@@ -130,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="replot saved logs (one, or two overlaid)")
     plot.add_argument("logs", nargs="+", metavar="LOG.npz")
     plot.add_argument("--out", type=Path, default=Path("figs"))
+    plot.add_argument("--labels", nargs="+", metavar="LABEL",
+                      help="legend label of each log, in order (default: each log's mode, numbered when repeated)")
     plot.set_defaults(func=cmd_plot)
     from .studies.cli import add_subcommands  # bench, sweep, long-walk, mismatch
 

@@ -35,6 +35,9 @@ STEP_JUMP_TOLERANCE = 1e-9
 #: Order of the rows of ``points``: SPEC section 1's chain from the stance ankle.
 POINT_NAMES = ("stance_ankle", "stance_knee", "hip", "torso_top", "swing_knee", "swing_ankle")
 
+#: Physical legs; index = the ``stance_leg`` value when that leg is the stance leg.
+LEGS = ("leg_a", "leg_b")
+
 #: name -> (per-sample trailing shape, dtype) of the sample arrays.
 SAMPLE_FIELDS = {
     "t": ((), float),  # [s]
@@ -138,6 +141,22 @@ class WalkLog:
         candidate = impacts[np.maximum(latest, 0)]
         matched = (latest >= 0) & (candidate >= before)
         return np.where(matched, candidate, after)
+
+    def leg_points(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """(ankle, knee) world positions of each physical leg at every sample.
+
+        ``points`` follows the model's stance/swing labels, which swap at each impact;
+        ``stance_leg`` undoes the swap, so these series have no relabelling jumps.
+
+        Returns:
+            ``{"leg_a": (ankle, knee), "leg_b": (ankle, knee)}``, each (n_samples, 2) [m].
+        """
+        p = self.points
+        a_is_stance = (self.stance_leg == 0)[:, None]
+        stance = (p[:, POINT_NAMES.index("stance_ankle")], p[:, POINT_NAMES.index("stance_knee")])
+        swing = (p[:, POINT_NAMES.index("swing_ankle")], p[:, POINT_NAMES.index("swing_knee")])
+        return {"leg_a": tuple(np.where(a_is_stance, s, w) for s, w in zip(stance, swing)),
+                "leg_b": tuple(np.where(a_is_stance, w, s) for s, w in zip(stance, swing))}
 
     def save(self, path: str | Path) -> Path:
         """Write an NPZ (no pickled objects; ``meta`` stored as a JSON string)."""

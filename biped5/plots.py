@@ -11,6 +11,7 @@ intervals are shaded in the background, and every curve of a log that fell ends 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +19,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from biped5.log import POINT_NAMES, Phase, WalkLog
-
-#: Limits drawn as dashed reference lines (paper Table II, section IV).
-HIP_BAND = (0.68, 0.72)  # hip height band [m]
-SWING_HEIGHT_MAX = 0.1  # h_m [m]
-TORQUE_LIMIT = 270.0  # |T_i| bound [N m]
-DESIRED_SPEED = 0.3  # xd_CoM^d [m/s]
-FALL_MARGIN = -0.01  # support margin below which a run counts as a fall [m]
+from biped5.nmpc import NmpcConfig
+from biped5.plant import PlantConfig
 
 DPI = 120
 FILE_NAMES = ("hip_swing_positions.png", "joint_torques.png", "com_support.png", "speed_steps.png")
@@ -37,9 +33,56 @@ EVENT_STYLES = {  # event kind -> colour of its vertical line
     "fall": "black",
 }
 LOG_LINESTYLES = ("-", "-.", ":", "--")  # one per overlaid log
+LEG_COLORS = {"leg_a": "#E8862A", "leg_b": "#2A6FE8"}  # as in the viewer (viz.LEG_COLORS)
 
 _HIP = POINT_NAMES.index("hip")
-_SWING = POINT_NAMES.index("swing_ankle")
+
+
+@dataclasses.dataclass(frozen=True)
+class Limits:
+    """The bounds drawn as dashed reference lines, from one log's config.
+
+    Attributes:
+        hip_band: (hip_min, hip_max) hip height band [m] (NmpcConfig).
+        swing_height_max: h_m [m] (NmpcConfig).
+        torque_limit: |T_i| bound [N m] (NmpcConfig).
+        desired_speed: xd_CoM^d [m/s] (NmpcConfig).
+        fall_margin: support margin below which the run is a fall [m], negative
+            (-PlantConfig.fall_margin).
+    """
+
+    hip_band: tuple[float, float]
+    swing_height_max: float
+    torque_limit: float
+    desired_speed: float
+    fall_margin: float
+
+
+def log_limits(log: WalkLog) -> Limits:
+    """The limits of the run that wrote ``log``: ``meta["config"]``'s nmpc and plant
+    fields, the NmpcConfig / PlantConfig defaults (the paper's values) where a log (an
+    old one, a hand-made one) does not record them."""
+    config = log.meta.get("config") or {}
+    nmpc, plant = config.get("nmpc") or {}, config.get("plant") or {}
+
+    def get(section: dict, default, name: str) -> float:
+        return float(section.get(name, getattr(default, name)))
+
+    defaults_nmpc, defaults_plant = NmpcConfig(), PlantConfig()
+    return Limits((get(nmpc, defaults_nmpc, "hip_min"), get(nmpc, defaults_nmpc, "hip_max")),
+                  get(nmpc, defaults_nmpc, "swing_height_max"), get(nmpc, defaults_nmpc, "torque_limit"),
+                  get(nmpc, defaults_nmpc, "desired_speed"), -get(plant, defaults_plant, "fall_margin"))
+
+
+def _limit_lines(ax: Axes, logs, labels, value, text) -> None:
+    """Dashed horizontal lines at ``value(limits)`` of each log: one per distinct value,
+    labelled ``text(value)`` (with the runs' labels when the logs differ)."""
+    by_value: dict[float, list[str]] = {}
+    for log, label in zip(logs, labels):
+        by_value.setdefault(value(log_limits(log)), []).append(label)
+    for y, owners in by_value.items():
+        suffix = "" if len(by_value) == 1 else f" ({', '.join(owners)})"
+        ax.axhline(y, color="k", ls="--", lw=1, label=text(y) + suffix)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -87,8 +130,8 @@ def _curve(ax: Axes, log: WalkLog, y: np.ndarray, label: str, **style) -> None:
         ax.plot([fall_time], [y_fall], "X", color=line.get_color(), ms=10, mec="k")
 
 
-def _finish(fig: Figure, title: str, path: Path, legend_axes: list[Axes] | None = None) -> Path:
-    """Legends (one entry per label), title, x labels only under shared-x stacks; save."""
+def _finish(fig: Figure, title: str, legend_axes: list[Axes] | None = None) -> Figure:
+    """Legends (one entry per label), title, x labels only under shared-x stacks."""
     for ax in fig.axes:
         shared = len(ax.get_shared_x_axes().get_siblings(ax)) > 1
         if shared and not ax.get_subplotspec().is_last_row():
@@ -100,8 +143,7 @@ def _finish(fig: Figure, title: str, path: Path, legend_axes: list[Axes] | None 
         ax.legend(handles.values(), handles.keys(), loc="best", fontsize="x-small",
                   framealpha=0.8, ncol=2 if len(handles) > 6 else 1)
     fig.suptitle(title)
-    fig.savefig(path, dpi=DPI)
-    return path
+    return fig
 
 
 def _runs(logs: list[WalkLog], labels: list[str]):
@@ -117,25 +159,28 @@ def _fall_note(logs: list[WalkLog]) -> str:
 # ----------------------------------------------------------------------------- figures
 
 
-def _positions_figure(logs, labels, path: Path) -> Path:
+def _positions_figure(logs, labels) -> Figure:
+    """Hip and ankle positions; the ankles per physical leg (``WalkLog.leg_points``), so
+    no curve jumps when stance and swing swap at an impact."""
     fig = Figure(figsize=(9, 9), layout="constrained")
-    ax_x, ax_hip, ax_swing = fig.subplots(3, 1, sharex=True)
-    for ax, ylabel in ((ax_x, "x [m]"), (ax_hip, "hip height [m]"), (ax_swing, "swing foot height [m]")):
+    ax_x, ax_hip, ax_ankle = fig.subplots(3, 1, sharex=True)
+    for ax, ylabel in ((ax_x, "x [m]"), (ax_hip, "hip height [m]"), (ax_ankle, "ankle height [m]")):
         _time_axis(ax, logs[0], ylabel)
     for log, label, ls in _runs(logs, labels):
-        hip, swing = log.points[:, _HIP], log.points[:, _SWING]
-        _curve(ax_x, log, hip[:, 0], f"hip x ({label})", color="tab:blue", ls=ls)
-        _curve(ax_x, log, swing[:, 0], f"swing foot x ({label})", color="tab:red", ls=ls)
-        _curve(ax_hip, log, hip[:, 1], f"hip ({label})", color="tab:blue", ls=ls)
-        _curve(ax_swing, log, swing[:, 1], f"swing foot ({label})", color="tab:red", ls=ls)
-    for h in HIP_BAND:
-        ax_hip.axhline(h, color="k", ls="--", lw=1, label="hip band")
-    ax_swing.axhline(SWING_HEIGHT_MAX, color="k", ls="--", lw=1, label="h_m")
-    ax_x.set_title("horizontal positions", fontsize="medium")
-    return _finish(fig, "Hip and swing-foot positions (Figs. 3/4)" + _fall_note(logs), path)
+        hip = log.points[:, _HIP]
+        _curve(ax_x, log, hip[:, 0], f"hip x ({label})", color="tab:green", ls=ls)
+        _curve(ax_hip, log, hip[:, 1], f"hip ({label})", color="tab:green", ls=ls)
+        for leg, (ankle, _) in log.leg_points().items():
+            _curve(ax_x, log, ankle[:, 0], f"{leg} ankle x ({label})", color=LEG_COLORS[leg], ls=ls)
+            _curve(ax_ankle, log, ankle[:, 1], f"{leg} ankle ({label})", color=LEG_COLORS[leg], ls=ls)
+    for k in range(2):
+        _limit_lines(ax_hip, logs, labels, lambda lim: lim.hip_band[k], lambda y: "hip band")
+    _limit_lines(ax_ankle, logs, labels, lambda lim: lim.swing_height_max, lambda y: "h_m (swing foot)")
+    ax_x.set_title("horizontal positions (ankles per physical leg)", fontsize="medium")
+    return _finish(fig, "Hip and ankle positions (Figs. 3/4)" + _fall_note(logs))
 
 
-def _torques_figure(logs, labels, path: Path) -> Path:
+def _torques_figure(logs, labels) -> Figure:
     fig = Figure(figsize=(9, 11), layout="constrained")
     axes = fig.subplots(5, 1, sharex=True)
     for j, (ax, name) in enumerate(zip(axes, JOINT_NAMES)):
@@ -144,9 +189,9 @@ def _torques_figure(logs, labels, path: Path) -> Path:
         for i, (log, label, ls) in enumerate(_runs(logs, labels)):
             _curve(ax, log, log.torque[:, j], label, color=f"C{i}", ls=ls)
         for sign in (1, -1):
-            ax.axhline(sign * TORQUE_LIMIT, color="k", ls="--", lw=1, label="±270 N m")
+            _limit_lines(ax, logs, labels, lambda lim: sign * lim.torque_limit, lambda y: f"±{abs(y):g} N m")
         ax.margins(y=0.15)
-    return _finish(fig, "Joint torques (Fig. 5)" + _fall_note(logs), path, legend_axes=[axes[0]])
+    return _finish(fig, "Joint torques (Fig. 5)" + _fall_note(logs), legend_axes=[axes[0]])
 
 
 def _events(ax: Axes, log: WalkLog, ls: str) -> None:
@@ -156,7 +201,7 @@ def _events(ax: Axes, log: WalkLog, ls: str) -> None:
             ax.axvline(time, color=color, ls=ls, lw=1, label=kind)
 
 
-def _com_figure(logs, labels, path: Path) -> Path:
+def _com_figure(logs, labels) -> Figure:
     fig = Figure(figsize=(9, 8), layout="constrained")
     ax_com, ax_margin = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
     _time_axis(ax_com, logs[0], "x [m]")
@@ -169,11 +214,11 @@ def _com_figure(logs, labels, path: Path) -> Path:
         _curve(ax_margin, log, log.support_margin, label, color=color, ls=ls)
         _events(ax_com, log, ls)
     ax_margin.axhline(0.0, color="k", lw=1)
-    ax_margin.axhline(FALL_MARGIN, color="k", ls="--", lw=1, label="fall threshold")
-    return _finish(fig, "CoM ground projection and support area (Fig. 6)" + _fall_note(logs), path)
+    _limit_lines(ax_margin, logs, labels, lambda lim: lim.fall_margin, lambda y: "fall threshold")
+    return _finish(fig, "CoM ground projection and support area (Fig. 6)" + _fall_note(logs))
 
 
-def _speed_figure(logs, labels, path: Path) -> Path:
+def _speed_figure(logs, labels) -> Figure:
     fig = Figure(figsize=(9, 7), layout="constrained")
     ax_speed, ax_steps = fig.subplots(2, 1, height_ratios=(3, 2))
     _time_axis(ax_speed, logs[0], "CoM speed [m/s]")
@@ -184,7 +229,7 @@ def _speed_figure(logs, labels, path: Path) -> Path:
         bars = ax_steps.bar(np.arange(1, len(lengths) + 1) + (i - (len(logs) - 1) / 2) * width,
                             lengths, width, color=f"C{i}", label=label)
         ax_steps.bar_label(bars, fmt="%.3f", fontsize="small")
-    ax_speed.axhline(DESIRED_SPEED, color="k", ls="--", lw=1, label="desired 0.3 m/s")
+    _limit_lines(ax_speed, logs, labels, lambda lim: lim.desired_speed, lambda y: f"desired {y:g} m/s")
     ax_speed.set_title("CoM horizontal speed", fontsize="medium")
     ax_steps.set_title("step lengths L = x_b(after) - x_b(before)", fontsize="medium")
     ax_steps.set_xlabel("step number")
@@ -192,10 +237,33 @@ def _speed_figure(logs, labels, path: Path) -> Path:
     ax_steps.xaxis.get_major_locator().set_params(integer=True)
     ax_steps.margins(y=0.2)
     ax_steps.grid(alpha=0.3, axis="y")
-    return _finish(fig, "Forward speed and step lengths" + _fall_note(logs), path)
+    return _finish(fig, "Forward speed and step lengths" + _fall_note(logs))
 
 
 # ----------------------------------------------------------------------------- API
+
+
+def default_labels(logs: list[WalkLog]) -> list[str]:
+    """Each log's ``meta['label']`` or ``meta['mode']`` (else "run i"), made unique by a
+    count: two adaptive logs are "adaptive" and "adaptive (2)"."""
+    labels, seen = [], {}
+    for i, log in enumerate(logs):
+        base = str(log.meta.get("label") or log.meta.get("mode") or f"run {i + 1}")
+        seen[base] = seen.get(base, 0) + 1
+        labels.append(base if seen[base] == 1 else f"{base} ({seen[base]})")
+    return labels
+
+
+def walk_figures(logs: WalkLog | list[WalkLog], labels: list[str] | None = None) -> list[Figure]:
+    """The paper's figures for one walk or several overlaid, as matplotlib Figures (the
+    order of ``FILE_NAMES``); ``plot_walk`` documents the arguments and writes them."""
+    logs = [logs] if isinstance(logs, WalkLog) else list(logs)
+    if not logs:
+        raise ValueError("plot_walk needs at least one WalkLog")
+    labels = default_labels(logs) if labels is None else list(labels)
+    if len(labels) != len(logs):
+        raise ValueError(f"{len(labels)} labels for {len(logs)} logs")
+    return [draw(logs, labels) for draw in (_positions_figure, _torques_figure, _com_figure, _speed_figure)]
 
 
 def plot_walk(logs: WalkLog | list[WalkLog], out_dir: str | Path,
@@ -203,13 +271,14 @@ def plot_walk(logs: WalkLog | list[WalkLog], out_dir: str | Path,
     """Write the paper's figures for one walk, or several overlaid (e.g. adaptive vs fixed).
 
     The first log is the reference: its SSP (grey) and push (orange) intervals shade the
-    background of the time plots. Each later log is drawn with its own line style.
+    background of the time plots. Each later log is drawn with its own line style. The
+    dashed limits are each log's own (``log_limits``: its config, else the paper's values).
 
     Args:
         logs: One ``WalkLog`` or a list of them (typically two).
         out_dir: Directory for the PNGs (created if missing).
-        labels: Legend label of each log. Default: ``meta['label']`` or ``meta['mode']``
-            of each log, else "run 1", "run 2", ...
+        labels: Legend label of each log. Default: ``default_labels`` (each log's
+            ``meta['label']`` or ``meta['mode']``, numbered when repeated).
 
     Returns:
         Paths of ``hip_swing_positions.png``, ``joint_torques.png``, ``com_support.png``
@@ -218,15 +287,10 @@ def plot_walk(logs: WalkLog | list[WalkLog], out_dir: str | Path,
     Raises:
         ValueError: If ``logs`` is empty or ``labels`` does not match it in length.
     """
-    logs = [logs] if isinstance(logs, WalkLog) else list(logs)
-    if not logs:
-        raise ValueError("plot_walk needs at least one WalkLog")
-    if labels is None:
-        labels = [str(log.meta.get("label") or log.meta.get("mode") or f"run {i + 1}")
-                  for i, log in enumerate(logs)]
-    if len(labels) != len(logs):
-        raise ValueError(f"{len(labels)} labels for {len(logs)} logs")
+    figures = walk_figures(logs, labels)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    figures = (_positions_figure, _torques_figure, _com_figure, _speed_figure)
-    return [draw(logs, list(labels), out_dir / name) for draw, name in zip(figures, FILE_NAMES)]
+    paths = [out_dir / name for name in FILE_NAMES]
+    for fig, path in zip(figures, paths):
+        fig.savefig(path, dpi=DPI)
+    return paths

@@ -32,7 +32,7 @@ import numpy as np
 import umsgpack
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
-from biped5.log import POINT_NAMES, WalkLog
+from biped5.log import LEGS, POINT_NAMES, WalkLog
 from biped5.model import FOOT_LENGTH
 
 __all__ = [
@@ -48,7 +48,6 @@ __all__ = [
     "show_in_notebook",
 ]
 
-LEGS = ("leg_a", "leg_b")  # physical legs, index = stance_leg value when that leg is stance
 LEG_COLORS = {"leg_a": 0xE8862A, "leg_b": 0x2A6FE8}  # orange, blue
 LEG_Y = {"leg_a": -0.06, "leg_b": 0.06}  # [m] drawing plane of each leg (camera at -y)
 LINKS = ("leg_a/shank", "leg_a/thigh", "leg_b/shank", "leg_b/thigh", "torso")

@@ -7,7 +7,7 @@ import pytest
 from matplotlib.image import imread
 
 from biped5.log import LogRecorder, Phase, WalkLog
-from biped5.plots import FILE_NAMES, plot_walk
+from biped5.plots import FILE_NAMES, default_labels, plot_walk, walk_figures
 
 DT = 0.005  # sample period [s]
 FOOT = 0.15  # F_L [m]
@@ -150,3 +150,79 @@ def test_bad_arguments(walk, tmp_path):
         plot_walk([], tmp_path)
     with pytest.raises(ValueError):
         plot_walk([walk, walk], tmp_path, labels=["only one"])
+
+
+# ----------------------------------------------------------------------------- labels, limits, legs
+
+
+def _lines(ax, label_part: str):
+    return [line for line in ax.get_lines() if label_part in line.get_label()]
+
+
+def _dashed_levels(ax) -> set[float]:
+    """y of every horizontal dashed reference line of an axis."""
+    levels = set()
+    for line in ax.get_lines():
+        y = np.asarray(line.get_ydata(), float)
+        if line.get_linestyle() == "--" and y.size == 2 and y[0] == y[1]:
+            levels.add(round(float(y[0]), 9))
+    return levels
+
+
+def test_limits_are_each_logs_config(walk):
+    strict = synthetic_log()
+    strict.meta["config"] = {"nmpc": {"torque_limit": 200.0, "desired_speed": 0.45, "hip_min": 0.66},
+                             "plant": {"fall_margin": 0.02}}
+    default_only = _dashed_levels(walk_figures(walk)[1].axes[0])
+    assert default_only == {270.0, -270.0}  # an old log without config: the paper's values
+    positions, torques, com, speed = walk_figures(strict)
+    assert _dashed_levels(torques.axes[0]) == {200.0, -200.0}
+    assert _dashed_levels(speed.axes[0]) == {0.45}
+    assert _dashed_levels(positions.axes[1]) == {0.66, 0.72}  # hip_max not in the config: default
+    assert _dashed_levels(com.axes[1]) == {-0.02}
+    both = walk_figures([walk, strict], labels=["paper", "strict"])[1].axes[0]
+    assert _dashed_levels(both) == {270.0, -270.0, 200.0, -200.0}
+    assert {"±270 N m (paper)", "±200 N m (strict)"} <= {line.get_label() for line in both.get_lines()}
+
+
+def test_default_labels_tell_two_logs_of_one_mode_apart(walk):
+    assert default_labels([walk, synthetic_log(), walk]) == ["adaptive", "adaptive (2)", "adaptive (3)"]
+    torques = walk_figures([walk, synthetic_log()])[1].axes[0]
+    assert {"adaptive", "adaptive (2)"} <= {line.get_label() for line in torques.get_lines()}
+
+
+def test_ankle_positions_follow_the_physical_legs_without_relabelling_jumps():
+    log = synthetic_log()
+    impacts = np.flatnonzero(np.diff(log.stance_leg) != 0) + 1  # first sample after each impact
+    assert impacts.size == len(IMPACTS)
+    # as in the plant, the landing ankle is where the swing ankle touched down: no motion
+    # between the two samples around the impact except the relabelling
+    log.arrays["points"][impacts - 1, 5] = log.points[impacts, 0]
+    log.arrays["points"][impacts, 5] = log.points[impacts - 1, 0]
+    swing_x = log.points[:, 5, 0]
+    assert np.all(np.abs(swing_x[impacts] - swing_x[impacts - 1]) > 0.3)  # the old "swing foot x" jumps
+    ax_x, _, ax_height = walk_figures(log)[0].axes[:3]
+    for leg in ("leg_a", "leg_b"):
+        (x_line,) = _lines(ax_x, f"{leg} ankle x")
+        (z_line,) = _lines(ax_height, f"{leg} ankle (")
+        x, z = np.asarray(x_line.get_ydata()), np.asarray(z_line.get_ydata())
+        assert np.all(np.abs(x[impacts] - x[impacts - 1]) < 1e-9)
+        assert np.all(np.abs(z[impacts] - z[impacts - 1]) < 1e-9)
+    # leg A starts as the stance leg, then lands second: its ankle x is the stance_ankle_x it holds
+    a_x = log.leg_points()["leg_a"][0][:, 0]
+    stance_a = log.stance_leg == 0
+    assert np.array_equal(a_x[stance_a], log.points[stance_a, 0, 0])
+    assert np.array_equal(a_x[~stance_a], log.points[~stance_a, 5, 0])
+
+
+def test_cli_plot_labels_each_log_and_refuses_a_wrong_count(tmp_path, capsys):
+    from biped5.cli import main
+
+    a = synthetic_log().save(tmp_path / "a.npz")
+    b = synthetic_log(t_end=1.8, fall=True).save(tmp_path / "b.npz")
+    assert main(["plot", str(a), str(b), "--labels", "adaptive", "fixed", "--out", str(tmp_path / "figs")]) == 0
+    assert len(capsys.readouterr().out.split()) == len(FILE_NAMES)
+    assert main(["plot", str(a), str(b), "--labels", "adaptive", "--out", str(tmp_path / "no")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--labels" in err and "1 labels for 2 logs" in err and "\n" not in err
+    assert not (tmp_path / "no").exists()
