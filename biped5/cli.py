@@ -213,12 +213,14 @@ def cmd_plot(args) -> int:
     from .log import WalkLog
     from .plots import plot_walk
 
+    if args.labels is not None and len(args.labels) != len(args.logs):
+        raise Biped5Error(f"--labels: {len(args.labels)} labels for {len(args.logs)} logs; give one per log")
     logs = []
     for path in args.logs:
         if not Path(path).is_file():
             raise Biped5Error(f"log file not found: {path}")
         logs.append(WalkLog.load(path))
-    for path in plot_walk(logs, args.out):
+    for path in plot_walk(logs, args.out, labels=args.labels):
         print(path)
     return 0
 
@@ -283,11 +285,14 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="replot saved logs (one, or several overlaid)", formatter_class=HelpFormatter)
     plot.add_argument("logs", nargs="+", metavar="LOG.npz", help="logs written by walk --log")
     plot.add_argument("--out", type=Path, default=Path("figs"), metavar="DIR", help="folder for the PNG figures")
+    plot.add_argument("--labels", nargs="+", metavar="LABEL",
+                      help="legend label of each log, in order (default: each log's mode, numbered when repeated)")
     plot.set_defaults(func=cmd_plot)
-    from . import bench, live, sweep  # each module adds its own subcommand
+    from . import live
+    from .studies.cli import add_subcommands  # bench, sweep, long-walk, mismatch
 
-    for module in (bench, live, sweep):
-        module.add_subcommand(sub)
+    live.add_subcommand(sub)
+    add_subcommands(sub)
     return parser
 
 

@@ -13,21 +13,35 @@ is the model's stance leg (chain rooted at its ankle), 1 when leg B is.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import json
 from pathlib import Path
 
 import numpy as np
 
-PHASE_DSP = 0
-PHASE_SSP = 1
+
+
+class Phase(enum.IntEnum):
+    """Support phase of a plant state. The int is what a log stores (``phase``,
+    ``nmpc_phase``), so logs written before this enum existed read the same."""
+
+    DSP = 0  # double support: both feet on the ground
+    SSP = 1  # single support: the swing foot in the air
+
+#: [m] a jump of ``stance_ankle_x`` larger than this is a step (it is piecewise
+#: constant: only an impact's relabelling moves it).
+STEP_JUMP_TOLERANCE = 1e-9
 
 #: Order of the rows of ``points``: SPEC section 1's chain from the stance ankle.
 POINT_NAMES = ("stance_ankle", "stance_knee", "hip", "torso_top", "swing_knee", "swing_ankle")
 
+#: Physical legs; index = the ``stance_leg`` value when that leg is the stance leg.
+LEGS = ("leg_a", "leg_b")
+
 #: name -> (per-sample trailing shape, dtype) of the sample arrays.
 SAMPLE_FIELDS = {
     "t": ((), float),  # [s]
-    "phase": ((), np.int8),  # PHASE_DSP or PHASE_SSP
+    "phase": ((), np.int8),  # Phase.DSP or Phase.SSP
     "stance_leg": ((), np.int8),  # 0: leg A is stance, 1: leg B is stance
     "q": ((5,), float),  # Pinocchio joint angles [rad] (SPEC section 1)
     "v": ((5,), float),  # joint velocities [rad/s]
@@ -63,7 +77,7 @@ IMPACT_FIELDS = {
 NMPC_FIELDS = {
     "nmpc_time": float,  # control instant [s]
     "nmpc_phase": np.int8,
-    "nmpc_status": np.int8,  # 0 converged, 1 iteration cap, 2 failed (fallback used)
+    "nmpc_status": np.int8,  # sqp.SolveStatus: 0 converged, 1 iteration cap, 2 failed (fallback used)
     "nmpc_iterations": np.int32,
     "nmpc_cost": float,
     "nmpc_violation": float,  # max constraint violation of the accepted plan
@@ -91,6 +105,58 @@ class WalkLog:
     def events(self, kind: str) -> np.ndarray:
         """Times [s] of the events of one kind."""
         return self.arrays["event_time"][self.arrays["event_kind"] == kind]
+
+    def _step_indices(self) -> np.ndarray:
+        """Indices ``k`` such that ``stance_ankle_x`` changes between samples k and k + 1."""
+        return np.flatnonzero(np.abs(np.diff(self.stance_ankle_x)) > STEP_JUMP_TOLERANCE)
+
+    def step_lengths(self) -> np.ndarray:
+        """Length of every completed step, in walking order.
+
+        A step is an impact relabelling: L = x_b(after) - x_b(before) (SPEC section 5),
+        read as the jumps of the piecewise-constant ``stance_ankle_x`` between
+        consecutive samples.
+
+        Returns:
+            Step lengths [m], shape (n_steps,). Empty if the robot never landed a step.
+        """
+        return np.diff(self.stance_ankle_x)[self._step_indices()]
+
+    def step_times(self) -> np.ndarray:
+        """Time of every completed step, matching ``step_lengths`` one to one.
+
+        Each jump of ``stance_ankle_x`` between samples k and k + 1 is dated by the
+        recorded ``impact`` event inside [t_k, t_k+1] (the located impact time); if the
+        log has no such event, by t_k+1, the first sample after the jump.
+
+        Returns:
+            Step times [s], shape (n_steps,).
+        """
+        jumps = self._step_indices()
+        before, after = self.t[jumps], self.t[jumps + 1]
+        impacts = np.sort(self.events("impact"))
+        if impacts.size == 0:
+            return after.astype(float)
+        latest = np.searchsorted(impacts, after, side="right") - 1  # last impact <= t_k+1
+        candidate = impacts[np.maximum(latest, 0)]
+        matched = (latest >= 0) & (candidate >= before)
+        return np.where(matched, candidate, after)
+
+    def leg_points(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """(ankle, knee) world positions of each physical leg at every sample.
+
+        ``points`` follows the model's stance/swing labels, which swap at each impact;
+        ``stance_leg`` undoes the swap, so these series have no relabelling jumps.
+
+        Returns:
+            ``{"leg_a": (ankle, knee), "leg_b": (ankle, knee)}``, each (n_samples, 2) [m].
+        """
+        p = self.points
+        a_is_stance = (self.stance_leg == 0)[:, None]
+        stance = (p[:, POINT_NAMES.index("stance_ankle")], p[:, POINT_NAMES.index("stance_knee")])
+        swing = (p[:, POINT_NAMES.index("swing_ankle")], p[:, POINT_NAMES.index("swing_knee")])
+        return {"leg_a": tuple(np.where(a_is_stance, s, w) for s, w in zip(stance, swing)),
+                "leg_b": tuple(np.where(a_is_stance, w, s) for s, w in zip(stance, swing))}
 
     def save(self, path: str | Path) -> Path:
         """Write an NPZ (no pickled objects; ``meta`` stored as a JSON string)."""

@@ -23,17 +23,31 @@ derivatives, and derivatives are computed only at the accepted point.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import time
+from typing import Callable
 
 import numpy as np
 
 from .errors import ConfigError, SolverError, is_finite_number, is_integer
 from .nmpc import Evaluation, HorizonProblem
-from .qp import QpProblem, QpWorkspace
+from .qp import QpProblem, QpSolution, QpWorkspace
 
-STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_FAILED = 0, 1, 2
+
+class SolveStatus(enum.IntEnum):
+    """How one solve ended (``SolveReport.status``). The int is what a log stores
+    (``nmpc_status``); ``name.lower()`` is the key of the summaries' status counts."""
+
+    CONVERGED = 0  # a stopping test met
+    ITERATION_CAP = 1  # max_iterations reached; the last iterate is used
+    FAILED = 2  # no usable plan: the controller applies its shifted previous plan
+
+
 TORQUE_SCALE = 100.0  # [N m]: QP torque unit
 INF = 1e20
+#: Price of one unit of constraint violation (a slack) in the scaled QP [-]: the
+#: objective is divided by mu / SLACK_PRICE (``objective_scale``), mu the penalty.
+SLACK_PRICE = 100.0
 #: Curvature of the elastic slacks in the scaled QP (their price there is 100 per unit):
 #: with 1e-6 (nearly an LP) ProxQP ran out of iterations on 6 of 141 solves of a 3.5 s
 #: walk; 1 adds 0.5 s^2 to 100 s, immaterial for the small violations it prices.
@@ -98,7 +112,7 @@ class SolveReport:
     """What one NMPC solve did: status, iterations, cost, violation, wall time."""
 
     U: np.ndarray
-    status: int
+    status: SolveStatus
     iterations: int
     cost: float
     violation: float
@@ -106,6 +120,13 @@ class SolveReport:
     qp_iterations: int
     message: str = ""
     evaluations: int = 0
+
+
+def objective_scale(mu: float) -> float:
+    """SLACK_PRICE / mu: the factor on the cost in the scaled QP (``build_qp``) and in
+    SLSQP's objective (``slsqp.solve_slsqp``), so that a unit of violation costs
+    SLACK_PRICE there whatever the penalty mu [-]."""
+    return SLACK_PRICE / mu
 
 
 def _finite(ev: Evaluation) -> bool:
@@ -120,13 +141,13 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     """The QP of one SQP iteration at ev, in scaled units: x = dU / TORQUE_SCALE, and with
     ``elastic`` one slack s_i >= 0 per row (price mu each).
 
-    The objective is divided by mu / 100 (so a slack's price is 100) and the torques are
+    The objective is divided by mu / SLACK_PRICE (so a slack's price is 100) and the torques are
     in units of TORQUE_SCALE: unscaled, ProxQP's tolerances act on very different numbers.
     ``rows`` selects the constraint rows of the working set (default: all).
     """
     n_u = ev.U.size
     rows = np.arange(ev.constraint.size) if rows is None else rows
-    cost_scale = 100.0 / mu
+    cost_scale = objective_scale(mu)
     n = n_u + (rows.size if elastic else 0)
     H = np.zeros((n, n))
     H[:n_u, :n_u] = cost_scale * TORQUE_SCALE**2 * (ev.cost_hessian() + settings.proximal * np.eye(n_u))
@@ -137,7 +158,7 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     u_box = np.minimum(torque_limit - ev.U, radius) / TORQUE_SCALE
     if elastic:
         H[n_u:, n_u:] = ELASTIC_CURVATURE * np.eye(rows.size)
-        g = np.append(g, np.full(rows.size, 100.0))
+        g = np.append(g, np.full(rows.size, SLACK_PRICE))
         C = np.hstack((C, -np.eye(rows.size)))
         l_box, u_box = np.append(l_box, np.zeros(rows.size)), np.append(u_box, np.full(rows.size, INF))
     u = -ev.constraint[rows]
@@ -146,10 +167,21 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
 
 class SqpSolver:
     """SQP on one HorizonProblem; one QP workspace per problem size, reused (warm-started
-    across SQP iterations and control steps)."""
+    across SQP iterations and control steps).
 
-    def __init__(self, problem: HorizonProblem, settings: SqpSettings = SqpSettings()) -> None:
+    Args:
+        problem: the horizon problem (its state set with ``problem.set_state``).
+        settings: termination and globalisation.
+        on_qp: called as ``on_qp(qp, solution)`` after every SQP iteration's QP step
+            with the QP whose solution gave the step (``last_qp``) and that
+            ``QpSolution``; a logging hook (the bench records the QPs with it), it must
+            not change either.
+    """
+
+    def __init__(self, problem: HorizonProblem, settings: SqpSettings = SqpSettings(),
+                 on_qp: Callable[[QpProblem, QpSolution], None] | None = None) -> None:
         self.problem, self.settings = problem, settings
+        self.on_qp = on_qp
         self._workspaces: dict[tuple[int, int], QpWorkspace] = {}
         self.last_qp: QpProblem | None = None  # the latest QP (benchmarks replay them)
         self._elastic = False  # this solve's QPs go straight to the elastic form
@@ -233,18 +265,20 @@ class SqpSolver:
         ev = self.problem.evaluate(U)
         evaluations = 1
         if not _finite(ev):
-            return self._report(ev, STATUS_FAILED, 0, start, 0, "non-finite evaluation at the initial guess", evaluations)
+            return self._report(ev, SolveStatus.FAILED, 0, start, 0, "non-finite evaluation at the initial guess", evaluations)
         phi = self.merit(ev)
-        status, message, qp_iterations = STATUS_MAX_ITER, "iteration cap", 0
+        status, message, qp_iterations = SolveStatus.ITERATION_CAP, "iteration cap", 0
         iterations = 0
         for iterations in range(1, s.max_iterations + 1):
             try:
                 dU, decrease, solution = self.qp_step(ev)
             except SolverError as error:
-                return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, str(error), evaluations)
+                return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations, str(error), evaluations)
+            if self.on_qp is not None:
+                self.on_qp(self.last_qp, solution)
             qp_iterations += solution.iterations
             if not solution.solved and not (np.all(np.isfinite(dU)) and decrease > 0):
-                return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations, f"QP {solution.status}",
+                return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations, f"QP {solution.status}",
                                     evaluations)
             # An elastic QP stopped at its iteration cap still gives a finite step that lowers
             # the merit model: take it (the line search checks it) rather than drop the
@@ -252,11 +286,11 @@ class SqpSolver:
             if s.rti:
                 trial = self.problem.evaluate(np.clip(U + dU, -limit, limit), derivatives=False)
                 if not _finite(trial):
-                    return self._report(ev, STATUS_FAILED, 1, start, qp_iterations,
+                    return self._report(ev, SolveStatus.FAILED, 1, start, qp_iterations,
                                         "non-finite evaluation after the step", evaluations + 1)
-                return self._report(trial, STATUS_CONVERGED, 1, start, qp_iterations, "rti", evaluations + 1)
+                return self._report(trial, SolveStatus.CONVERGED, 1, start, qp_iterations, "rti", evaluations + 1)
             if decrease <= s.tolerance * (1 + abs(phi)):
-                status, message = STATUS_CONVERGED, "merit decrease below tolerance"
+                status, message = SolveStatus.CONVERGED, "merit decrease below tolerance"
                 break
             alpha = 1.0
             while True:
@@ -267,18 +301,18 @@ class SqpSolver:
                 if finite and (trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3):
                     break
                 if alpha < 1e-3:  # no finite point along the step: keep the current iterate
-                    return self._report(ev, STATUS_FAILED, iterations, start, qp_iterations,
+                    return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations,
                                         "non-finite evaluation in the line search", evaluations)
                 alpha *= 0.5
             U, phi = trial.U, trial_phi
             if alpha * np.max(np.abs(dU)) < s.step_tolerance:
                 ev = trial
-                status, message = STATUS_CONVERGED, "step below tolerance"
+                status, message = SolveStatus.CONVERGED, "step below tolerance"
                 break
             ev = self.problem.evaluate(U)  # derivatives only at the accepted point
             evaluations += 1
             if not _finite(ev):
-                return self._report(trial, STATUS_FAILED, iterations, start, qp_iterations,
+                return self._report(trial, SolveStatus.FAILED, iterations, start, qp_iterations,
                                     "non-finite derivatives at the accepted point", evaluations)
         return self._report(ev, status, iterations, start, qp_iterations, message, evaluations)
 

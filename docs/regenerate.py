@@ -338,7 +338,8 @@ def render_benchmarks(jobs: dict) -> str:
 
 
 def render_robustness(jobs: dict) -> str:
-    from biped5.sweep import mismatch_markdown, sweep_markdown
+    from biped5.studies.mismatch import mismatch_markdown
+    from biped5.studies.push_sweep import sweep_markdown
 
     sweep, cycles = jobs["sweep"]["result"], []
     for mode, g in sweep["gait"].items():

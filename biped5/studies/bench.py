@@ -21,16 +21,14 @@
    outputs and constraints, QP assembly, QP solve and the rest.
 
 Nothing here is asserted against a time: speed is measured, not tested. Only public API
-is used: the QPs are collected by a subclass of ``SqpSolver`` that keeps ``last_qp`` after
-each ``qp_step``, and the time split comes from cProfile, grouped by module file.
+is used: the QPs are collected through ``SqpSolver``'s ``on_qp`` hook (``QpRecorder``),
+and the time split comes from cProfile, grouped by module file.
 """
 
 from __future__ import annotations
 
 import cProfile
 import dataclasses
-import json
-import math
 import platform
 import pstats
 import sys
@@ -41,16 +39,15 @@ from typing import Any
 
 import numpy as np
 
-from .controller import shift_plan
-from .log import PHASE_DSP, PHASE_SSP
-from .nmpc import HorizonProblem, NmpcConfig
-from .plant import PlantState
-from .qp import BACKENDS, QpProblem, QpSolution, QpWorkspace
-from .sqp import STATUS_FAILED, TORQUE_SCALE, SqpSettings, SqpSolver
+from ..controller import shift_plan
+from ..log import Phase
+from ..nmpc import HorizonProblem, NmpcConfig
+from ..plant import PlantState
+from ..qp import BACKENDS, QpProblem, QpSolution, QpWorkspace
+from ..sqp import TORQUE_SCALE, SolveStatus, SqpSettings, SqpSolver, objective_scale
+from .writers import write_json
 
-PHASE_NAMES = {PHASE_DSP: "DSP", PHASE_SSP: "SSP"}
 HORIZONS = (5, 10, 20, 40)
-STATUS_NAMES = ("converged", "iteration_cap", "failed")  # SolveReport.status 0, 1, 2
 #: SQP iteration cap for n_c = n_p >= 20 in the full run (a 40 x 40 QP can take seconds).
 LONG_HORIZON_ITERATIONS = 5
 
@@ -86,7 +83,7 @@ def _bar(iterable, progress: bool, desc: str, total: int | None = None):
 def record_states(duration: float, progress: bool = False) -> Recording:
     """Run the undisturbed walk ``run_walk(WalkConfig(duration=duration))`` and return the
     controller's problem state and warm start at every control step."""
-    from .scenario import WalkConfig, run_walk
+    from ..scenario import WalkConfig, run_walk
 
     config = WalkConfig(duration=duration)
     start = time.perf_counter()
@@ -99,13 +96,13 @@ def record_states(duration: float, progress: bool = False) -> Recording:
     for k, t in enumerate(log.nmpc_time):
         guess = shift_plan(plan, n_c)
         report = reports[k]
-        failed = report.status == STATUS_FAILED or not np.all(np.isfinite(report.U))
+        failed = report.status == SolveStatus.FAILED or not np.all(np.isfinite(report.U))
         plan = guess if failed else report.U.copy()
         i = int(np.searchsorted(log.t, t))  # the sample recorded right after the solve
         if i >= log.n_samples or log.t[i] != t or log.phase[i] != log.nmpc_phase[k]:
             continue  # no sample of that exact state (cannot happen with Plant.simulate)
         phase = int(log.phase[i])
-        anchor = log.points[i, 5] - log.points[i, 0] if phase == PHASE_DSP else None
+        anchor = log.points[i, 5] - log.points[i, 0] if phase == Phase.DSP else None
         state = PlantState(float(log.t[i]), phase, log.q[i].copy(), log.v[i].copy(),
                            float(log.stance_ankle_x[i]), anchor, int(log.stance_leg[i]))
         states.append(RecordedState(k, state, guess, float(report.wall_ms)))
@@ -117,7 +114,7 @@ def record_states(duration: float, progress: bool = False) -> Recording:
 def pick_states(states: list[RecordedState], n: int) -> list[RecordedState]:
     """n states, as evenly split between the phases as the recording allows, each phase's
     share spread evenly over its control steps (in time order)."""
-    by_phase = {p: [s for s in states if s.state.phase == p] for p in (PHASE_DSP, PHASE_SSP)}
+    by_phase = {p: [s for s in states if s.state.phase == p] for p in Phase}
     n = min(n, len(states))
     share = {p: 0 for p in by_phase}
     for _ in range(n):  # round-robin over the phases that still have states left
@@ -155,9 +152,9 @@ def stats_ms(values) -> dict[str, float]:
 
 def slsqp_tolerance(solver: SqpSolver, phi: float) -> float:
     """SQP's stopping tolerance (predicted merit decrease <= tol (1 + |phi|)) expressed in
-    the units of SLSQP's ftol (its objective is the merit divided by mu / 100)."""
+    the units of SLSQP's ftol (its objective is the merit times ``objective_scale(mu)``)."""
     mu = solver.problem.config.constraint_penalty
-    return solver.settings.tolerance * (1.0 + abs(phi)) * 100.0 / mu
+    return solver.settings.tolerance * (1.0 + abs(phi)) * objective_scale(mu)
 
 
 # ------------------------------------------------------------------ 2. QP replay
@@ -173,18 +170,21 @@ class RecordedQp:
     n_u: int  # torque variables: x[:n_u] * TORQUE_SCALE [N m]
 
 
-class RecordingSqpSolver(SqpSolver):
-    """An SqpSolver that keeps every SQP iteration's QP: ``last_qp`` after each ``qp_step``
-    (the QP whose solution gave the step), with the QP solution, in ``recorded``."""
+class QpRecorder:
+    """An ``SqpSolver`` ``on_qp`` hook that keeps every SQP iteration's QP (the QP whose
+    solution gave the step) with its QP solution, in ``recorded``."""
 
-    def __init__(self, problem: HorizonProblem, settings: SqpSettings = SqpSettings()) -> None:
-        super().__init__(problem, settings)
+    def __init__(self) -> None:
         self.recorded: list[tuple[QpProblem, QpSolution]] = []
 
-    def qp_step(self, ev):
-        dU, decrease, solution = super().qp_step(ev)
-        self.recorded.append((self.last_qp, solution))
-        return dU, decrease, solution
+    def __call__(self, qp: QpProblem, solution: QpSolution) -> None:
+        self.recorded.append((qp, solution))
+
+
+def recording_solver(problem: HorizonProblem, settings: SqpSettings = SqpSettings()) -> tuple[SqpSolver, QpRecorder]:
+    """An SqpSolver whose every SQP iteration's QP lands in the returned recorder."""
+    recorder = QpRecorder()
+    return SqpSolver(problem, settings, on_qp=recorder), recorder
 
 
 def record_qps(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig(),
@@ -192,19 +192,19 @@ def record_qps(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig
     """Solve the states in order with one (recording) SQP solver, as the controller would
     (workspaces warm across SQP iterations and states); return every iteration's QP."""
     problem = HorizonProblem(biped, nmpc)
-    solver = RecordingSqpSolver(problem, settings)
+    solver, recorder = recording_solver(problem, settings)
     out = []
     for rec in states:
         problem.set_state(rec.state)
-        solver.recorded.clear()
+        recorder.recorded.clear()
         solver.solve(rec.guess)
-        out += [RecordedQp(qp, solution, rec.index, rec.state.phase, problem.n_u) for qp, solution in solver.recorded]
+        out += [RecordedQp(qp, solution, rec.index, rec.state.phase, problem.n_u) for qp, solution in recorder.recorded]
     return out
 
 
 def known_qp_backends() -> dict[str, str]:
     """Every QP backend name ``--qp`` accepts, with "installed" or why not."""
-    from . import qp_backends  # registers the optional backends that import
+    from .. import qp_backends  # registers the optional backends that import
 
     names = {name: "installed" for name in BACKENDS}
     for name, package in qp_backends.OPTIONAL.items():
@@ -318,7 +318,7 @@ def replay_qps(records: list[RecordedQp], backends=(), eps_abs: float = SqpSetti
 def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcConfig(),
                     slsqp_tol: float | None = None, progress: bool = False) -> dict[str, Any]:
     """SQP, RTI and SLSQP on each state from the same warm start; times [ms] and optima."""
-    from .slsqp import solve_slsqp
+    from ..slsqp import solve_slsqp
 
     problem = HorizonProblem(biped, nmpc)
     sqp = SqpSolver(problem, SqpSettings())
@@ -374,10 +374,11 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
     out["sqp_iterations"] = {"median": float(np.median(col["sqp_iterations"])), "max": int(col["sqp_iterations"].max())}
     out["sqp_evaluations"] = {"median": float(np.median(col["sqp_evaluations"])), "max": int(col["sqp_evaluations"].max())}
     out["proxqp_iterations_per_sqp_iteration"] = float(np.median(col["sqp_qp_iterations"] / np.maximum(1, col["sqp_iterations"])))
-    out["sqp_status_counts"] = {name: int(np.sum(col["sqp_status"] == k)) for k, name in enumerate(STATUS_NAMES)}
-    out["slsqp_failed"] = int(np.sum(col["slsqp_status"] == STATUS_FAILED))
+    out["sqp_status_counts"] = {s.name.lower(): int(np.sum(col["sqp_status"] == s)) for s in SolveStatus}
+    out["slsqp_failed"] = int(np.sum(col["slsqp_status"] == SolveStatus.FAILED))
     out["by_phase"] = {}
-    for phase, name in PHASE_NAMES.items():
+    for phase in Phase:
+        name = phase.name
         mask = col["phase"] == phase
         if mask.any():
             out["by_phase"][name] = {"states": int(mask.sum()),
@@ -391,7 +392,7 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
 # ------------------------------------------------------------------ 3. scenario
 def measure_scenario(duration: float | None = None, progress: bool = False) -> dict[str, Any]:
     """Wall time of ``run_walk(paper_scenario('adaptive'))`` (duration overridden if given)."""
-    from .scenario import paper_scenario, run_walk
+    from ..scenario import paper_scenario, run_walk
 
     config = paper_scenario("adaptive")
     if duration is not None:
@@ -556,10 +557,10 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
             settings = dataclasses.replace(settings, max_iterations=long_horizon_iterations)
         chosen = pick_states(base, long_horizon_states) if large else base
         problem = HorizonProblem(biped, config)
-        solver = RecordingSqpSolver(problem, settings)
+        solver, recorder = recording_solver(problem, settings)
         problem.set_state(chosen[0].state)  # warm-up: ProxQP workspace creation, untimed
         solver.solve(adapt_guess(chosen[0].guess, n_c, problem.n_u))
-        solver.recorded.clear()
+        recorder.recorded.clear()
         times, iterations, qp_iterations, statuses = [], [], 0, []
         for rec in chosen:
             problem.set_state(rec.state)
@@ -569,7 +570,7 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
             iterations.append(report.iterations)
             qp_iterations += report.qp_iterations
             statuses.append(report.status)
-        qp_sizes = sorted({(qp.n, qp.n_in) for qp, _ in solver.recorded})  # (variables, rows) of the QPs used
+        qp_sizes = sorted({(qp.n, qp.n_in) for qp, _ in recorder.recorded})  # (variables, rows) of the QPs used
         stats, _, _ = _profiled(solver, chosen, adapt=True)
         groups = profile_split(stats)
         qp_solves = max(1, _qp_solve_calls(stats))
@@ -581,7 +582,7 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
                      "ms_per_iteration": 1e3 * total / max(1, sum(iterations)),
                      "max_iterations": settings.max_iterations, "capped": bool(large and long_horizon_iterations),
                      "qp_sizes": [list(size) for size in qp_sizes], "qp_solves": qp_solves,
-                     "status_counts": {name: statuses.count(k) for k, name in enumerate(STATUS_NAMES)},
+                     "status_counts": {s.name.lower(): statuses.count(s) for s in SolveStatus},
                      # ProxQP iterations of the QP each SQP iteration's step came from
                      "proxqp_iterations_per_qp": qp_iterations / max(1, sum(iterations)),
                      "ms_per_qp": 1e3 * groups["qp_solve"] * total / qp_solves, "split": split, "groups": groups})
@@ -624,7 +625,7 @@ def code_version() -> dict[str, Any]:
     (None outside a git checkout)."""
     import subprocess
 
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]  # biped5/studies/bench.py -> the checkout
 
     def git(*args):
         return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10,
@@ -677,7 +678,7 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
             the QP backends to replay the recorded QPs on besides ProxQP cold and warm
             (``known_qp_backends``; "daqp", "piqp" when installed).
     """
-    from .model import load_model
+    from ..model import load_model
 
     if not (isinstance(states, int) and states >= 1):
         raise ValueError(f"states must be an integer >= 1, got {states!r}")
@@ -700,7 +701,7 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
                       "wall_s": recording.wall_s, "simulated_s": recording.simulated_s,
                       "realtime_factor": recording.simulated_s / recording.wall_s, "fell": recording.fell,
                       "states": len(chosen),
-                      "phases": {name: sum(s.state.phase == p for s in chosen) for p, name in PHASE_NAMES.items()}},
+                      "phases": {p.name: sum(s.state.phase == p for s in chosen) for p in Phase}},
     }
     solvers = measure_solvers(biped, chosen, slsqp_tol=slsqp_tol, progress=progress)
     result.update(solvers)
@@ -849,73 +850,7 @@ def _json_default(value):
     raise TypeError(f"not JSON-able: {type(value).__name__}")
 
 
-def write_json(result: dict[str, Any], path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2, default=_json_default, allow_nan=False))
-    return path
-
-
-def cmd_bench(args) -> int:
-    result = run_benchmark(states=args.states, quick=args.quick, progress=not args.quiet,
-                           record_duration=args.record_duration, slsqp_tol=args.slsqp_tol,
-                           qp_backends=args.qp or ())
-    print(format_table(result))
-    if args.json is not None:
-        print(f"wrote {write_json(result, args.json)}")
-    return 0
-
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    import argparse
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {value}")
-    return value
-
-
-def _qp_backend(text: str) -> str:
-    """An installed QP backend name (argparse type of --qp)."""
-    import argparse
-
-    try:
-        return check_qp_backends([text])[0]
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
-
-
-def add_subcommand(sub) -> None:
-    """Register ``biped5 bench`` on the CLI's subparsers."""
-    bench = sub.add_parser("bench", help="NMPC speed: SQP, RTI vs SLSQP, QP backends, real time, horizon "
-                                         "scaling, profile",
-                           description=__doc__.split("\n\n")[0])
-    bench.add_argument("--states", type=_positive_int, default=30, metavar="N",
-                       help="number of recorded states for the solver comparison (default 30)")
-    bench.add_argument("--quick", action="store_true",
-                       help="small run (few states, short walks, no n_p = 40, n_c = n_p only up to 10)")
-    bench.add_argument("--json", type=Path, metavar="PATH", help="write every figure as JSON here")
-    bench.add_argument("--record-duration", type=_positive_float, metavar="S",
-                       help="simulated time of the walk the states are recorded from (default 3 s, quick 0.5 s)")
-    bench.add_argument("--slsqp-tol", type=_positive_float, metavar="FTOL",
-                       help="SLSQP ftol (default: the SQP's tolerance mapped into SLSQP's units per state)")
-    bench.add_argument("--qp", nargs="+", type=_qp_backend, metavar="NAME",
-                       help="also replay the SQP's recorded QPs on these backends (proxqp, and daqp, piqp when "
-                            "installed: pip install biped5[bench]); ProxQP cold and warm always run")
-    bench.add_argument("--quiet", action="store_true", help="no progress bars")
-    bench.set_defaults(func=cmd_bench)
+def write_result(result: dict[str, Any], path: str | Path) -> Path:
+    """Write a benchmark result (``run_benchmark``, ``replay_qps``) as JSON: numpy values
+    as plain numbers and lists, no NaN."""
+    return write_json(path, result, indent=2, default=_json_default, allow_nan=False)
