@@ -210,16 +210,14 @@ def cmd_push_limit(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .log import WalkLog
+    from .live import load_log
+    from .outputs import check_output
     from .plots import plot_walk
 
     if args.labels is not None and len(args.labels) != len(args.logs):
         raise Biped5Error(f"--labels: {len(args.labels)} labels for {len(args.logs)} logs; give one per log")
-    logs = []
-    for path in args.logs:
-        if not Path(path).is_file():
-            raise Biped5Error(f"log file not found: {path}")
-        logs.append(WalkLog.load(path))
+    check_output(args.out, "--out", folder=True)
+    logs = [load_log(path) for path in args.logs]
     for path in plot_walk(logs, args.out, labels=args.labels):
         print(path)
     return 0
@@ -240,9 +238,9 @@ def _add_walk_options(parser: argparse.ArgumentParser) -> None:
 
     defaults = WalkConfig()
     parser.add_argument("--config", type=Path, metavar="FILE.toml",
-                        help="TOML file (WalkConfig keys, [nmpc] [sqp] [plant] tables); options below override it")
+                        help="TOML file (WalkConfig keys, [nmpc] [sqp] [plant] tables); options below override it (default: none)")
     parser.add_argument("--config-from", type=Path, metavar="LOG.npz",
-                        help="rerun a logged walk: its config (bit for bit on the same versions); options override it")
+                        help="rerun a logged walk: its config (bit for bit on the same versions); options override it (default: none)")
     for option in WALK_OPTIONS:
         default = getattr(getattr(defaults, option.section) if option.section else defaults, option.field)
         shown = "the packaged model" if default is None else default
@@ -293,6 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     live.add_subcommand(sub)
     add_subcommands(sub)
+    for command in sub.choices.values():  # every subcommand's help shows the defaults
+        command.formatter_class = HelpFormatter
     return parser
 
 

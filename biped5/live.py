@@ -276,9 +276,9 @@ def add_subcommand(sub) -> None:
     """Register ``biped5 view LOG.npz [--port N] [--speed S] [--no-follow]``."""
     view = sub.add_parser("view", help="serve a saved walk in Meshcat on 127.0.0.1 until Ctrl-C")
     view.add_argument("log", type=Path, metavar="LOG.npz")
-    view.add_argument("--port", type=int, default=0, metavar="N", help="HTTP port (default: a free one)")
+    view.add_argument("--port", type=int, default=0, metavar="N", help="HTTP port (0: a free one)")
     view.add_argument("--speed", type=float, default=1.0, metavar="S",
-                      help="simulated seconds per wall-clock second")
+                      help="playback speed [simulated s per wall-clock s]")
     view.add_argument("--no-follow", dest="follow", action="store_false",
                       help="frame the whole walk instead of following the CoM")
     view.set_defaults(func=cmd_view)

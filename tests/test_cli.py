@@ -275,3 +275,33 @@ def test_walk_view_serves_the_walk_it_just_ran(monkeypatch):
     monkeypatch.setattr(biped5.live, "view_log", lambda log, **kw: served.append(log) or 130)
     assert main(["walk", "--quiet", "--duration", SHORT, "--view"]) == 130
     assert len(served) == 1 and served[0].n_samples == 60
+
+
+def test_every_option_of_every_subcommand_shows_a_default():
+    import argparse
+
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert {"walk", "config", "view", "plot", "push-limit", "sweep", "long-walk", "mismatch", "bench"} <= set(sub.choices)
+    for name, parser in sub.choices.items():
+        text = " ".join(parser.format_help().split())
+        for action in parser._actions:
+            if not action.option_strings or action.nargs == 0:  # positionals, flags
+                continue
+            shown = action.default is not None or "default" in (action.help or "")
+            assert action.help and shown, f"biped5 {name} {action.option_strings[0]}"
+            if action.default is not None and "default" not in action.help:
+                assert f"(default: {action.default})" in text, f"biped5 {name} {action.option_strings[0]}"
+
+
+@pytest.mark.parametrize("argv", [
+    ["sweep", "--json", "afile/s.json"], ["sweep", "--out", "afile"], ["long-walk", "--log", "afile/w.npz"],
+    ["mismatch", "--markdown", "afile/m.md"], ["bench", "--json", "afile/b.json"], ["push-limit", "--json", "afile/p.json"],
+    ["plot", "x.npz", "--out", "afile/figs"],
+])
+def test_studies_refuse_an_unwritable_output_before_running(monkeypatch, tmp_path, capsys, argv):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    start = time.perf_counter()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert time.perf_counter() - start < 5.0 and "afile is a file, not a folder" in err and len(err.splitlines()) == 1

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 from ..nmpc import MODES
+from ..outputs import check_output
 from . import bench
 from .executor import make_executor, run_parallel
 from .long_walk import long_walk_report
@@ -48,14 +49,14 @@ def _modes(text: str) -> list[str]:
 
 
 def _add_parallel_options(parser) -> None:
-    parser.add_argument("--workers", type=int, default=2, metavar="N", help="local worker processes (default 2)")
-    parser.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler at ADDRESS, or 'local' for a LocalCluster")
+    parser.add_argument("--workers", type=int, default=2, metavar="N", help="local worker processes")
+    parser.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler at ADDRESS, or 'local' for a LocalCluster (default: local processes, --workers)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _add_contact_option(parser) -> None:
     parser.add_argument("--contact", choices=("physical", "ideal"), default="physical",
-                         help="plant contact model (docs/contact.md; default physical)")
+                         help="plant contact model (docs/contact.md)")
 
 
 def _check_workers(args) -> None:
@@ -74,6 +75,8 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     json_path, csv_path, png_path = (args.json or out / "sweep.json", args.csv or out / "sweep.csv",
                                      args.png or out / "sweep.png")
+    for option, path in (("--json", json_path), ("--csv", csv_path), ("--png", png_path), ("--markdown", args.markdown)):
+        check_output(path, option)
     done: list[dict] = []
     gaits = None
     if args.resume and Path(json_path).is_file():
@@ -131,14 +134,26 @@ def cmd_long_walk(args) -> int:
     from ..scenario import WalkConfig, run_walk
 
     config = WalkConfig(duration=args.duration, nmpc=NmpcConfig(mode=args.mode), plant=PlantConfig(contact=args.contact))
+    check_output(args.json, "--json")
+    check_output(args.log, "--log")
     start = time.perf_counter()
-    result = run_walk(config, progress=not args.quiet)
-    report = {"kind": "biped5 long walk", "mode": args.mode, "contact": args.contact, **long_walk_report(result.summary, result.log, args.skip_steps),
-              "wall_s": time.perf_counter() - start}
-    if args.json:
-        write_json(Path(args.json), report)
-    if args.log:
-        result.log.save(args.log)
+
+    def save(result) -> dict:
+        report = {"kind": "biped5 long walk", "mode": args.mode, "contact": args.contact,
+                  **long_walk_report(result.summary, result.log, args.skip_steps), "wall_s": time.perf_counter() - start}
+        if args.json:
+            write_json(Path(args.json), report)
+        if args.log:
+            result.log.save(args.log)
+        return report
+
+    try:
+        result = run_walk(config, progress=not args.quiet)
+    except KeyboardInterrupt as error:
+        save(error.partial_result)
+        print("biped5: interrupted; partial results written", file=sys.stderr)
+        return 130
+    report = save(result)
     status = f"fell at {report['fall_time']:.3f} s ({report['fall_reason']})" if report["fell"] else "did not fall"
     L, T = report["step_length"], report["step_period"]
     print(f"{args.mode}, {args.duration:g} s: {status}; {report['n_steps']} steps")
@@ -152,6 +167,8 @@ def cmd_long_walk(args) -> int:
 
 def cmd_mismatch(args) -> int:
     _check_workers(args)
+    check_output(args.json, "--json")
+    check_output(args.markdown, "--markdown")
     cases = [MismatchCase(name, mode, mass, inertia, args.duration, args.contact)
              for name, mass, inertia in MISMATCH_CASES for mode in args.modes]
     records: list[dict] = []
@@ -187,38 +204,39 @@ def add_study_subcommands(sub) -> None:
                                        "undisturbed walk.")
     sweep.add_argument("--grid", choices=tuple(GRIDS), default="small",
                        help="small: 3 torques x 2 onsets (minutes); paper: +-100..600 N m x 8 onsets")
-    sweep.add_argument("--torques", type=_floats, metavar="T1,T2,...", help="override the grid's torques [N m]")
-    sweep.add_argument("--dsp-onsets", type=int, metavar="N", help="onsets inside the DSP (override)")
-    sweep.add_argument("--ssp-onsets", type=int, metavar="N", help="onsets inside the SSP (override)")
-    sweep.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2")
-    sweep.add_argument("--push-duration", type=float, default=PUSH_DURATION, metavar="S")
-    sweep.add_argument("--after", type=float, default=AFTER_PUSH, metavar="S", help="simulated time after the push ends")
+    sweep.add_argument("--torques", type=_floats, metavar="T1,T2,...", help="override the grid's torques [N m] (default: the grid's)")
+    sweep.add_argument("--dsp-onsets", type=int, metavar="N", help="onsets inside the DSP (default: the grid's)")
+    sweep.add_argument("--ssp-onsets", type=int, metavar="N", help="onsets inside the SSP (default: the grid's)")
+    sweep.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2", help="modes to sweep")
+    sweep.add_argument("--push-duration", type=float, default=PUSH_DURATION, metavar="S", help="push length [s]")
+    sweep.add_argument("--after", type=float, default=AFTER_PUSH, metavar="S", help="simulated time after the push ends [s]")
     sweep.add_argument("--out", type=Path, default=Path("out/sweep"), metavar="DIR",
                        help="default folder of the outputs (sweep.json, sweep.csv, sweep.png)")
-    sweep.add_argument("--json", type=Path, metavar="PATH")
-    sweep.add_argument("--csv", type=Path, metavar="PATH")
-    sweep.add_argument("--png", type=Path, metavar="PATH")
-    sweep.add_argument("--markdown", type=Path, metavar="PATH", help="largest survivable push per onset (markdown table)")
+    sweep.add_argument("--json", type=Path, metavar="PATH", help="every case and the tables (default: OUT/sweep.json)")
+    sweep.add_argument("--csv", type=Path, metavar="PATH", help="one row per case (default: OUT/sweep.csv)")
+    sweep.add_argument("--png", type=Path, metavar="PATH", help="the envelope heat map (default: OUT/sweep.png)")
+    sweep.add_argument("--markdown", type=Path, metavar="PATH",
+                       help="largest survivable push per onset, markdown table (default: not written)")
     sweep.add_argument("--resume", action="store_true", help="keep the finished cases of an existing --json file")
     _add_contact_option(sweep)
     _add_parallel_options(sweep)
     sweep.set_defaults(func=cmd_sweep)
 
     long = sub.add_parser("long-walk", help="long undisturbed walk: spread of step length and period")
-    long.add_argument("--duration", type=float, default=60.0, metavar="S")
-    long.add_argument("--mode", choices=MODES, default="adaptive")
+    long.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated time [s]")
+    long.add_argument("--mode", choices=MODES, default="adaptive", help="foot placement")
     long.add_argument("--skip-steps", type=int, default=2, metavar="N", help="start-up steps left out of 'steady'")
-    long.add_argument("--json", type=Path, metavar="PATH")
-    long.add_argument("--log", type=Path, metavar="PATH.npz")
-    long.add_argument("--quiet", action="store_true")
+    long.add_argument("--json", type=Path, metavar="PATH", help="the statistics (default: not written)")
+    long.add_argument("--log", type=Path, metavar="PATH.npz", help="the walk's log (default: not written)")
+    long.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_contact_option(long)
     long.set_defaults(func=cmd_long_walk)
 
     mismatch = sub.add_parser("mismatch", help="plant model != controller model (torso mass, inertias)")
-    mismatch.add_argument("--duration", type=float, default=6.0, metavar="S")
-    mismatch.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2")
-    mismatch.add_argument("--json", type=Path, metavar="PATH")
-    mismatch.add_argument("--markdown", type=Path, metavar="PATH")
+    mismatch.add_argument("--duration", type=float, default=6.0, metavar="S", help="simulated time of each run [s]")
+    mismatch.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2", help="modes to run")
+    mismatch.add_argument("--json", type=Path, metavar="PATH", help="every case (default: not written)")
+    mismatch.add_argument("--markdown", type=Path, metavar="PATH", help="the table (default: not written)")
     _add_contact_option(mismatch)
     _add_parallel_options(mismatch)
     mismatch.set_defaults(func=cmd_mismatch)
@@ -226,6 +244,7 @@ def add_study_subcommands(sub) -> None:
 
 # ------------------------------------------------------------------------------ bench
 def cmd_bench(args) -> int:
+    check_output(args.json, "--json")
     result = bench.run_benchmark(states=args.states, quick=args.quick, progress=not args.quiet,
                                  record_duration=args.record_duration, slsqp_tol=args.slsqp_tol,
                                  qp_backends=args.qp or ())
@@ -269,16 +288,16 @@ def add_bench_subcommand(sub) -> None:
                                           "scaling, profile",
                             description=bench.__doc__.split("\n\n")[0])
     parser.add_argument("--states", type=_positive_int, default=30, metavar="N",
-                        help="number of recorded states for the solver comparison (default 30)")
+                        help="number of recorded states for the solver comparison")
     parser.add_argument("--quick", action="store_true",
                         help="small run (few states, short walks, no n_p = 40, n_c = n_p only up to 10)")
-    parser.add_argument("--json", type=Path, metavar="PATH", help="write every figure as JSON here")
+    parser.add_argument("--json", type=Path, metavar="PATH", help="write every figure as JSON here (default: not written)")
     parser.add_argument("--record-duration", type=_positive_float, metavar="S",
                         help="simulated time of the walk the states are recorded from (default 3 s, quick 0.5 s)")
     parser.add_argument("--slsqp-tol", type=_positive_float, metavar="FTOL",
                         help="SLSQP ftol (default: the SQP's tolerance mapped into SLSQP's units per state)")
     parser.add_argument("--qp", nargs="+", type=_qp_backend, metavar="NAME",
                         help="also replay the SQP's recorded QPs on these backends (proxqp, and daqp, piqp when "
-                             "installed: pip install biped5[bench]); ProxQP cold and warm always run")
+                             "installed: pip install biped5[bench]); ProxQP cold and warm always run (default: none more)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.set_defaults(func=cmd_bench)
