@@ -3,7 +3,7 @@ docs figures from fresh runs, so that numbers and code cannot drift apart.
 
 Usage (from the repository root, with biped5 installed):
 
-    python docs/regenerate.py                 # every run (~40 min on 2 cores), then render
+    python docs/regenerate.py                 # every run (~30 min on 2 cores), then render
     python docs/regenerate.py --only walk bench   # rerun some jobs, keep the others' results
     python docs/regenerate.py --resume        # rerun only the jobs without a result yet
     python docs/regenerate.py --render        # no run: re-render from docs/results.json
@@ -70,8 +70,8 @@ class Job:
         return " && ".join(texts)
 
 
-def _walk(name: str, *options: str) -> Job:
-    return Job(name, (("biped5", "walk", "--quiet", *options, "--summary-json", "{json}"),))
+def _walk(name: str, *options: str, alone: bool = False) -> Job:
+    return Job(name, (("biped5", "walk", "--quiet", *options, "--summary-json", "{json}"),), alone)
 
 
 def _limit(name: str, *options: str) -> Job:
@@ -80,8 +80,8 @@ def _limit(name: str, *options: str) -> Job:
 
 JOBS = (
     _walk("paper_walk"),
-    _walk("walk", "--duration", "20"),
-    _walk("walk_ideal", "--duration", "10", "--contact", "ideal"),
+    _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
+    _walk("walk_ideal", "--duration", "10", "--contact", "ideal", alone=True),
     _walk("speed_0.2", "--duration", "10", "--speed", "0.2"),
     _walk("speed_0.4", "--duration", "10", "--speed", "0.4"),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
@@ -369,7 +369,7 @@ RENDERERS = {"results": render_results, "benchmarks": render_benchmarks, "robust
 
 
 def block_pattern(name: str) -> re.Pattern:
-    return re.compile(rf"(<!-- generated: {name} [^>]*-->\n)(.*?)(\n<!-- end generated: {name} -->)", re.S)
+    return re.compile(rf"(<!-- generated: {name} [^>]*-->\n)(.*?)(<!-- end generated: {name} -->)", re.S)
 
 
 def render_document(text: str, blocks: tuple[str, ...], jobs: dict) -> str:
@@ -379,7 +379,7 @@ def render_document(text: str, blocks: tuple[str, ...], jobs: dict) -> str:
         if not pattern.search(text):
             raise SystemExit(f"no '<!-- generated: {name} ... -->' block to fill")
         body = RENDERERS[name](jobs)
-        text = pattern.sub(lambda m: m.group(1) + body + m.group(3), text)
+        text = pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(3), text)
     return text
 
 

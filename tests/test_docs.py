@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -20,6 +21,7 @@ RESULTS = ROOT / "docs" / "results.json"
 def regenerate():
     spec = importlib.util.spec_from_file_location("regenerate", ROOT / "docs" / "regenerate.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -48,6 +50,12 @@ def test_a_block_is_replaced_and_everything_around_it_kept(regenerate):
     finally:
         del regenerate.RENDERERS["fake"]
     assert out == "a\n<!-- generated: fake (x) -->\nnew 3\n<!-- end generated: fake -->\nb\n"
+    empty = "<!-- generated: fake (x) -->\n<!-- end generated: fake -->\n"
+    regenerate.RENDERERS["fake"] = lambda jobs: "filled"
+    try:
+        assert regenerate.render_document(empty, ("fake",), {}) == empty.replace("-->\n<", "-->\nfilled\n<")
+    finally:
+        del regenerate.RENDERERS["fake"]
     with pytest.raises(SystemExit, match="no '<!-- generated: results"):
         regenerate.render_document("no block\n", ("results",), {})
 

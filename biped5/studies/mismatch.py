@@ -103,7 +103,7 @@ def run_mismatch_case(case: MismatchCase) -> dict:
 
 
 def mismatch_markdown(records: list[dict]) -> str:
-    lines = ["| plant model (controller: nominal) | mode | walks? | steps | mean step [m] | step range [m] | mean period [s] | mean speed [m/s] | fell at [s] |",
+    lines = ["| plant model (controller: nominal) | mode | walks? | steps | mean step [m] | step range [m] | mean period [s] | mean speed [m/s] | fell at [s] (reason) |",
              "|---|---|---|---|---|---|---|---|---|"]
     order = [name for name, *_ in MISMATCH_CASES]
     for r in sorted(records, key=lambda r: (order.index(r["name"]) if r["name"] in order else 99,
@@ -119,5 +119,6 @@ def mismatch_markdown(records: list[dict]) -> str:
         spread = f"{min(lengths):.3f} - {max(lengths):.3f}" if lengths else "-"
         lines.append(f"| {r['name']} | {r['mode']} | {'yes' if r['walks'] else 'no'} | {r['n_steps']} | "
                      f"{fmt(r['step_length_mean'], '.3f')} | {spread} | {fmt(r['step_period_mean'], '.3f')} | "
-                     f"{fmt(r['mean_speed'], '.3f')} | {fmt(r['fall_time'], '.3f')} |")
+                     f"{fmt(r['mean_speed'], '.3f')} | {fmt(r['fall_time'], '.3f')}"
+                     + (f" ({r['fall_reason']})" if r.get("fall_reason") else "") + " |")
     return "\n".join(lines) + "\n"
