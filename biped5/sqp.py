@@ -253,6 +253,13 @@ class SqpSolver:
         if solution.solved and decrease < 0 and not self._elastic:
             dU, solution = self._solve_rows(ev, rows, elastic_only=True)
             decrease = self._predicted_decrease(ev, dU)
+        if decrease < 0 and rows.size < n_rows:
+            # the l1 model rose through rows outside the working set (more rows violated than
+            # the set holds, e.g. right after a loaded lift-off): a negative decrease is no
+            # convergence. The elastic QP on every row cannot raise the model (dU = 0 is
+            # feasible for it).
+            dU, solution = self._solve_rows(ev, np.arange(n_rows), elastic_only=True)
+            decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
         return dU, decrease, solution
 
     def solve(self, U0: np.ndarray) -> SolveReport:
