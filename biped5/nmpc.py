@@ -57,6 +57,9 @@ class NmpcConfig:
         torso_backoff: likewise for the torso angle [rad] (it reached 3.21 deg without).
         rear_force_min: least normal force on every foot in contact [N] (deviation D2:
             the paper has no such constraint; without it the feet pull on the ground).
+        stance_force_min: least normal force on the stance foot (SSP) / front foot (DSP)
+            [N]: the CoP -T1 / F_n of a lightly loaded foot moves by x_cop dF_n / F_n under a
+            prediction error dF_n, so the CoP rows need load to be robust over the hold.
         friction_coefficient: mu of the ground, |F_t| <= mu F_n [-] (the plant's own mu may
             differ: this is the controller's belief).
         friction_margin: the predicted friction ratio is held below mu - this [-].
@@ -111,6 +114,7 @@ class NmpcConfig:
     torque_limit: float = 270.0
     constraint_penalty: float = 1e5
     rear_force_min: float = 20.0
+    stance_force_min: float = 160.0
     friction_coefficient: float = 0.7
     friction_margin: float = 0.1
     cop_margin: float = 0.01
@@ -152,6 +156,8 @@ class NmpcConfig:
         require(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
         require(is_finite_number(self.rear_force_min) and self.rear_force_min >= 0,
              f"rear_force_min must be a finite number >= 0 N, got {self.rear_force_min!r}")
+        require(is_finite_number(self.stance_force_min) and self.stance_force_min >= 0,
+             f"stance_force_min must be a finite number >= 0 N, got {self.stance_force_min!r}")
         require(is_finite_number(self.friction_coefficient) and 0 < self.friction_coefficient <= 2,
                 f"friction_coefficient must be in (0, 2], got {self.friction_coefficient!r}")
         require(is_finite_number(self.friction_margin) and 0 <= self.friction_margin < self.friction_coefficient,
@@ -358,7 +364,8 @@ class HorizonProblem:
         dsp = rollout.force_phase == Phase.DSP
 
         def feet(fx, fn):  # normal force floor and the two friction faces of one foot
-            return [((cfg.rear_force_min - F[:, fn]) / W, -dF[:, fn] / W if d else None),
+            floor = cfg.stance_force_min if fn == 1 else cfg.rear_force_min
+            return [((floor - F[:, fn]) / W, -dF[:, fn] / W if d else None),
                     ((F[:, fx] - mu * F[:, fn]) / W, (dF[:, fx] - mu * dF[:, fn]) / W if d else None),
                     ((-F[:, fx] - mu * F[:, fn]) / W, (-dF[:, fx] - mu * dF[:, fn]) / W if d else None)]
 
