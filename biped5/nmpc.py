@@ -79,9 +79,6 @@ class NmpcConfig:
         predict_touchdown: from SSP the horizon crosses a predicted impact (issue 11):
             the landing is then constrained exactly where it happens (speed, impulse in the
             friction cone, the rear foot keeping contact) and the next DSP is predicted.
-        predict_liftoff: from DSP the horizon crosses the predicted lift-off (SPEC's rule,
-            x_CoM >= x_b + dx) into SSP, as the plant does: the rear foot's load is then
-            released inside the horizon, so the plan holds the swing foot up after it.
         impact_duration: tau [s] the controller assumes for an impact (the plant's
             ``PlantConfig.impact_duration``): the old stance foot stays down while
             P_rear + F_pre tau pushes.
@@ -127,7 +124,6 @@ class NmpcConfig:
     touchdown_speed_min: float = 0.1
     touchdown_height: float = 0.01
     predict_touchdown: bool = True
-    predict_liftoff: bool = True
     impact_duration: float = 0.01
     position_smoothing: float = 0.005
     speed_smoothing: float = 0.01
@@ -169,7 +165,6 @@ class NmpcConfig:
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
         require(isinstance(self.predict_touchdown, bool), f"predict_touchdown must be true or false, got {self.predict_touchdown!r}")
-        require(isinstance(self.predict_liftoff, bool), f"predict_liftoff must be true or false, got {self.predict_liftoff!r}")
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
@@ -244,8 +239,7 @@ class HorizonProblem:
 
     def __init__(self, biped: Biped, config: NmpcConfig, predictor: Predictor | None = None) -> None:
         self.biped, self.config = biped, config
-        self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps,
-                                                  liftoff_offset=config.liftoff_offset if config.predict_liftoff else None)
+        self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps)
         self.state: PlantState | None = None
         self.n_u = self.predictor.n_u  # 5 n_c moves + the new stance ankle's torque after an impact
         # [N], the unit of the contact rows: 1 % of the weight, so that in the elastic QP a
@@ -379,19 +373,7 @@ class HorizonProblem:
         rows = feet(0, 1) + [((T1 + low * F[:, 1]) / W, (dT1 + low * dF[:, 1]) / W if d else None),
                              ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
         if dsp.any():  # the rear foot, at the DSP samples only
-            rear = feet(2, 3)
-            if cfg.predict_liftoff and cfg.liftoff_offset > 0:
-                # the floor fades from rear_force_min with the CoM at the front ankle to 0 at
-                # the lift-off point: a pull there lifts the foot with the CoM already over
-                # the front foot (no fall), and the predicted lift-off releases the rear
-                # foot's load, so it must be able to reach 0 first
-                x, x_dU = rollout.com_x, rollout.com_x_dU
-                ramp = np.clip(1.0 - x / cfg.liftoff_offset, 0.0, 1.0)
-                inside = (ramp > 0) & (ramp < 1)
-                value = (cfg.rear_force_min * ramp - F[:, 3]) / W
-                jac = ((-cfg.rear_force_min / cfg.liftoff_offset * inside)[:, None] * x_dU - dF[:, 3]) / W if d else None
-                rear[0] = (value, jac)
-            rows += [(value[dsp], jac[dsp] if d else None) for value, jac in rear]
+            rows += [(value[dsp], jac[dsp] if d else None) for value, jac in feet(2, 3)]
         ssp = ~dsp
         if ssp.any():  # the swing foot stays above the ground at every substep (the plant
             # allows 1 mm: a foot released at ground level sits ~1e-5 m below it)

@@ -95,8 +95,6 @@ class Rollout:
     impact: PredictedImpact | None = None
     swing_height: np.ndarray | None = None
     swing_height_dU: np.ndarray | None = None
-    com_x: np.ndarray | None = None
-    com_x_dU: np.ndarray | None = None
 
     @property
     def rear_normal_force(self) -> np.ndarray:
@@ -134,12 +132,9 @@ class Predictor:
     """
 
     def __init__(self, biped: Biped, dt: float, n_p: int, n_c: int, substeps: int,
-                 baumgarte: dynamics.Baumgarte = dynamics.Baumgarte(), liftoff_offset: float | None = None) -> None:
+                 baumgarte: dynamics.Baumgarte = dynamics.Baumgarte()) -> None:
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte = substeps, baumgarte
-        #: dx of SPEC's lift-off rule: from DSP the horizon crosses the predicted lift-off
-        #: (x_CoM >= dx from the stance ankle) into SSP; None: the DSP is held to the end
-        self.liftoff_offset = liftoff_offset
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
         self.n_u = 5 * n_c + 1
         # d tau / dU of move j before and after an impact
@@ -189,8 +184,6 @@ class Predictor:
         impact, baumgarte = None, None
         watch_touchdown = through_impact and phase == Phase.SSP
         height_a = self._swing_ankle(q)[1] if watch_touchdown else None  # at the substep's start
-        watch_liftoff = through_impact and phase == Phase.DSP and self.liftoff_offset is not None
-        lift_a = self._com_x(q) - self.liftoff_offset if watch_liftoff else None
         for i in range(n_p):
             j = torque_index(i, self.n_c)
             for k in range(n_sub):
@@ -212,21 +205,14 @@ class Predictor:
                             i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, after @ U, after)
                         phase, baumgarte = Phase.DSP, dynamics.Baumgarte(0.0, 0.0)
                     height_a = height_b
-                if watch_liftoff:
-                    lift_b = self._com_x(q_b) - self.liftoff_offset
-                    if lift_a < 0 <= lift_b:  # the CoM enters the front foot: the rear foot lifts
-                        q_b, v_b, dq_b, dv_b = self._liftoff(q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples,
-                                                             selection @ U, selection)
-                        phase, anchor, watch_liftoff = Phase.SSP, None, False
-                    lift_a = lift_b
                 q, v, dq, dv = q_b, v_b, dq_b, dv_b
             qs[i], vs[i], phases[i] = q, v, phase
             if derivatives:
                 dqs[i], dvs[i] = dq, dv
-        forces, forces_dU, height, height_dU, com_x, com_x_dU = samples.forces(self.chain, self._gravity)
+        forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity)
         ankle, ankle_dU = samples.ankle_torque()
         return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, np.array(samples.phase), ankle, ankle_dU,
-                       impact, height, height_dU, com_x, com_x_dU)
+                       impact, height, height_dU)
 
     def _sample(self, samples, phase, q, v, dq, dv, tau, tau_dU, anchor, baumgarte):
         """Acceleration at (q, v) under tau (tau_dU: its (5, n_u) derivative), recorded as a
@@ -242,39 +228,6 @@ class Predictor:
                 d_rear = l_dq @ dq + l_dv @ dv + l_dtau @ tau_dU
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
-
-    def _com_x(self, q):
-        """The CoM's x from the stance ankle at q [m]."""
-        points = self.chain.evaluate(q[None], np.zeros_like(q)[None])
-        return points.position[0, self.chain.index("com"), 0]
-
-    def _liftoff(self, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU):
-        """Lift-off inside the substep from (q_a, v_a) to (q_b, v_b) (DSP): interpolate to
-        where x_CoM - dx crosses zero (sigma, with its sensitivity), then integrate the rest
-        of the substep in SSP under the same torques (no velocity jump, SPEC section 2).
-        Returns the post-substep (q, v, dq, dv)."""
-        derivatives = dq_a is not None
-        com = self.chain.index("com")
-        ends = self.chain.evaluate(np.array([q_a, q_b]), np.array([v_a, v_b]), derivatives=derivatives)
-        c_a, c_b = ends.position[:, com, 0] - self.liftoff_offset
-        sigma = -c_a / (c_b - c_a)  # c_a < 0 <= c_b
-        q_e, v_e = q_a + sigma * (q_b - q_a), v_a + sigma * (v_b - v_a)
-        dq_e = dv_e = d_sigma = None
-        if derivatives:
-            dc_a = ends.position_dq[0, com, 0] @ dq_a
-            dc_b = ends.position_dq[1, com, 0] @ dq_b
-            d_sigma = (c_b * dc_a - c_a * dc_b) / (c_b - c_a) ** 2 * -1.0
-            dq_e = dq_a + sigma * (dq_b - dq_a) + np.outer(q_b - q_a, d_sigma)
-            dv_e = dv_a + sigma * (dv_b - dv_a) + np.outer(v_b - v_a, d_sigma)
-        a, da_dU = self._sample(samples, Phase.SSP, q_e, v_e, dq_e, dv_e, tau, tau_dU, None, None)
-        rest = (1.0 - sigma) * h
-        v_c = v_e + rest * a
-        q_c = q_e + rest * v_c
-        dq_c = dv_c = None
-        if derivatives:
-            dv_c = dv_e + rest * da_dU - h * np.outer(a, d_sigma)
-            dq_c = dq_e + rest * dv_c - h * np.outer(v_c, d_sigma)
-        return q_c, v_c, dq_c, dv_c
 
     def _swing_ankle(self, q, v=None):
         """The swing ankle's position (x, height) [m] at q, and with v its vertical velocity
@@ -370,13 +323,11 @@ class _ForceSamples:
         rear = np.array(self.rear)
         forces = np.hstack((mass * (points.acceleration[:, com] + gravity) - rear, rear))
         height = points.position[:, tip, 1]
-        com_x = points.position[:, com, 0]
         if not self.derivatives:
-            return forces, None, height, None, com_x, None
+            return forces, None, height, None
         dQ, dV, dA, d_rear = (np.array(x) for x in (self.dq, self.dv, self.da, self.d_rear))
         total_dU = mass * (np.einsum("ncj,nju->ncu", points.acceleration_dq[:, com], dQ)
                            + np.einsum("ncj,nju->ncu", points.acceleration_dv[:, com], dV)
                            + np.einsum("ncj,nju->ncu", points.acceleration_da[:, com], dA))
         height_dU = np.einsum("nj,nju->nu", points.position_dq[:, tip, 1], dQ)
-        com_x_dU = np.einsum("nj,nju->nu", points.position_dq[:, com, 0], dQ)
-        return forces, np.concatenate((total_dU - d_rear, d_rear), axis=1), height, height_dU, com_x, com_x_dU
+        return forces, np.concatenate((total_dU - d_rear, d_rear), axis=1), height, height_dU
