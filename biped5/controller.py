@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .log import LogRecorder
+from . import dynamics
+from .log import LogRecorder, Phase
 from .model import Biped
 from .nmpc import HorizonProblem, NmpcConfig
 from .plant import PlantState
@@ -41,9 +42,23 @@ class NmpcController:
     def warm_start(self) -> np.ndarray:
         return shift_plan(self.plan, self.config.n_c)
 
+    def liftoff_guess(self, state: PlantState) -> np.ndarray:
+        """Warm start at a lift-off (DSP -> SSP): each move of the DSP plan plus J^T lambda,
+        the rear foot's reaction at this state as joint torques (rear ankle held where it is,
+        lambda under the first move), clipped to the torque limit. Under the first move the
+        SSP acceleration then equals the DSP one: the released foot does not drop at once."""
+        biped, n_c = self.problem.biped, self.config.n_c
+        kin = biped.kinematics(state.q, state.v)
+        moves = self.plan[:5 * n_c].reshape(n_c, 5)
+        rear = dynamics.constrained_acceleration(biped, state.q, state.v, moves[0], kin.swing_ankle).rear_force
+        moves = np.clip(moves + kin.swing_ankle_jacobian.T @ rear, -self.config.torque_limit, self.config.torque_limit)
+        return np.concatenate((moves.ravel(), self.plan[5 * n_c:]))
+
     def __call__(self, t: float, state: PlantState) -> np.ndarray:
         self.problem.set_state(state)
-        guess = self.warm_start()
+        liftoff = self._last_phase == Phase.DSP and state.phase == Phase.SSP and self.config.liftoff_warm_start
+        self._last_phase = state.phase
+        guess = self.liftoff_guess(state) if liftoff else self.warm_start()
         report = self.solver.solve(guess)
         if report.status == SolveStatus.FAILED or not np.all(np.isfinite(report.U)):
             self.failures += 1

@@ -79,6 +79,9 @@ class NmpcConfig:
         predict_touchdown: from SSP the horizon crosses a predicted impact (issue 11):
             the landing is then constrained exactly where it happens (speed, impulse in the
             friction cone, the rear foot keeping contact) and the next DSP is predicted.
+        liftoff_warm_start: at a lift-off the first solve starts from the DSP plan plus the
+            rear foot's reaction as joint torques (J^T lambda), not the plain shifted plan
+            (``NmpcController.liftoff_guess``): the released foot's load is carried on.
         impact_duration: tau [s] the controller assumes for an impact (the plant's
             ``PlantConfig.impact_duration``): the old stance foot stays down while
             P_rear + F_pre tau pushes.
@@ -124,6 +127,7 @@ class NmpcConfig:
     touchdown_speed_min: float = 0.1
     touchdown_height: float = 0.01
     predict_touchdown: bool = True
+    liftoff_warm_start: bool = True
     impact_duration: float = 0.01
     position_smoothing: float = 0.005
     speed_smoothing: float = 0.01
@@ -165,6 +169,7 @@ class NmpcConfig:
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
         require(isinstance(self.predict_touchdown, bool), f"predict_touchdown must be true or false, got {self.predict_touchdown!r}")
+        require(isinstance(self.liftoff_warm_start, bool), f"liftoff_warm_start must be true or false, got {self.liftoff_warm_start!r}")
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
