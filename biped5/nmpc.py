@@ -100,7 +100,7 @@ class NmpcConfig:
     max_step_length: float = 0.42
     w1_dsp: float = 0.001
     w2_dsp: float = 1000.0
-    w3_dsp: float = 100.0
+    w3_dsp: float = 300.0
     w11: float = 0.001
     w21: float = -1000.0
     w31: float = 100.0
