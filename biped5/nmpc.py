@@ -117,7 +117,7 @@ class NmpcConfig:
     torque_limit: float = 270.0
     constraint_penalty: float = 1e5
     rear_force_min: float = 20.0
-    stance_force_min: float = 160.0
+    stance_force_min: float = 120.0
     friction_coefficient: float = 0.7
     friction_margin: float = 0.1
     cop_margin: float = 0.01
