@@ -303,3 +303,62 @@ def test_controller_success_counts_no_failure(biped, states):
     assert np.all(np.abs(torque) <= CONFIG.torque_limit)
     np.testing.assert_array_equal(torque, controller.plan[:5])
     check_report(controller.reports[-1], controller.problem)
+
+
+def test_liftoff_warm_start_carries_the_rear_load(biped, states):
+    """At a lift-off the first guess is the DSP plan plus J^T lambda (clipped to the torque
+    limit): under the unclipped sum the SSP acceleration equals the DSP one (the released
+    foot does not drop); the solve right after a DSP -> SSP change starts from it."""
+    from biped5 import dynamics
+
+    dsp = states["dsp"]
+    controller = NmpcController(biped)
+    controller(0.0, dsp)  # a DSP solve: the plan to carry over
+    plan = controller.plan.copy()
+    lifted = PlantState(dsp.t, Phase.SSP, dsp.q, dsp.v, dsp.stance_ankle_x, None, 0)
+    guess = controller.liftoff_guess(lifted)
+    kin = biped.kinematics(dsp.q, dsp.v)
+    held = dynamics.constrained_acceleration(biped, dsp.q, dsp.v, plan[:5], kin.swing_ankle)
+    assert held.rear_force[1] > 50.0  # the rear foot carries load
+    carried = plan[:5] + kin.swing_ankle_jacobian.T @ held.rear_force
+    released = dynamics.free_acceleration(biped.model, biped.data, dsp.q, dsp.v, carried)
+    np.testing.assert_allclose(released, held.qdd, atol=1e-8)
+    plain = dynamics.free_acceleration(biped.model, biped.data, dsp.q, dsp.v, plan[:5])
+    assert np.max(np.abs(plain - held.qdd)) > 1.0  # without it the legs accelerate at once
+    limit = CONFIG.torque_limit
+    np.testing.assert_allclose(guess[:5], np.clip(carried, -limit, limit))
+    seen = []
+    solve = controller.solver.solve
+    controller.solver.solve = lambda U0: (seen.append(np.array(U0)), solve(U0))[1]
+    controller(0.0, lifted)
+    np.testing.assert_allclose(seen[0], guess)
+    expected = controller.warm_start()
+    controller(0.02, lifted)  # SSP after SSP: the shifted plan
+    np.testing.assert_allclose(seen[1], expected)
+
+
+def test_stance_foot_floor_is_its_own(biped, states):
+    """stance_force_min bounds the stance foot's normal force, rear_force_min the rear foot's."""
+    state = states["ssp_behind"]
+    for floor in (20.0, 120.0):
+        problem = HorizonProblem(biped, NmpcConfig(stance_force_min=floor))
+        problem.set_state(state)
+        U = gravity_guess(biped, state)
+        rollout = problem.predictor.rollout(state.phase, state.q, state.v, U, None, False)
+        rows = problem._contact_rows(U, rollout)
+        np.testing.assert_allclose(rows[0][0], (floor - rollout.contact_force[:, 1]) / problem.weight)
+
+
+def test_sqp_step_never_raises_the_l1_model(biped, states):
+    """With more rows violated than the working set holds (here 54 of them against 30), the
+    l1 model rose on the rows left out (measured: a predicted decrease of -7.5e5, taken as
+    convergence with the violation standing, at a lift-off): the step is then recomputed on
+    every row, so the predicted decrease is >= 0."""
+    state = states["ssp_passed"]
+    problem = problem_at(biped, state)
+    U = gravity_guess(biped, state) + np.random.default_rng(4).normal(0.0, 15.0, problem.n_u)
+    ev = problem.evaluate(U)
+    solver = SqpSolver(problem, SqpSettings())
+    assert np.sum(ev.constraint > 0) > SqpSettings().working_rows
+    _, decrease, _ = solver.qp_step(ev)
+    assert decrease >= -1e-6 * (1 + abs(solver.merit(ev))), decrease
