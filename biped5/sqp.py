@@ -256,10 +256,20 @@ class SqpSolver:
         if decrease < 0 and rows.size < n_rows:
             # the l1 model rose through rows outside the working set (more rows violated than
             # the set holds, e.g. right after a loaded lift-off): a negative decrease is no
-            # convergence. The elastic QP on every row cannot raise the model (dU = 0 is
-            # feasible for it).
-            dU, solution = self._solve_rows(ev, np.arange(n_rows), elastic_only=True)
+            # convergence. The elastic QP cannot raise the model on the rows it holds (dU = 0
+            # is feasible for it): give it every violated row and every row its step would
+            # violate (at most three rounds), and every row if the model still rises.
+            rows = np.union1d(rows, np.flatnonzero(ev.constraint > 0))
+            for _ in range(3):
+                dU, solution = self._solve_rows(ev, rows, elastic_only=True)
+                outside = np.setdiff1d(np.flatnonzero(ev.constraint + ev.constraint_jac @ dU > 1e-9), rows)
+                if outside.size == 0:
+                    break
+                rows = np.union1d(rows, outside)
             decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
+            if decrease < 0:
+                dU, solution = self._solve_rows(ev, np.arange(n_rows), elastic_only=True)
+                decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
         return dU, decrease, solution
 
     def solve(self, U0: np.ndarray) -> SolveReport:
