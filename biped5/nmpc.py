@@ -57,6 +57,9 @@ class NmpcConfig:
         torso_backoff: likewise for the torso angle [rad] (it reached 3.21 deg without).
         rear_force_min: least normal force on every foot in contact [N] (deviation D2:
             the paper has no such constraint; without it the feet pull on the ground).
+        stance_force_min: least normal force on the stance foot (SSP) / front foot (DSP)
+            [N]: the CoP -T1 / F_n of a lightly loaded foot moves by x_cop dF_n / F_n under a
+            prediction error dF_n, so the CoP rows need load to be robust over the hold.
         friction_coefficient: mu of the ground, |F_t| <= mu F_n [-] (the plant's own mu may
             differ: this is the controller's belief).
         friction_margin: the predicted friction ratio is held below mu - this [-].
@@ -76,6 +79,9 @@ class NmpcConfig:
         predict_touchdown: from SSP the horizon crosses a predicted impact (issue 11):
             the landing is then constrained exactly where it happens (speed, impulse in the
             friction cone, the rear foot keeping contact) and the next DSP is predicted.
+        liftoff_warm_start: at a lift-off the first solve starts from the DSP plan plus the
+            rear foot's reaction as joint torques (J^T lambda), not the plain shifted plan
+            (``NmpcController.liftoff_guess``): the released foot's load is carried on.
         impact_duration: tau [s] the controller assumes for an impact (the plant's
             ``PlantConfig.impact_duration``): the old stance foot stays down while
             P_rear + F_pre tau pushes.
@@ -94,7 +100,7 @@ class NmpcConfig:
     max_step_length: float = 0.42
     w1_dsp: float = 0.001
     w2_dsp: float = 1000.0
-    w3_dsp: float = 100.0
+    w3_dsp: float = 300.0
     w11: float = 0.001
     w21: float = -1000.0
     w31: float = 100.0
@@ -111,6 +117,7 @@ class NmpcConfig:
     torque_limit: float = 270.0
     constraint_penalty: float = 1e5
     rear_force_min: float = 20.0
+    stance_force_min: float = 120.0
     friction_coefficient: float = 0.7
     friction_margin: float = 0.1
     cop_margin: float = 0.01
@@ -120,6 +127,7 @@ class NmpcConfig:
     touchdown_speed_min: float = 0.1
     touchdown_height: float = 0.01
     predict_touchdown: bool = True
+    liftoff_warm_start: bool = True
     impact_duration: float = 0.01
     position_smoothing: float = 0.005
     speed_smoothing: float = 0.01
@@ -152,6 +160,8 @@ class NmpcConfig:
         require(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
         require(is_finite_number(self.rear_force_min) and self.rear_force_min >= 0,
              f"rear_force_min must be a finite number >= 0 N, got {self.rear_force_min!r}")
+        require(is_finite_number(self.stance_force_min) and self.stance_force_min >= 0,
+             f"stance_force_min must be a finite number >= 0 N, got {self.stance_force_min!r}")
         require(is_finite_number(self.friction_coefficient) and 0 < self.friction_coefficient <= 2,
                 f"friction_coefficient must be in (0, 2], got {self.friction_coefficient!r}")
         require(is_finite_number(self.friction_margin) and 0 <= self.friction_margin < self.friction_coefficient,
@@ -159,6 +169,7 @@ class NmpcConfig:
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
         require(isinstance(self.predict_touchdown, bool), f"predict_touchdown must be true or false, got {self.predict_touchdown!r}")
+        require(isinstance(self.liftoff_warm_start, bool), f"liftoff_warm_start must be true or false, got {self.liftoff_warm_start!r}")
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
@@ -358,7 +369,8 @@ class HorizonProblem:
         dsp = rollout.force_phase == Phase.DSP
 
         def feet(fx, fn):  # normal force floor and the two friction faces of one foot
-            return [((cfg.rear_force_min - F[:, fn]) / W, -dF[:, fn] / W if d else None),
+            floor = cfg.stance_force_min if fn == 1 else cfg.rear_force_min
+            return [((floor - F[:, fn]) / W, -dF[:, fn] / W if d else None),
                     ((F[:, fx] - mu * F[:, fn]) / W, (dF[:, fx] - mu * dF[:, fn]) / W if d else None),
                     ((-F[:, fx] - mu * F[:, fn]) / W, (-dF[:, fx] - mu * dF[:, fn]) / W if d else None)]
 
