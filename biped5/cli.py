@@ -6,15 +6,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import re
 import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import Biped5Error, ConfigError
-
-#: exit codes: a refused input or output, and Ctrl-C (128 + SIGINT, as shells do)
-EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
+from .contact import CONTACT_MODES
+from .errors import EXIT_INTERRUPTED, EXIT_USAGE, Biped5Error, ConfigError
+from .nmpc import MODES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,7 +33,7 @@ class WalkOption:
 WALK_OPTIONS = (
     WalkOption("--duration", None, "duration", "simulated time [s]", "S"),
     WalkOption("--mode", "nmpc", "mode", "foot placement: adaptive (eq. 8) or a fixed step",
-               type=str, choices=("adaptive", "fixed")),
+               type=str, choices=MODES),
     WalkOption("--speed", "nmpc", "desired_speed", "desired CoM speed [m/s]", "M_S"),
     WalkOption("--horizon", "nmpc", "n_p", "prediction horizon n_p [control steps of dt]", "N", int),
     WalkOption("--control-horizon", "nmpc", "n_c", "control horizon n_c [control steps]", "N", int),
@@ -42,19 +42,49 @@ WALK_OPTIONS = (
     WalkOption("--push-duration", None, "push_duration", "push length [s]", "S"),
     WalkOption("--contact", "plant", "contact",
                "plant contact model: physical (wrench cone, impact rules) or ideal (pinned ankles)",
-               type=str, choices=("physical", "ideal")),
+               type=str, choices=CONTACT_MODES),
     WalkOption("--mu", "plant", "friction_coefficient", "ground friction coefficient [-] (plant and NMPC)", "MU"),
     WalkOption("--urdf", None, "urdf", "robot description (URDF, joints and frames as biped5.urdf's)", "PATH",
                str),
 )
 
 
-def _option_names(message: str, given: list[WalkOption]) -> str:
-    """The message with the config field names of the options the user typed replaced by
-    those options (``n_p must be ...`` -> ``--horizon must be ...``)."""
-    for option in given:
-        message = re.sub(rf"(?<![\w.]){re.escape(option.field)}(?!\w)", option.flag, message)
+def option_names(message: str, fields_to_flags: dict[str, str]) -> str:
+    """The message with each config field name replaced by the option that set it
+    (``n_p must be ...`` -> ``--horizon must be ...``)."""
+    for field, flag in fields_to_flags.items():
+        message = re.sub(rf"(?<![\w.]){re.escape(field)}(?!\w)", flag, message)
     return message
+
+
+def build_from_options(build, fields_to_flags: dict[str, str]):
+    """``build()`` (a config constructor), its ConfigError told in the options' names."""
+    try:
+        return build()
+    except ConfigError as error:
+        raise ConfigError(option_names(str(error), fields_to_flags)) from None
+
+
+def finite_positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {value}")
+    return value
+
+
+def port_number(text: str) -> int:
+    """argparse type: a TCP port, 0 (a free one) to 65535."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port in [0, 65535] (0: a free one), got {value}")
+    return value
 
 
 def _base_config(args):
@@ -87,11 +117,10 @@ def walk_config(args):
         values["nmpc"]["friction_coefficient"] = values["plant"]["friction_coefficient"]
     if "n_p" in values["nmpc"] and "n_c" not in values["nmpc"] and values["nmpc"]["n_p"] < config.nmpc.n_c:
         values["nmpc"]["n_c"] = values["nmpc"]["n_p"]  # a short horizon shortens the control horizon
-    try:
-        config = dataclasses.replace(config, nmpc=dataclasses.replace(config.nmpc, **values["nmpc"]),
-                                     plant=dataclasses.replace(config.plant, **values["plant"]), **values[None])
-    except ConfigError as error:
-        raise ConfigError(_option_names(str(error), given)) from None
+    config = build_from_options(
+        lambda: dataclasses.replace(config, nmpc=dataclasses.replace(config.nmpc, **values["nmpc"]),
+                                    plant=dataclasses.replace(config.plant, **values["plant"]), **values[None]),
+        {option.field: option.flag for option in given})
     if config.urdf is not None:
         load_model(config.urdf)  # a wrong robot is refused now, not after the run
     return config
@@ -102,11 +131,13 @@ def _dest(option: WalkOption) -> str:
 
 
 def _check_outputs(args) -> None:
-    from .outputs import check_output
+    from .outputs import check_distinct, check_output
 
-    for option, path in (("--log", args.log), ("--summary-json", args.summary_json), ("--record", args.record)):
+    files = [("--log", args.log), ("--summary-json", args.summary_json), ("--record", args.record)]
+    for option, path in files:
         check_output(path, option)
     check_output(args.plots, "--plots", folder=True)
+    check_distinct([*files, ("--plots", args.plots)])
 
 
 def _write(result, args) -> int:
@@ -135,8 +166,11 @@ def _warn_versions(args) -> None:
     from .log import WalkLog
     from .versions import software_versions
 
-    logged, now = WalkLog.load(args.config_from).meta.get("versions"), software_versions()
-    if logged is not None and logged != now:
+    logged, now = WalkLog.read(args.config_from).meta.get("versions"), software_versions()
+    if logged is None:
+        print("biped5: note: the log records no versions (made before biped5 recorded them): "
+              "the walk may differ", file=sys.stderr)
+    elif logged != now:
         print(f"biped5: note: the log was made with {logged}, this run uses {now}: the walk may differ",
               file=sys.stderr)
 
@@ -152,9 +186,11 @@ def cmd_walk(args) -> int:
         result = run_walk(config, progress=not args.quiet)
     except KeyboardInterrupt as error:
         partial = getattr(error, "partial_result", None)
-        stop = f"{partial.log.t[-1]:.3f} s" if partial is not None and partial.log.n_samples else "the start"
-        failed = _write(partial, args) if partial is not None else 0
-        print(f"biped5: interrupted at t = {stop}; partial outputs written"
+        if partial is None or partial.log.n_samples == 0:
+            print("biped5: interrupted before the first sample; nothing written", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        failed = _write(partial, args)
+        print(f"biped5: interrupted at t = {partial.log.t[-1]:.3f} s; partial outputs written"
               + (f" ({failed} failed)" if failed else ""), file=sys.stderr)
         return EXIT_INTERRUPTED
     except BaseException as error:  # a bug: keep what was simulated, then show it
@@ -186,13 +222,15 @@ def cmd_config(args) -> int:
 
 def cmd_push_limit(args) -> int:
     from .nmpc import NmpcConfig
-    from .outputs import check_output
+    from .outputs import check_output, write_text
     from .plant import PlantConfig
     from .scenario import WalkConfig, largest_survivable_push
 
-    config = WalkConfig(duration=args.duration, push_torque=args.sign * 1.0, push_start=args.push_start,
-                        push_duration=args.push_duration, nmpc=NmpcConfig(mode=args.mode),
-                        plant=PlantConfig(contact=args.contact))
+    config = build_from_options(
+        lambda: WalkConfig(duration=args.duration, push_torque=args.sign * 1.0, push_start=args.push_start,
+                           push_duration=args.push_duration, nmpc=NmpcConfig(mode=args.mode),
+                           plant=PlantConfig(contact=args.contact)),
+        {"duration": "--duration", "push_start": "--push-start", "push_duration": "--push-duration"})
     check_output(args.json, "--json")
     best, runs = largest_survivable_push(config, args.high, args.tolerance)
     for magnitude, fell in runs:
@@ -204,31 +242,39 @@ def cmd_push_limit(args) -> int:
                   "push_duration": args.push_duration, "tolerance": args.tolerance, "high": args.high,
                   "largest_survived": args.sign * best,
                   "runs": [{"torque": args.sign * m, "fell": fell} for m, fell in runs]}
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2))
+        write_text(args.json, json.dumps(report, indent=2))
     return 0
 
 
 def cmd_plot(args) -> int:
-    from .live import load_log
+    from .log import WalkLog
     from .outputs import check_output
     from .plots import plot_walk
 
     if args.labels is not None and len(args.labels) != len(args.logs):
         raise Biped5Error(f"--labels: {len(args.labels)} labels for {len(args.logs)} logs; give one per log")
     check_output(args.out, "--out", folder=True)
-    logs = [load_log(path) for path in args.logs]
+    logs = [WalkLog.read(path) for path in args.logs]
     for path in plot_walk(logs, args.out, labels=args.labels):
         print(path)
     return 0
+
+
+def cmd_view(args) -> int:
+    from .live import view_log  # meshcat and its server: imported by this command only
+    from .log import WalkLog
+
+    return view_log(WalkLog.read(args.log), port=args.port, speed=args.speed, follow=args.follow)
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Defaults shown after each help text, except where there is none to show."""
 
     def _get_help_string(self, action):
-        if action.default is None or action.default is False or action.default == argparse.SUPPRESS:
-            return action.help
+        if action.default is None or action.nargs == 0 or action.default == argparse.SUPPRESS:
+            return action.help  # nothing to show, or a flag (its default is its absence)
+        if isinstance(action.default, (list, tuple)):
+            return f"{action.help} (default: {','.join(str(v) for v in action.default)})"
         return super()._get_help_string(action)
 
 
@@ -270,14 +316,15 @@ def build_parser() -> argparse.ArgumentParser:
     config.set_defaults(func=cmd_config)
     limit = sub.add_parser("push-limit", help="bisection on the push magnitude a mode survives",
                            formatter_class=HelpFormatter)
-    limit.add_argument("--mode", choices=("adaptive", "fixed"), default="adaptive", help="foot placement")
+    limit.add_argument("--mode", choices=MODES, default="adaptive", help="foot placement")
     limit.add_argument("--push-start", type=float, default=1.46, metavar="S", help="push onset [s]")
     limit.add_argument("--push-duration", type=float, default=0.2, metavar="S", help="push length [s]")
     limit.add_argument("--duration", type=float, default=3.5, metavar="S", help="each run's simulated time [s]")
-    limit.add_argument("--high", type=float, default=1200.0, metavar="NM", help="upper end of the bisection [N m]")
-    limit.add_argument("--tolerance", type=float, default=25.0, metavar="NM", help="bisection resolution [N m]")
+    limit.add_argument("--high", type=finite_positive, default=1200.0, metavar="NM",
+                       help="upper end of the bisection [N m]")
+    limit.add_argument("--tolerance", type=finite_positive, default=25.0, metavar="NM", help="bisection resolution [N m]")
     limit.add_argument("--sign", type=float, choices=(1.0, -1.0), default=1.0, help="+1 forward, -1 backward push")
-    limit.add_argument("--contact", choices=("physical", "ideal"), default="physical", help="plant contact model")
+    limit.add_argument("--contact", choices=CONTACT_MODES, default="physical", help="plant contact model")
     limit.add_argument("--json", type=Path, metavar="PATH.json", help="the bisection's runs and result (default: not written)")
     limit.set_defaults(func=cmd_push_limit)
     plot = sub.add_parser("plot", help="replot saved logs (one, or several overlaid)", formatter_class=HelpFormatter)
@@ -286,10 +333,16 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--labels", nargs="+", metavar="LABEL",
                       help="legend label of each log, in order (default: each log's mode, numbered when repeated)")
     plot.set_defaults(func=cmd_plot)
-    from . import live
-    from .studies.cli import add_subcommands  # bench, sweep, long-walk, mismatch
+    view = sub.add_parser("view", help="serve a saved walk in Meshcat on 127.0.0.1 until Ctrl-C")
+    view.add_argument("log", type=Path, metavar="LOG.npz", help="a log written by walk --log")
+    view.add_argument("--port", type=port_number, default=0, metavar="N", help="HTTP port (0: a free one)")
+    view.add_argument("--speed", type=finite_positive, default=1.0, metavar="S",
+                      help="playback speed [simulated s per wall-clock s]")
+    view.add_argument("--no-follow", dest="follow", action="store_false",
+                      help="frame the whole walk instead of following the CoM")
+    view.set_defaults(func=cmd_view)
+    from .studies.cli import add_subcommands  # the only core import of the studies: their subcommands
 
-    live.add_subcommand(sub)
     add_subcommands(sub)
     for command in sub.choices.values():  # every subcommand's help shows the defaults
         command.formatter_class = HelpFormatter

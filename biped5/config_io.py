@@ -24,9 +24,11 @@ from .sqp import SqpSettings
 SECTIONS = {"nmpc": NmpcConfig, "sqp": SqpSettings, "plant": PlantConfig}
 
 
-def _build(cls, values: dict, where: str):
+def _build(cls, values: dict, where: str, table: str = ""):
     """``cls(**values)`` with nested tables built into their dataclasses, lists into the
-    tuples a field defaults to, and unknown keys refused with the closest known one."""
+    tuples a field defaults to, and unknown keys refused with the closest known one.
+    ``table`` ("nmpc", "plant.baumgarte", "" at the top) names the TOML table in messages."""
+    source, where = where, (f"[{table}] of {where}" if table else where)
     if not isinstance(values, dict):
         raise ConfigError(f"{where} must be a table of {cls.__name__} keys, got {values!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
@@ -39,12 +41,12 @@ def _build(cls, values: dict, where: str):
     for key, value in values.items():
         default = fields[key].default
         if isinstance(value, dict) and dataclasses.is_dataclass(default):
-            values[key] = _build(type(default), value, f"[{key}] of {where}")
+            values[key] = _build(type(default), value, source, f"{table}.{key}" if table else key)
         elif isinstance(value, list) and isinstance(default, tuple):
             values[key] = tuple(value)
     try:
         return cls(**values)
-    except TypeError as error:
+    except (TypeError, ConfigError) as error:
         raise ConfigError(f"{where}: {error}") from None
 
 
@@ -53,7 +55,7 @@ def config_from_dict(data: dict, where: str = "config") -> WalkConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"{where} must be a table of WalkConfig keys, got {data!r}")
     data = dict(data)
-    sections = {name: _build(cls, data.pop(name, {}), f"[{name}] of {where}") for name, cls in SECTIONS.items()}
+    sections = {name: _build(cls, data.pop(name, {}), where, name) for name, cls in SECTIONS.items()}
     return _build(WalkConfig, {**data, **sections}, where)
 
 
@@ -84,13 +86,7 @@ def config_from_log(path: str | Path) -> WalkConfig:
     """The WalkConfig a saved log (NPZ) was made with."""
     from .log import WalkLog
 
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"log file not found: {path}")
-    try:
-        meta = WalkLog.load(path).meta
-    except (OSError, ValueError, KeyError) as error:
-        raise ConfigError(f"{path} is not a biped5 log ({error})") from None
+    meta = WalkLog.read(path).meta
     if "config" not in meta:
         raise ConfigError(f"{path} records no config (a log from before biped5 stored it?)")
     return config_from_dict(meta["config"], f"the config of {path}")

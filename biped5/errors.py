@@ -5,6 +5,10 @@ import math
 import numbers
 
 
+#: exit codes of the command line: a refused input or output, and Ctrl-C (128 + SIGINT)
+EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
+
+
 class Biped5Error(Exception):
     """Root of every error biped5 raises on purpose."""
 

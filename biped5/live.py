@@ -23,7 +23,6 @@ import io
 import sys
 import threading
 import time
-import zipfile
 from pathlib import Path
 
 import meshcat
@@ -41,14 +40,13 @@ from meshcat.servers.zmqserver import (
     ZMQWebSocketBridge,
 )
 
-from .errors import Biped5Error
-from .log import SAMPLE_FIELDS, WalkLog
+from .errors import EXIT_INTERRUPTED, Biped5Error
+from .log import WalkLog
 
-__all__ = ["LOOPBACK", "LiveServer", "start_server", "loop_walk", "view_log", "load_log", "add_subcommand"]
+__all__ = ["LOOPBACK", "LiveServer", "start_server", "loop_walk", "view_log"]
 
 LOOPBACK = "127.0.0.1"
 START_TIMEOUT = 10.0  # [s] for the server thread to bind its sockets
-INTERRUPTED = 130  # exit code of a command stopped by Ctrl-C (128 + SIGINT)
 
 
 class _QuietWebSocketHandler(WebSocketHandler):
@@ -248,37 +246,7 @@ def view_log(log: WalkLog, port: int = 0, speed: float = 1.0, follow: bool = Tru
         loop_walk(server, log, speed=speed, fps=fps, follow=follow)
     except KeyboardInterrupt:
         print("biped5: viewer stopped", file=sys.stderr, flush=True)
-        return INTERRUPTED
+        return EXIT_INTERRUPTED
     finally:
         if server is not None:
             server.close()
-
-
-def load_log(path: str | Path) -> WalkLog:
-    """Read a walk log, with one Biped5Error for a missing or unreadable file."""
-    if not Path(path).is_file():
-        raise Biped5Error(f"log file not found: {path}")
-    try:
-        log = WalkLog.load(path)
-    except (OSError, ValueError, zipfile.BadZipFile) as error:
-        raise Biped5Error(f"cannot read log {path}: {error}") from None
-    missing = [name for name in SAMPLE_FIELDS if name not in log.arrays]
-    if missing:
-        raise Biped5Error(f"not a walk log: {path} (no {', '.join(missing)})")
-    return log
-
-
-def cmd_view(args) -> int:
-    return view_log(load_log(args.log), port=args.port, speed=args.speed, follow=args.follow)
-
-
-def add_subcommand(sub) -> None:
-    """Register ``biped5 view LOG.npz [--port N] [--speed S] [--no-follow]``."""
-    view = sub.add_parser("view", help="serve a saved walk in Meshcat on 127.0.0.1 until Ctrl-C")
-    view.add_argument("log", type=Path, metavar="LOG.npz")
-    view.add_argument("--port", type=int, default=0, metavar="N", help="HTTP port (0: a free one)")
-    view.add_argument("--speed", type=float, default=1.0, metavar="S",
-                      help="playback speed [simulated s per wall-clock s]")
-    view.add_argument("--no-follow", dest="follow", action="store_false",
-                      help="frame the whole walk instead of following the CoM")
-    view.set_defaults(func=cmd_view)

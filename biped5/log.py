@@ -15,9 +15,16 @@ from __future__ import annotations
 import dataclasses
 import enum
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from .errors import Biped5Error
+
+
+class LogError(Biped5Error, ValueError):
+    """A file given as a walk log is missing or is not one."""
 
 
 
@@ -159,11 +166,30 @@ class WalkLog:
                 "leg_b": tuple(np.where(a_is_stance, w, s) for s, w in zip(stance, swing))}
 
     def save(self, path: str | Path) -> Path:
-        """Write an NPZ (no pickled objects; ``meta`` stored as a JSON string)."""
+        """Write an NPZ (no pickled objects; ``meta`` stored as a JSON string) at exactly
+        ``path`` (numpy would append ``.npz`` to a name without it)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **self.arrays, meta_json=np.array(json.dumps(self.meta)))
+        with open(path, "wb") as file:
+            np.savez_compressed(file, **self.arrays, meta_json=np.array(json.dumps(self.meta)))
         return path
+
+    @classmethod
+    def read(cls, path: str | Path) -> "WalkLog":
+        """``load`` for a path a user gave: a missing, unreadable or foreign file is one
+        LogError naming it, never numpy's or zipfile's own exception."""
+        path = Path(path)
+        if not path.is_file():
+            raise LogError(f"log file not found: {path}")
+        try:
+            log = cls.load(path)
+        except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as error:
+            raise LogError(f"{path} is not a readable biped5 log (an NPZ written by walk --log): "
+                           f"{type(error).__name__}") from None
+        missing = [name for name in SAMPLE_FIELDS if name not in log.arrays]
+        if missing:
+            raise LogError(f"{path} is not a biped5 walk log (no {', '.join(missing)})")
+        return log
 
     @classmethod
     def load(cls, path: str | Path) -> "WalkLog":

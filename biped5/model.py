@@ -105,19 +105,9 @@ class Biped:
     nv = 5
 
     def __init__(self, model: pin.Model, urdf_path: Path | None = None) -> None:
-        names = tuple(model.names)[1:]
-        if names != JOINT_NAMES:
-            missing = [name for name in JOINT_NAMES if name not in names]
-            unexpected = [name for name in names if name not in JOINT_NAMES]
-            found = (f"missing: {', '.join(missing) or 'none'}; unexpected: {', '.join(unexpected) or 'none'}"
-                     if missing or unexpected else f"they are in the order {', '.join(names)}")
-            raise ModelError(f"{urdf_path}: the joints must be {', '.join(JOINT_NAMES)}, in chain order; {found}")
-        for joint in model.joints[1:]:
-            if joint.shortname() != "JointModelRY":
-                raise ModelError(f"{urdf_path}: every joint must be revolute about +y, got {joint.shortname()}")
-        missing_frames = [frame for frame in FRAME_NAMES if not model.existFrame(frame)]
-        if missing_frames:
-            raise ModelError(f"{urdf_path}: frames {', '.join(FRAME_NAMES)} are needed; missing: {', '.join(missing_frames)}")
+        problems = self._structure_problems(model)
+        if problems:
+            raise ModelError(f"{urdf_path}: not a biped5 robot: " + "; ".join(problems))
         self.model = model
         self.data = model.createData()
         self.urdf_path = urdf_path
@@ -128,6 +118,25 @@ class Biped:
         self._swing_ankle_placement = frame.placement
         self.total_mass = float(sum(inertia.mass for inertia in model.inertias))
         self.link_lengths = self._link_lengths()
+
+    @staticmethod
+    def _structure_problems(model: pin.Model) -> list[str]:
+        """What keeps ``model`` from being this biped, all at once (empty: nothing)."""
+        problems = []
+        names = tuple(model.names)[1:]
+        if names != JOINT_NAMES:
+            missing = [name for name in JOINT_NAMES if name not in names]
+            unexpected = [name for name in names if name not in JOINT_NAMES]
+            found = (f"missing: {', '.join(missing) or 'none'}; unexpected: {', '.join(unexpected) or 'none'}"
+                     if missing or unexpected else f"they are in the order {', '.join(names)}")
+            problems.append(f"the joints must be {', '.join(JOINT_NAMES)}, in chain order ({found})")
+        kinds = sorted({joint.shortname() for joint in model.joints[1:]} - {"JointModelRY"})
+        if kinds:
+            problems.append(f"every joint must be revolute about +y, got {', '.join(kinds)}")
+        missing_frames = [frame for frame in FRAME_NAMES if not model.existFrame(frame)]
+        if missing_frames:
+            problems.append(f"the frames {', '.join(FRAME_NAMES)} are needed (missing: {', '.join(missing_frames)})")
+        return problems
 
     def _link_lengths(self) -> np.ndarray:
         """l1..l5 [m] read back from the joint placements (torso: to the top of its box)."""

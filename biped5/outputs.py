@@ -41,6 +41,8 @@ def check_output(path: str | Path | None, option: str, folder: bool = False) -> 
     if path is None:
         return None
     path = Path(path)
+    if path.is_symlink() and not path.exists():
+        raise OutputError(f"{option} {path}: a symlink to {os.readlink(path)}, which does not exist")
     if path.exists():
         if folder and not path.is_dir():
             raise OutputError(f"{option} {path}: exists and is not a folder")
@@ -57,6 +59,33 @@ def check_output(path: str | Path | None, option: str, folder: bool = False) -> 
         os.unlink(probe)
     except OSError as error:
         raise OutputError(f"{option} {path}: cannot write in {probe_in} ({error.strerror})") from None
+    return path
+
+
+def check_distinct(outputs: list[tuple[str, str | Path | None]]) -> None:
+    """Refuse two options naming the same file (the later write would replace the first).
+
+    Args:
+        outputs: (option, path or None) pairs.
+    """
+    seen: dict[Path, str] = {}
+    for option, path in outputs:
+        if path is None:
+            continue
+        key = Path(path).resolve()
+        if key in seen:
+            raise OutputError(f"{option} {path}: the same file as {seen[key]}; give each output its own path")
+        seen[key] = option
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` atomically (to ``NAME.tmp``, then renamed over ``NAME``: a reader
+    never sees half a file); parent folders are created. Returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
     return path
 
 

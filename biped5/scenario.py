@@ -62,8 +62,8 @@ class WalkConfig:
         for name, cls in (("nmpc", NmpcConfig), ("sqp", SqpSettings), ("plant", PlantConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
-        if self.urdf is not None and not isinstance(self.urdf, (str, os.PathLike)):
-            raise ConfigError(f"urdf must be None (the packaged model) or a path, got {self.urdf!r}")
+        if self.urdf is not None and (not isinstance(self.urdf, (str, os.PathLike)) or str(self.urdf) == ""):
+            raise ConfigError(f"urdf must be None (the packaged model) or a non-empty path, got {self.urdf!r}")
 
     @property
     def pushes(self) -> tuple[Push, ...]:

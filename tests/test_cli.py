@@ -239,7 +239,7 @@ def test_config_from_a_file_that_is_not_a_log_is_one_line(tmp_path, capsys):
     bad.write_text("not a zip")
     assert main(["walk", "--quiet", "--config-from", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert "is not a biped5 log" in err and len(err.strip().splitlines()) == 1
+    assert "is not a readable biped5 log" in err and len(err.strip().splitlines()) == 1
     assert main(["walk", "--quiet", "--config-from", str(tmp_path / "none.npz")]) == 2
     assert "log file not found" in capsys.readouterr().err
 
@@ -290,7 +290,10 @@ def test_every_option_of_every_subcommand_shows_a_default():
             shown = action.default is not None or "default" in (action.help or "")
             assert action.help and shown, f"biped5 {name} {action.option_strings[0]}"
             if action.default is not None and "default" not in action.help:
-                assert f"(default: {action.default})" in text, f"biped5 {name} {action.option_strings[0]}"
+                default = action.default
+                shown_as = ",".join(map(str, default)) if isinstance(default, (list, tuple)) else str(default)
+                assert f"(default: {shown_as})" in text, f"biped5 {name} {action.option_strings[0]}"
+        assert "(default: True)" not in text and "(default: False)" not in text  # flags show none
 
 
 @pytest.mark.parametrize("argv", [
@@ -305,3 +308,77 @@ def test_studies_refuse_an_unwritable_output_before_running(monkeypatch, tmp_pat
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert time.perf_counter() - start < 5.0 and "afile is a file, not a folder" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("command", ["view", "plot", "config-from"])
+@pytest.mark.parametrize("content", [b"", b"PK\x03\x04 cut short", b"plain text"])
+def test_a_broken_log_is_one_line_for_every_command_that_reads_one(tmp_path, capsys, command, content):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(content)
+    argv = {"view": ["view", str(bad)], "plot": ["plot", str(bad), "--out", str(tmp_path / "f")],
+            "config-from": ["config", "--config-from", str(bad)]}[command]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "not a readable biped5 log" in err
+
+
+def test_the_same_file_for_two_outputs_and_a_dangling_symlink_are_refused(monkeypatch, tmp_path, capsys):
+    monkeypatch.chdir(tmp_path)
+    forbid_running(monkeypatch)
+    assert main(["walk", "--quiet", "--log", "same.npz", "--summary-json", "./same.npz"]) == 2
+    assert "the same file as --log" in capsys.readouterr().err
+    (tmp_path / "dangling.npz").symlink_to(tmp_path / "nodir" / "x.npz")
+    assert main(["walk", "--quiet", "--log", "dangling.npz"]) == 2
+    assert "which does not exist" in capsys.readouterr().err
+
+
+def test_a_log_is_written_at_exactly_the_path_given(tmp_path):
+    assert main(["walk", "--quiet", "--duration", SHORT, "--log", str(tmp_path / "run")]) == 0
+    assert [p.name for p in tmp_path.iterdir()] == ["run"] and WalkLog.read(tmp_path / "run").n_samples == 60
+
+
+def test_an_error_inside_a_toml_table_names_the_file_and_the_table(tmp_path, capsys):
+    path = tmp_path / "t.toml"
+    path.write_text("[nmpc]\nn_p = 0\n")
+    assert main(["config", "--config", str(path)]) == 2
+    assert f"[nmpc] of {path}: n_p must be an integer" in capsys.readouterr().err
+    path.write_text("[plant.baumgarte]\nalfa = 1.0\n")
+    assert main(["config", "--config", str(path)]) == 2
+    assert f"unknown key 'alfa' in [plant.baumgarte] of {path} (did you mean 'alpha'?)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["push-limit", "--tolerance", "0"], "--tolerance: expected a finite number > 0"),
+    (["push-limit", "--high", "nan"], "--high: expected a finite number > 0"),
+    (["view", "x.npz", "--port", "99999"], "--port: expected a port in [0, 65535]"),
+    (["view", "x.npz", "--speed", "inf"], "--speed: expected a finite number > 0"),
+    (["long-walk", "--duration", "nan"], "--duration: expected a finite number > 0"),
+    (["mismatch", "--duration", "0"], "--duration: expected a finite number > 0"),
+])
+def test_bad_values_of_the_other_commands_are_refused_by_the_parser(capsys, argv, message):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_push_limit_and_long_walk_errors_name_their_options(capsys):
+    assert main(["push-limit", "--duration", "5000"]) == 2
+    assert "--duration [s] must be" in capsys.readouterr().err
+    assert main(["long-walk", "--duration", "5000"]) == 2
+    assert "--duration [s] must be" in capsys.readouterr().err
+
+
+def test_a_wrong_robot_is_told_everything_wrong_at_once(tmp_path):
+    from biped5.model import default_urdf_path
+
+    text = default_urdf_path().read_text().replace('"hip"', '"pelvis"').replace('"swing_knee"', '"knee_b"')
+    path = tmp_path / "bad.urdf"
+    path.write_text(text)
+    with pytest.raises(ModelError) as info:
+        biped5.load_model(path)
+    assert "missing: swing_knee" in str(info.value) and "missing: hip" in str(info.value)
+
+
+def test_an_empty_urdf_path_is_refused():
+    with pytest.raises(ConfigError, match="non-empty path"):
+        WalkConfig(urdf="")

@@ -123,7 +123,7 @@ def test_loop_walk_plays_until_the_server_stops(log_path):
     stopper.start()
     try:
         with pytest.raises(Biped5Error, match="server stopped"):
-            live.loop_walk(server, live.load_log(log_path), speed=4.0)
+            live.loop_walk(server, biped5.WalkLog.read(log_path), speed=4.0)
     finally:
         stopper.cancel()
         server.close()

@@ -14,7 +14,9 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import ConfigError
+from ..cli import build_from_options, finite_positive
+from ..contact import CONTACT_MODES
+from ..errors import EXIT_INTERRUPTED, ConfigError
 from ..nmpc import MODES
 from ..outputs import check_output
 from . import bench
@@ -55,7 +57,7 @@ def _add_parallel_options(parser) -> None:
 
 
 def _add_contact_option(parser) -> None:
-    parser.add_argument("--contact", choices=("physical", "ideal"), default="physical",
+    parser.add_argument("--contact", choices=CONTACT_MODES, default="physical",
                          help="plant contact model (docs/contact.md)")
 
 
@@ -80,7 +82,10 @@ def cmd_sweep(args) -> int:
     done: list[dict] = []
     gaits = None
     if args.resume and Path(json_path).is_file():
-        previous = json.loads(Path(json_path).read_text())
+        try:
+            previous = json.loads(Path(json_path).read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise ConfigError(f"--resume: {json_path} is not a sweep's JSON ({error})") from None
         earlier = previous.get("meta", {}).get("contact", "ideal")  # sweeps before contact modes: ideal
         if earlier != args.contact:
             raise ConfigError(f"--resume: {json_path} holds a '{earlier}' contact sweep, not '{args.contact}'")
@@ -108,8 +113,8 @@ def cmd_sweep(args) -> int:
         try:
             report = run_sweep(cases, executor, json_path, csv_path, png_path, meta, not args.quiet, done)
         except KeyboardInterrupt:
-            print(f"interrupted; partial results in {json_path}, {csv_path}", file=sys.stderr)
-            return 130
+            print(f"biped5: interrupted; partial results in {json_path}, {csv_path}", file=sys.stderr)
+            return EXIT_INTERRUPTED
     print(f"{report['n_done']}/{report['n_cases']} cases in {time.perf_counter() - start:.0f} s wall: "
           f"{json.dumps(report['counts'])}")
     for mode, phases in report["max_survivable"].items():
@@ -133,7 +138,8 @@ def cmd_long_walk(args) -> int:
     from ..plant import PlantConfig
     from ..scenario import WalkConfig, run_walk
 
-    config = WalkConfig(duration=args.duration, nmpc=NmpcConfig(mode=args.mode), plant=PlantConfig(contact=args.contact))
+    config = build_from_options(lambda: WalkConfig(duration=args.duration, nmpc=NmpcConfig(mode=args.mode),
+                                                   plant=PlantConfig(contact=args.contact)), {"duration": "--duration"})
     check_output(args.json, "--json")
     check_output(args.log, "--log")
     start = time.perf_counter()
@@ -152,7 +158,7 @@ def cmd_long_walk(args) -> int:
     except KeyboardInterrupt as error:
         save(error.partial_result)
         print("biped5: interrupted; partial results written", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     report = save(result)
     status = f"fell at {report['fall_time']:.3f} s ({report['fall_reason']})" if report["fell"] else "did not fall"
     L, T = report["step_length"], report["step_period"]
@@ -189,8 +195,8 @@ def cmd_mismatch(args) -> int:
                          error_record=lambda case, message: {**mismatch_record(case), "error": message})
         except KeyboardInterrupt:
             save()
-            print("interrupted; partial results written", file=sys.stderr)
-            return 130
+            print("biped5: interrupted; partial results written", file=sys.stderr)
+            return EXIT_INTERRUPTED
     save()
     print(mismatch_markdown(records), end="")
     return 0
@@ -208,8 +214,8 @@ def add_study_subcommands(sub) -> None:
     sweep.add_argument("--dsp-onsets", type=int, metavar="N", help="onsets inside the DSP (default: the grid's)")
     sweep.add_argument("--ssp-onsets", type=int, metavar="N", help="onsets inside the SSP (default: the grid's)")
     sweep.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2", help="modes to sweep")
-    sweep.add_argument("--push-duration", type=float, default=PUSH_DURATION, metavar="S", help="push length [s]")
-    sweep.add_argument("--after", type=float, default=AFTER_PUSH, metavar="S", help="simulated time after the push ends [s]")
+    sweep.add_argument("--push-duration", type=finite_positive, default=PUSH_DURATION, metavar="S", help="push length [s]")
+    sweep.add_argument("--after", type=finite_positive, default=AFTER_PUSH, metavar="S", help="simulated time after the push ends [s]")
     sweep.add_argument("--out", type=Path, default=Path("out/sweep"), metavar="DIR",
                        help="default folder of the outputs (sweep.json, sweep.csv, sweep.png)")
     sweep.add_argument("--json", type=Path, metavar="PATH", help="every case and the tables (default: OUT/sweep.json)")
@@ -223,7 +229,7 @@ def add_study_subcommands(sub) -> None:
     sweep.set_defaults(func=cmd_sweep)
 
     long = sub.add_parser("long-walk", help="long undisturbed walk: spread of step length and period")
-    long.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated time [s]")
+    long.add_argument("--duration", type=finite_positive, default=60.0, metavar="S", help="simulated time [s]")
     long.add_argument("--mode", choices=MODES, default="adaptive", help="foot placement")
     long.add_argument("--skip-steps", type=int, default=2, metavar="N", help="start-up steps left out of 'steady'")
     long.add_argument("--json", type=Path, metavar="PATH", help="the statistics (default: not written)")
@@ -233,7 +239,7 @@ def add_study_subcommands(sub) -> None:
     long.set_defaults(func=cmd_long_walk)
 
     mismatch = sub.add_parser("mismatch", help="plant model != controller model (torso mass, inertias)")
-    mismatch.add_argument("--duration", type=float, default=6.0, metavar="S", help="simulated time of each run [s]")
+    mismatch.add_argument("--duration", type=finite_positive, default=6.0, metavar="S", help="simulated time of each run [s]")
     mismatch.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2", help="modes to run")
     mismatch.add_argument("--json", type=Path, metavar="PATH", help="every case (default: not written)")
     mismatch.add_argument("--markdown", type=Path, metavar="PATH", help="the table (default: not written)")
@@ -264,16 +270,6 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {value}")
-    return value
-
-
 def _qp_backend(text: str) -> str:
     """An installed QP backend name (argparse type of --qp)."""
     try:
@@ -292,9 +288,9 @@ def add_bench_subcommand(sub) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="small run (few states, short walks, no n_p = 40, n_c = n_p only up to 10)")
     parser.add_argument("--json", type=Path, metavar="PATH", help="write every figure as JSON here (default: not written)")
-    parser.add_argument("--record-duration", type=_positive_float, metavar="S",
+    parser.add_argument("--record-duration", type=finite_positive, metavar="S",
                         help="simulated time of the walk the states are recorded from (default 3 s, quick 0.5 s)")
-    parser.add_argument("--slsqp-tol", type=_positive_float, metavar="FTOL",
+    parser.add_argument("--slsqp-tol", type=finite_positive, metavar="FTOL",
                         help="SLSQP ftol (default: the SQP's tolerance mapped into SLSQP's units per state)")
     parser.add_argument("--qp", nargs="+", type=_qp_backend, metavar="NAME",
                         help="also replay the SQP's recorded QPs on these backends (proxqp, and daqp, piqp when "

@@ -10,26 +10,18 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from ..nmpc import MODES
+from ..outputs import write_text
+
+__all__ = ["mode_rank", "write_text", "write_json", "write_csv"]
 
 
 def mode_rank(mode: str) -> int:
     """Sort key of a controller mode in the tables: MODES order, unknown modes last."""
     return MODES.index(mode) if mode in MODES else 99
-
-
-def write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` (a markdown table, a report) atomically; returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
 
 
 def write_json(path: str | Path, data: Any, indent: int = 1, default: Callable[[Any], Any] | None = float,
