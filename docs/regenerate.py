@@ -37,7 +37,8 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results.json"
 FIGURES = Path("docs") / "figures"
 WORK = Path("out") / "regenerate"
-DOCUMENTS = {"README.md": ("results", "benchmarks"), "docs/robustness.md": ("robustness",)}
+DOCUMENTS = {"README.md": ("results", "benchmarks"), "docs/robustness.md": ("robustness",),
+             "docs/model_choices.md": ("ablations",)}
 CODE_PATHS = ("biped5", "benchmarks", "models", "pyproject.toml")  # what decides a run's numbers
 
 
@@ -95,6 +96,14 @@ JOBS = (
     _limit("limit_fixed_ideal", "--mode", "fixed", "--contact", "ideal"),
     _limit("limit_adaptive_backward", "--mode", "adaptive", "--sign", "-1"),
     _limit("limit_fixed_backward", "--mode", "fixed", "--sign", "-1"),
+    *(_walk(name, "--duration", "10", *options) for name, options in (
+        ("ablation_D1", ("--config", "docs/ablations/d1_w21_zero.toml")),
+        ("ablation_D3", ("--config", "docs/ablations/d3_no_step_cap.toml")),
+        ("ablation_D4", ("--horizon", "5", "--control-horizon", "3")),
+        ("ablation_D5", ("--speed", "0.2", "--config", "docs/ablations/d5_paper_dsp_speed_weight.toml")),
+        ("ablation_D6", ("--speed", "0.4", "--config", "docs/ablations/d6_no_stance_floor.toml")),
+        ("ablation_C24", ("--config", "docs/ablations/c24_no_touchdown_prediction.toml")),
+        ("ablation_C31", ("--speed", "0.2", "--config", "docs/ablations/c31_no_liftoff_warm_start.toml")))),
     Job("long_walk", (("biped5", "long-walk", "--quiet", "--duration", "60", "--json", "{json}"),)),
     Job("mismatch", (("biped5", "mismatch", "--quiet", "--duration", "6", "--json", "{json}"),)),
     Job("figures", (("biped5", "walk", "--quiet", "--duration", "10", "--summary-json", "{json}",
@@ -383,7 +392,35 @@ def render_robustness(jobs: dict) -> str:
     ])
 
 
-RENDERERS = {"results": render_results, "benchmarks": render_benchmarks, "robustness": render_robustness}
+ABLATIONS = (  # job, what is switched off, the run it is compared with
+    ("ablation_D1", "D1 off: `w21 = 0`", "figures"),
+    ("ablation_D3", "D3 off: `max_step_length = 0.6`", "figures"),
+    ("ablation_D4", "D4 off: the paper's `--horizon 5 --control-horizon 3`", "figures"),
+    ("ablation_C24", "C24 off: `predict_touchdown = false`", "figures"),
+    ("ablation_D5", "D5 off at 0.2 m/s: `w3_dsp = 100`", "speed_0.2"),
+    ("ablation_C31", "C31 off at 0.2 m/s: `liftoff_warm_start = false`", "speed_0.2"),
+    ("ablation_D6", "D6 off at 0.4 m/s: `stance_force_min = 20`", "speed_0.4"),
+)
+
+
+def _walk_result(s: dict) -> str:
+    steps = s["step_lengths"]
+    shown = f"{len(steps)} steps" + (f" of {min(steps):.3f}-{max(steps):.3f} m" if steps else "")
+    if s["fell"]:
+        return f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}) after {shown}"
+    return f"walks 10 s: {shown}, {s['mean_speed']:.3f} m/s"
+
+
+def render_ablations(jobs: dict) -> str:
+    lines = ["| ablation (10 s) | command | result | with it |", "|---|---|---|---|"]
+    for name, label, reference in ABLATIONS:
+        lines.append(f"| {label} | `{jobs[name]['command']}` | {_walk_result(jobs[name]['result'])} | "
+                     f"{_walk_result(jobs[reference]['result'])} |")
+    return "\n".join(lines)
+
+
+RENDERERS = {"results": render_results, "benchmarks": render_benchmarks, "robustness": render_robustness,
+             "ablations": render_ablations}
 
 
 def block_pattern(name: str) -> re.Pattern:
