@@ -161,12 +161,19 @@ def _write(result, args) -> int:
     return write_each(writers)
 
 
-def _warn_versions(args) -> None:
-    """--config-from reruns bit for bit only on the versions that made the log."""
+def _warn_versions(args, config) -> None:
+    """--config-from reruns bit for bit only on the versions and the robot file that made
+    the log: say so when either differs."""
     from .log import WalkLog
-    from .versions import software_versions
+    from .model import default_urdf_path
+    from .versions import file_sha256, software_versions
 
-    logged, now = WalkLog.read(args.config_from).meta.get("versions"), software_versions()
+    meta = WalkLog.read(args.config_from).meta
+    urdf = config.urdf if config.urdf is not None else default_urdf_path()
+    if meta.get("urdf_sha256") not in (None, file_sha256(urdf)):
+        print(f"biped5: note: the robot file {urdf} changed since the log was made: the walk may differ",
+              file=sys.stderr)
+    logged, now = meta.get("versions"), software_versions()
     if logged is None:
         print("biped5: note: the log records no versions (made before biped5 recorded them): "
               "the walk may differ", file=sys.stderr)
@@ -181,7 +188,7 @@ def cmd_walk(args) -> int:
     config = walk_config(args)
     _check_outputs(args)
     if args.config_from is not None:
-        _warn_versions(args)
+        _warn_versions(args, config)
     try:
         result = run_walk(config, progress=not args.quiet)
     except KeyboardInterrupt as error:

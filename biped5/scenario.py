@@ -16,7 +16,7 @@ from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped, double_support_pos
 from .nmpc import NmpcConfig
 from .plant import Plant, PlantConfig, PlantState, Push, require_finite_positive
 from .sqp import SolveStatus, SqpSettings
-from .versions import software_versions
+from .versions import file_sha256, software_versions
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,7 +122,8 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
                 bar.update(done - bar.n)
     meta = {"mode": config.nmpc.mode, "contact": config.plant.contact, "config": config_dict(config),
             "plant_total_mass": plant_biped.total_mass, "controller_total_mass": biped.total_mass,
-            "versions": software_versions()}
+            "versions": software_versions(),
+            "urdf_sha256": file_sha256(biped.urdf_path) if biped.urdf_path is not None else None}
     try:
         result = plant.simulate(controller, initial_state(plant_biped, config), config.duration,
                                 config.nmpc.dt, config.pushes, recorder, callback)

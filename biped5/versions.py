@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 from importlib import metadata
+from pathlib import Path
 
 #: Distributions whose versions decide a run's numbers (import name -> distribution name).
 DISTRIBUTIONS = {"biped5": "biped5", "pin": "pin", "proxsuite": "proxsuite", "numpy": "numpy"}
@@ -18,3 +20,9 @@ def software_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             versions[name] = "unknown"
     return versions
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes (the robot description a run used: a log records its path
+    and this, so a rerun can tell whether the file changed since)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

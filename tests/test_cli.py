@@ -382,3 +382,19 @@ def test_a_wrong_robot_is_told_everything_wrong_at_once(tmp_path):
 def test_an_empty_urdf_path_is_refused():
     with pytest.raises(ConfigError, match="non-empty path"):
         WalkConfig(urdf="")
+
+
+def test_config_from_says_when_the_robot_file_changed_since_the_log(tmp_path, capsys):
+    from biped5.model import default_urdf_path
+
+    robot = tmp_path / "mine.urdf"
+    robot.write_text(default_urdf_path().read_text())
+    log = tmp_path / "a.npz"
+    assert main(["walk", "--quiet", "--duration", SHORT, "--urdf", str(robot), "--log", str(log)]) == 0
+    assert WalkLog.read(log).meta["urdf_sha256"] == __import__("hashlib").sha256(robot.read_bytes()).hexdigest()
+    capsys.readouterr()
+    assert main(["walk", "--quiet", "--duration", SHORT, "--config-from", str(log)]) == 0
+    assert "changed since the log" not in capsys.readouterr().err
+    robot.write_text(robot.read_text() + "<!-- edited -->\n")
+    assert main(["walk", "--quiet", "--duration", SHORT, "--config-from", str(log)]) == 0
+    assert f"the robot file {robot} changed since the log was made" in capsys.readouterr().err
