@@ -168,7 +168,7 @@ def _warn_versions(args, config) -> None:
     from .model import default_urdf_path
     from .versions import file_sha256, software_versions
 
-    meta = WalkLog.read(args.config_from).meta
+    meta = WalkLog.read_meta(args.config_from)
     urdf = config.urdf if config.urdf is not None else default_urdf_path()
     if meta.get("urdf_sha256") not in (None, file_sha256(urdf)):
         print(f"biped5: note: the robot file {urdf} changed since the log was made: the walk may differ",

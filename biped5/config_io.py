@@ -86,7 +86,7 @@ def config_from_log(path: str | Path) -> WalkConfig:
     """The WalkConfig a saved log (NPZ) was made with."""
     from .log import WalkLog
 
-    meta = WalkLog.read(path).meta
+    meta = WalkLog.read_meta(path)
     if "config" not in meta:
         raise ConfigError(f"{path} records no config (a log from before biped5 stored it?)")
     return config_from_dict(meta["config"], f"the config of {path}")

@@ -23,7 +23,6 @@ import io
 import sys
 import threading
 import time
-from pathlib import Path
 
 import meshcat
 import tornado.httpserver

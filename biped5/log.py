@@ -12,6 +12,7 @@ is the model's stance leg (chain rooted at its ankle), 1 when leg B is.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import json
@@ -178,25 +179,48 @@ class WalkLog:
     def read(cls, path: str | Path) -> "WalkLog":
         """``load`` for a path a user gave: a missing, unreadable or foreign file is one
         LogError naming it, never numpy's or zipfile's own exception."""
-        path = Path(path)
-        if not path.is_file():
-            raise LogError(f"log file not found: {path}")
-        try:
-            log = cls.load(path)
-        except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as error:
-            raise LogError(f"{path} is not a readable biped5 log (an NPZ written by walk --log): "
-                           f"{type(error).__name__}") from None
-        missing = [name for name in SAMPLE_FIELDS if name not in log.arrays]
-        if missing:
-            raise LogError(f"{path} is not a biped5 walk log (no {', '.join(missing)})")
-        return log
+        with _user_log(path) as data:
+            return cls(_arrays(data), _meta(data))
+
+    @staticmethod
+    def read_meta(path: str | Path) -> dict:
+        """The ``meta`` of a log a user gave (config, versions), without decompressing its
+        arrays; the errors of ``read``."""
+        with _user_log(path) as data:
+            return _meta(data)
 
     @classmethod
     def load(cls, path: str | Path) -> "WalkLog":
         with np.load(Path(path), allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files if k != "meta_json"}
-            meta = json.loads(str(data["meta_json"])) if "meta_json" in data.files else {}
-        return cls(arrays, meta)
+            return cls(_arrays(data), _meta(data))
+
+
+def _arrays(data) -> dict[str, np.ndarray]:
+    return {k: data[k] for k in data.files if k != "meta_json"}
+
+
+def _meta(data) -> dict:
+    return json.loads(str(data["meta_json"])) if "meta_json" in data.files else {}
+
+
+@contextlib.contextmanager
+def _user_log(path: str | Path):
+    """The opened NPZ of a walk log a user named, every failure (missing file, not an NPZ,
+    a truncated member read inside the block, no sample fields) as one LogError."""
+    path = Path(path)
+    if not path.is_file():
+        raise LogError(f"log file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [name for name in SAMPLE_FIELDS if name not in data.files]
+            if missing:
+                raise LogError(f"{path} is not a biped5 walk log (no {', '.join(missing)})")
+            yield data
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as error:
+        if isinstance(error, LogError):
+            raise
+        raise LogError(f"{path} is not a readable biped5 log (an NPZ written by walk --log): "
+                       f"{type(error).__name__}") from None
 
 
 class LogRecorder:

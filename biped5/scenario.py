@@ -15,6 +15,7 @@ from .log import LogRecorder, Phase, WalkLog
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped, double_support_posture, load_model
 from .nmpc import NmpcConfig
 from .plant import Plant, PlantConfig, PlantState, Push, require_finite_positive
+from .outputs import write_text
 from .sqp import SolveStatus, SqpSettings
 from .versions import file_sha256, software_versions
 
@@ -243,15 +244,13 @@ def _contact_summary(log: WalkLog) -> dict[str, Any]:
 
 
 def write_outputs(result: WalkResult, log_path: Path | None = None, summary_path: Path | None = None) -> None:
-    """Save the log (NPZ) and the summary (JSON)."""
+    """Save the log (NPZ) and the summary (JSON, written atomically)."""
     import json
 
     if log_path is not None:
         result.log.save(log_path)
     if summary_path is not None:
-        summary_path = Path(summary_path)
-        summary_path.parent.mkdir(parents=True, exist_ok=True)
-        summary_path.write_text(json.dumps(result.summary, indent=2))
+        write_text(summary_path, json.dumps(result.summary, indent=2))
 
 
 def largest_survivable_push(config: WalkConfig, high: float = 1000.0, tolerance: float = 10.0,

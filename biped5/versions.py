@@ -6,17 +6,17 @@ import hashlib
 from importlib import metadata
 from pathlib import Path
 
-#: Distributions whose versions decide a run's numbers (import name -> distribution name).
-DISTRIBUTIONS = {"biped5": "biped5", "pin": "pin", "proxsuite": "proxsuite", "numpy": "numpy"}
+#: Distributions whose versions decide a run's numbers.
+DISTRIBUTIONS = ("biped5", "pin", "proxsuite", "numpy")
 
 
 def software_versions() -> dict[str, str]:
     """{name: version} of biped5 and the libraries that compute a walk ("unknown" when a
     distribution's metadata is missing, e.g. a source tree on ``PYTHONPATH``)."""
     versions = {}
-    for name, distribution in DISTRIBUTIONS.items():
+    for name in DISTRIBUTIONS:
         try:
-            versions[name] = metadata.version(distribution)
+            versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             versions[name] = "unknown"
     return versions

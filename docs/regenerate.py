@@ -246,7 +246,7 @@ def _nmpc(s: dict) -> str:
     return f"median {t['median']:.1f} ms, p95 {t['p95']:.0f} ms, max {t['max'] / 1e3:.2f} s"
 
 
-def _limit(job: dict) -> str:
+def _largest_push(job: dict) -> str:
     return f"{job['result']['largest_survived']:+.1f} N m"
 
 
@@ -287,11 +287,11 @@ def render_results(jobs: dict) -> str:
         ("paper push, fixed step", "falls", _after_push(r["push_fixed"], 1.46), _after_push(r["push_fixed_ideal"], 1.46),
          f"`{c['push_fixed']}`"),
         ("largest push survived at 1.46 s, forward (+)", "-",
-         f"adaptive {_limit(jobs['limit_adaptive'])}, fixed {_limit(jobs['limit_fixed'])}",
-         f"adaptive {_limit(jobs['limit_adaptive_ideal'])}, fixed {_limit(jobs['limit_fixed_ideal'])}",
+         f"adaptive {_largest_push(jobs['limit_adaptive'])}, fixed {_largest_push(jobs['limit_fixed'])}",
+         f"adaptive {_largest_push(jobs['limit_adaptive_ideal'])}, fixed {_largest_push(jobs['limit_fixed_ideal'])}",
          "`biped5 push-limit --mode M [--contact ideal]`"),
         ("largest push survived at 1.46 s, backward (-)", "-",
-         f"adaptive {_limit(jobs['limit_adaptive_backward'])}, fixed {_limit(jobs['limit_fixed_backward'])}", "-",
+         f"adaptive {_largest_push(jobs['limit_adaptive_backward'])}, fixed {_largest_push(jobs['limit_fixed_backward'])}", "-",
          "`biped5 push-limit --mode M --sign -1`"),
         (f"push envelope, {len(sweep['torques'])} torques x {sweep['dsp_onsets'] + sweep['ssp_onsets']} phase-matched onsets",
          "-", "survived: " + ", ".join(f"{m} {n} of {sum(sweep['counts'][m].values())}" for m, n in counts.items())

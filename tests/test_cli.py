@@ -232,6 +232,7 @@ def test_log_and_summary_record_the_versions(tmp_path):
         assert {k: versions[k] for k in expected} == expected and versions["biped5"] == biped5.__version__
     summary = json.loads(summary_path.read_text())
     assert summary["interrupted"] is False and summary["stop_time"] == pytest.approx(0.059)
+    assert WalkLog.read_meta(log_path) == WalkLog.read(log_path).meta  # the meta alone, arrays not read
 
 
 def test_config_from_a_file_that_is_not_a_log_is_one_line(tmp_path, capsys):
