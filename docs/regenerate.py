@@ -464,6 +464,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"not rendered: {', '.join(failed)} failed (their earlier results, if any, are not "
                   "from this code); fix and rerun them with --only", file=sys.stderr)
             return 1
+        results = load_results()  # render what the file holds (its key order), as --render and the tests do
     missing = [j.name for j in JOBS if j.name not in results["jobs"]]
     if missing:
         print(f"not rendered: no result yet for {', '.join(missing)}", file=sys.stderr)
