@@ -64,6 +64,11 @@ class NmpcConfig:
             differ: this is the controller's belief).
         friction_margin: the predicted friction ratio is held below mu - this [-].
         cop_margin: the predicted CoP stays this far inside [heel, toe] [m].
+        push_margin: D [N m]; over the first control interval (the torque about to be
+            held, which no later solve can correct) the stance/front foot's cone, with
+            the floor rear_force_min, also holds under an unforeseen extra torque +-D on
+            joint 1 (the push's input): the reactions F +- D dF/dtau_1, dF/dtau_1 at the
+            measured state (``Predictor.push_sensitivity``). 0: off (choice C32).
         landing_speed_max: predicted swing-ankle speed (each component) allowed at the
             ground [m/s]; the bound grows with height by ``landing_speed_slope``.
         landing_speed_slope: [1/s], so at height y_e the bound is max + slope y_e.
@@ -121,6 +126,7 @@ class NmpcConfig:
     friction_coefficient: float = 0.7
     friction_margin: float = 0.1
     cop_margin: float = 0.01
+    push_margin: float = 100.0
     landing_speed_max: float = 0.4
     landing_speed_slope: float = 30.0
     approach_slope: float = 30.0
@@ -166,6 +172,8 @@ class NmpcConfig:
                 f"friction_coefficient must be in (0, 2], got {self.friction_coefficient!r}")
         require(is_finite_number(self.friction_margin) and 0 <= self.friction_margin < self.friction_coefficient,
                 f"friction_margin must be in [0, friction_coefficient), got {self.friction_margin!r}")
+        require(is_finite_number(self.push_margin) and 0 <= self.push_margin <= 1000,
+                f"push_margin must be in [0, 1000] N m, got {self.push_margin!r}")
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
         require(isinstance(self.predict_touchdown, bool), f"predict_touchdown must be true or false, got {self.predict_touchdown!r}")
@@ -259,6 +267,8 @@ class HorizonProblem:
         self.measured_com_x = float(kin.com[0])
         self.w22 = self.config.w22(self.measured_com_x)
         self.approach_rows = None
+        self.push_sensitivity = (self.predictor.push_sensitivity(state.phase, state.q, state.v, state.rear_anchor)
+                                 if self.config.push_margin > 0 else None)
         if self.lands:  # faces of the landing impulse's friction cone, P = L v_e, as rows on v_e
             landing, _ = dynamics.impact_impulse_maps(self.biped, state.q)
             mu = self.config.friction_coefficient - self.config.friction_margin
@@ -358,8 +368,9 @@ class HorizonProblem:
 
     def _contact_rows(self, U, rollout):
         """The contact wrench cone at every substep (issue 9), in units of 1 % of the weight:
-        normal force >= rear_force_min on each foot in contact, |F_t| <= (mu - margin) F_n,
-        and the stance foot's CoP -T1 / F_n within [cop_margin, F_L - cop_margin]."""
+        normal force >= rear_force_min on each foot in contact (stance_force_min on the
+        stance/front foot), |F_t| <= (mu - margin) F_n, and the stance foot's CoP -T1 / F_n
+        within [cop_margin, F_L - cop_margin]; and the push-robust rows (``push_margin``)."""
         cfg = self.config
         d = rollout.contact_force_dU is not None
         F, W = rollout.contact_force, self.weight
@@ -367,18 +378,28 @@ class HorizonProblem:
         mu = cfg.friction_coefficient - cfg.friction_margin
         T1, dT1 = rollout.ankle_torque, rollout.ankle_torque_dU
         dsp = rollout.force_phase == Phase.DSP
-
-        def feet(fx, fn):  # normal force floor and the two friction faces of one foot
-            floor = cfg.stance_force_min if fn == 1 else cfg.rear_force_min
-            return [((floor - F[:, fn]) / W, -dF[:, fn] / W if d else None),
-                    ((F[:, fx] - mu * F[:, fn]) / W, (dF[:, fx] - mu * dF[:, fn]) / W if d else None),
-                    ((-F[:, fx] - mu * F[:, fn]) / W, (-dF[:, fx] - mu * dF[:, fn]) / W if d else None)]
-
         low, high = cfg.cop_margin, FOOT_LENGTH - cfg.cop_margin
-        rows = feet(0, 1) + [((T1 + low * F[:, 1]) / W, (dT1 + low * dF[:, 1]) / W if d else None),
-                             ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
+
+        def foot(F, dF, floor, T1=None, dT1=None):
+            """Rows of one foot from its reactions F (n, 2) (x, normal), dF (n, 2, n_u):
+            the normal force floor, the two friction faces and, with T1, the CoP."""
+            rows = [((floor - F[:, 1]) / W, -dF[:, 1] / W if d else None),
+                    ((F[:, 0] - mu * F[:, 1]) / W, (dF[:, 0] - mu * dF[:, 1]) / W if d else None),
+                    ((-F[:, 0] - mu * F[:, 1]) / W, (-dF[:, 0] - mu * dF[:, 1]) / W if d else None)]
+            if T1 is not None:
+                rows += [((T1 + low * F[:, 1]) / W, (dT1 + low * dF[:, 1]) / W if d else None),
+                         ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
+            return rows
+
+        rows = foot(F[:, :2], dF[:, :2] if d else None, cfg.stance_force_min, T1, dT1)
+        if self.push_sensitivity is not None:  # the first interval's samples, in the measured phase
+            first = np.flatnonzero(rollout.force_phase[:self.predictor.substeps] == self.state.phase)
+            for sign in (1.0, -1.0):
+                pushed = F[first, :2] + sign * cfg.push_margin * self.push_sensitivity[:2]
+                rows += foot(pushed, dF[first, :2] if d else None, cfg.rear_force_min, T1[first],
+                             dT1[first] if d else None)
         if dsp.any():  # the rear foot, at the DSP samples only
-            rows += [(value[dsp], jac[dsp] if d else None) for value, jac in feet(2, 3)]
+            rows += foot(F[dsp, 2:], dF[dsp, 2:] if d else None, cfg.rear_force_min)
         ssp = ~dsp
         if ssp.any():  # the swing foot stays above the ground at every substep (the plant
             # allows 1 mm: a foot released at ground level sits ~1e-5 m below it)

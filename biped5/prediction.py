@@ -161,6 +161,19 @@ class Predictor:
                                                      derivatives)
         return solution.qdd, solution.derivatives, solution.rear_force, solution.rear_force_derivatives
 
+    def push_sensitivity(self, phase: int, q, v, anchor=None) -> np.ndarray:
+        """d contact_force / d tau_1 at (q, v): (4,) [N per N m], columns CONTACT_COLUMNS.
+
+        How the ground reactions move under an extra generalized torque on joint 1 (the
+        push's input, SPEC section 4) at a given state: the accelerations, hence the
+        reactions, are affine in tau, so this holds whatever the torque acting.
+        """
+        _, partials, _, rear_partials = self._acceleration(phase, q, v, np.zeros(5), anchor, True)
+        d_rear = np.zeros(2) if rear_partials is None else rear_partials[2][:, 0]
+        points = self.chain.evaluate(np.asarray(q, float)[None], np.asarray(v, float)[None], np.zeros((1, 5)), True)
+        total = self.chain.total_mass * points.acceleration_da[0, self.chain.index("com")] @ partials[2][:, 0]
+        return np.concatenate((total - d_rear, d_rear))
+
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True,
                 through_impact: bool = True) -> Rollout:
         """Predict from (q0, v0) under U (n_u,) [N m] (see the class).

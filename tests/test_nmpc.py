@@ -362,3 +362,57 @@ def test_sqp_step_never_raises_the_l1_model(biped, states):
     assert np.sum(ev.constraint > 0) > SqpSettings().working_rows
     _, decrease, _ = solver.qp_step(ev)
     assert decrease >= -1e-6 * (1 + abs(solver.merit(ev))), decrease
+
+
+# ------------------------------------------------------------ push-robust contact rows
+@pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
+def test_push_sensitivity_is_the_plants_response_to_a_torque_on_joint_1(biped, states, name):
+    """Predictor.push_sensitivity is d(stance force, rear force)/d tau_1 of the plant's own
+    reactions (exactly linear: central differences of 10 N m)."""
+    state = states[name]
+    problem = problem_at(biped, state)
+    plant = Plant(biped)
+    tau = gravity_guess(biped, state)[:5]
+
+    def reactions(d):
+        measured = plant.measure(state, tau, np.array([d, 0, 0, 0, 0.0]))
+        return np.concatenate((measured["stance_force"], measured["rear_force"]))
+
+    numeric = (reactions(10.0) - reactions(-10.0)) / 20.0
+    np.testing.assert_allclose(problem.push_sensitivity, numeric, rtol=1e-7, atol=1e-9)
+    assert problem.push_sensitivity[1] < 0  # a forward push unloads the stance foot
+
+
+@pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
+def test_a_solved_plan_keeps_the_cone_under_a_push_of_push_margin(biped, states, name):
+    """The torque the controller holds keeps the plant's stance foot in its wrench cone when
+    an unforeseen push of +-push_margin on joint 1 starts now; without the rows it does not
+    (at one of these states at least, checked below)."""
+    from biped5.contact import cone_violation
+
+    state = states[name]
+    plant = Plant(biped)
+    outcome = {}
+    for margin in (CONFIG.push_margin, 0.0):
+        config = NmpcConfig(push_margin=margin)
+        problem = HorizonProblem(biped, config)
+        problem.set_state(state)
+        report = SqpSolver(problem).solve(gravity_guess(biped, state))
+        assert report.violation <= 1e-6  # rows in units of 1 % of the weight
+        reasons = []
+        for d in (margin or CONFIG.push_margin, -(margin or CONFIG.push_margin)):
+            measured = plant.measure(state, report.U[:5], np.array([d, 0, 0, 0, 0.0]))
+            reasons.append(cone_violation(measured["stance_force"], measured["ankle_torque"],
+                                          config.friction_coefficient, FOOT_LENGTH))
+        outcome[margin] = reasons
+    assert outcome[CONFIG.push_margin] == [None, None]
+    PUSH_UNSAFE.append(outcome[0.0] != [None, None])
+
+
+PUSH_UNSAFE: list[bool] = []
+
+
+def test_without_push_rows_some_plan_leaves_the_cone_under_the_push():
+    """The check above can fail: with push_margin = 0 a plan at one of the states tips or
+    lifts the foot under the same push (so the rows, not luck, keep it)."""
+    assert len(PUSH_UNSAFE) == 3 and any(PUSH_UNSAFE)
