@@ -87,6 +87,7 @@ JOBS = (
     _walk("speed_0.2", "--duration", "10", "--speed", "0.2"),
     _walk("speed_0.4", "--duration", "10", "--speed", "0.4"),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
+    _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
     _walk("push_adaptive_ideal", "--duration", "3.5", "--push-torque", "400", "--contact", "ideal"),
     _walk("push_fixed_ideal", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed", "--contact", "ideal"),
@@ -103,7 +104,8 @@ JOBS = (
         ("ablation_D5", ("--speed", "0.2", "--config", "docs/ablations/d5_paper_dsp_speed_weight.toml")),
         ("ablation_D6", ("--speed", "0.4", "--config", "docs/ablations/d6_no_stance_floor.toml")),
         ("ablation_C24", ("--config", "docs/ablations/c24_no_touchdown_prediction.toml")),
-        ("ablation_C31", ("--speed", "0.2", "--config", "docs/ablations/c31_no_liftoff_warm_start.toml")))),
+        ("ablation_C31", ("--speed", "0.2", "--config", "docs/ablations/c31_no_liftoff_warm_start.toml")),
+        ("ablation_C32", ("--push-torque", "100", "--config", "docs/ablations/c32_no_push_margin.toml")))),
     Job("long_walk", (("biped5", "long-walk", "--quiet", "--duration", "60", "--json", "{json}"),)),
     Job("mismatch", (("biped5", "mismatch", "--quiet", "--duration", "6", "--json", "{json}"),)),
     Job("figures", (("biped5", "walk", "--quiet", "--duration", "10", "--summary-json", "{json}",
@@ -269,6 +271,7 @@ def render_results(jobs: dict) -> str:
     sweep = r["sweep"]
     counts = {m: sweep["counts"][m]["survived"] for m in sweep["counts"]}
     forward = {m: max((v["positive"] or 0) for v in slots.values()) for m, slots in sweep["max_survivable"].items()}
+    backward = {m: min((v["negative"] or 0) for v in slots.values()) for m, slots in sweep["max_survivable"].items()}
     longw = r["long_walk"]
     steady = longw["steady"]["step_length"]
     rows = [
@@ -284,6 +287,8 @@ def render_results(jobs: dict) -> str:
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
          _after_push(r["push_adaptive"], 1.46), _after_push(r["push_adaptive_ideal"], 1.46),
          f"`{c['push_adaptive']}` (`... --contact ideal`)"),
+        ("push of 100 N m at 1.46 s (C32's push margin), 10 s, adaptive", "-", _after_push(r["push_100"], 1.46)
+         + (f", {len(r['push_100']['step_lengths'])} steps" if not r["push_100"]["fell"] else ""), "-", f"`{c['push_100']}`"),
         ("paper push, fixed step", "falls", _after_push(r["push_fixed"], 1.46), _after_push(r["push_fixed_ideal"], 1.46),
          f"`{c['push_fixed']}`"),
         ("largest push survived at 1.46 s, forward (+)", "-",
@@ -295,7 +300,8 @@ def render_results(jobs: dict) -> str:
          "`biped5 push-limit --mode M --sign -1`"),
         (f"push envelope, {len(sweep['torques'])} torques x {sweep['dsp_onsets'] + sweep['ssp_onsets']} phase-matched onsets",
          "-", "survived: " + ", ".join(f"{m} {n} of {sum(sweep['counts'][m].values())}" for m, n in counts.items())
-         + "; largest forward push survived in any slot: " + ", ".join(f"{m} {v:+.0f} N m" for m, v in forward.items())
+         + "; largest push survived in any slot: " + ", ".join(f"{m} {backward[m]:+.0f} / {v:+.0f} N m"
+                                                             for m, v in forward.items())
          + " ([docs/robustness.md](docs/robustness.md))", "-", f"`{c['sweep']}`"),
         ("60 s walk", "-", (_outcome(longw) if longw["fell"] else "no fall")
          + f", {longw['n_steps']} steps, {_f(steady['mean'], '.4f')} +- {_f(steady['std'], '.4f')} m (steady), "
@@ -400,6 +406,7 @@ ABLATIONS = (  # job, what is switched off, the run it is compared with
     ("ablation_D5", "D5 off at 0.2 m/s: `w3_dsp = 100`", "speed_0.2"),
     ("ablation_C31", "C31 off at 0.2 m/s: `liftoff_warm_start = false`", "speed_0.2"),
     ("ablation_D6", "D6 off at 0.4 m/s: `stance_force_min = 20`", "speed_0.4"),
+    ("ablation_C32", "C32 off under a 100 N m push at 1.46 s: `push_margin = 0`", "push_100"),
 )
 
 
