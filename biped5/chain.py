@@ -20,6 +20,8 @@ import pinocchio as pin
 from .errors import ModelError
 from .model import PLANE_ROWS
 
+_FLIP = np.array([1.0, -1.0])
+
 
 @dataclasses.dataclass(frozen=True)
 class ChainPoints:
@@ -82,9 +84,20 @@ class PlanarChain:
         self.total_mass = float(mass)
         self._r = np.array(points)  # (P, nv, 2)
         self._theta_from_q = np.tril(np.ones((nv, nv)))
+        rx, rz = self._r[..., 0], self._r[..., 1]
+        self._point_rows = np.stack((np.stack((rx, rz), 1), np.stack((rz, -rx), 1)), 1)  # (P, 2, 2, nv), see point
 
     def index(self, name: str) -> int:
         return self.names.index(name)
+
+    def point(self, index: int, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity (x, z) [m], [m/s] of point ``index`` at one state q, v (nv,):
+        ``evaluate``'s sums for a single point and state, without its vectorisation (the
+        rollout's touchdown detection asks for the swing ankle at every substep)."""
+        theta, omega = np.add.accumulate(q), np.add.accumulate(v)  # bit for bit q @ S.T
+        a, b = self._point_rows[index]
+        Rr = a * np.cos(theta) + b * np.sin(theta)  # rows x, z of R(theta_k) r_k; R' r_k = (z, -x)
+        return Rr.sum(axis=1) + self.root, (Rr[::-1] * omega).sum(axis=1) * _FLIP
 
     def evaluate(self, q, v, qdd=None, derivatives: bool = False) -> ChainPoints:
         """Points at N states: q, v (N, nv) [rad], [rad/s]; qdd (N, nv) [rad/s^2] or None."""

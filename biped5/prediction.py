@@ -136,6 +136,7 @@ class Predictor:
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte = substeps, baumgarte
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
+        self._tip = self.chain.index("swing_ankle")
         self.n_u = 5 * n_c + 1
         # d tau / dU of move j before and after an impact
         self._selection, self._selection_after = [], []
@@ -183,7 +184,7 @@ class Predictor:
         samples = _ForceSamples(n_u, derivatives)
         impact, baumgarte = None, None
         watch_touchdown = through_impact and phase == Phase.SSP
-        height_a = self._swing_ankle(q)[1] if watch_touchdown else None  # at the substep's start
+        height_a = self._swing_ankle(q, v)[0][1] if watch_touchdown else None  # at the substep's start
         for i in range(n_p):
             j = torque_index(i, self.n_c)
             for k in range(n_sub):
@@ -229,13 +230,11 @@ class Predictor:
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
 
-    def _swing_ankle(self, q, v=None):
-        """The swing ankle's position (x, height) [m] at q, and with v its vertical velocity
-        [m/s]: ((x, z), zd)."""
-        points = self.chain.evaluate(q[None], (np.zeros_like(q) if v is None else v)[None])
-        tip = self.chain.index("swing_ankle")
-        position = points.position[0, tip]
-        return position if v is None else (position, points.velocity[0, tip, 1])
+    def _swing_ankle(self, q, v):
+        """The swing ankle's position (x, height) [m] and vertical velocity [m/s] at (q, v):
+        ((x, z), zd)."""
+        position, velocity = self.chain.point(self._tip, q, v)
+        return position, velocity[1]
 
     def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU):
         """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the

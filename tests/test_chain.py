@@ -52,6 +52,16 @@ def test_points_equal_pinocchio(biped, chain):
         np.testing.assert_allclose(m * out.acceleration_da[n, com], f_da, atol=1e-9)
 
 
+def test_one_point_at_one_state_equals_evaluate(chain):
+    q, v, _ = random_states(50, seed=11)
+    out = chain.evaluate(q, v)
+    for k in range(len(chain.names)):
+        for n in range(len(q)):
+            position, velocity = chain.point(k, q[n], v[n])
+            np.testing.assert_allclose(position, out.position[n, k], rtol=0, atol=1e-14)
+            np.testing.assert_allclose(velocity, out.velocity[n, k], rtol=0, atol=1e-14)
+
+
 def test_derivatives_match_finite_differences(chain):
     q, v, a = random_states(3, seed=5)
     out = chain.evaluate(q, v, a, derivatives=True)
