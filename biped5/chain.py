@@ -85,7 +85,8 @@ class PlanarChain:
         self._r = np.array(points)  # (P, nv, 2)
         self._theta_from_q = np.tril(np.ones((nv, nv)))
         rx, rz = self._r[..., 0], self._r[..., 1]
-        self._point_rows = np.stack((np.stack((rx, rz), 1), np.stack((rz, -rx), 1)), 1)  # (P, 2, 2, nv), see point
+        # (P, 2, 2, nv): [p, 0] * cos(theta) + [p, 1] * sin(theta) = rows x, z of R(theta_k) r_k of point p
+        self._point_rows = np.stack((np.stack((rx, rz), 1), np.stack((rz, -rx), 1)), 1)
 
     def index(self, name: str) -> int:
         return self.names.index(name)
@@ -103,22 +104,21 @@ class PlanarChain:
         """Points at N states: q, v (N, nv) [rad], [rad/s]; qdd (N, nv) [rad/s^2] or None."""
         S = self._theta_from_q
         theta, omega = np.asarray(q) @ S.T, np.asarray(v) @ S.T  # (N, nv)
-        c, s = np.cos(theta)[:, None, :], np.sin(theta)[:, None, :]
-        rx, rz = self._r[None, :, :, 0], self._r[None, :, :, 1]
-        Rr = np.stack((rx * c + rz * s, -rx * s + rz * c), axis=-1)  # (N, P, nv, 2)
-        dRr = np.stack((-rx * s + rz * c, -rx * c - rz * s), axis=-1)
-        w = omega[:, None, :, None]
-        position = Rr.sum(axis=2) + self.root
-        velocity = (dRr * w).sum(axis=2)
+        a, b = self._point_rows[:, 0], self._point_rows[:, 1]  # (P, 2, nv)
+        Rr = a * np.cos(theta)[:, None, None] + b * np.sin(theta)[:, None, None]  # (N, P, 2, nv): R(theta_k) r_k
+        dRr = Rr[:, :, ::-1] * _FLIP[:, None]  # R'(theta_k) r_k = (z, -x)
+        w = omega[:, None, None]
+        position = Rr.sum(axis=3) + self.root
+        velocity = (dRr * w).sum(axis=3)
         acceleration = None
         if qdd is not None:
-            alpha = (np.asarray(qdd) @ S.T)[:, None, :, None]
-            acceleration = (dRr * alpha - Rr * w**2).sum(axis=2)
+            alpha = (np.asarray(qdd) @ S.T)[:, None, None]
+            acceleration = (dRr * alpha - Rr * w**2).sum(axis=3)
         if not derivatives:
             return ChainPoints(position, velocity, acceleration)
 
-        def to_q(d_theta):  # (N, P, nv, 2) per theta_k -> (N, P, 2, nv) per q_j
-            return np.einsum("npkc,kj->npcj", d_theta, S)
+        def to_q(d_theta):  # (N, P, 2, nv) per theta_k -> per q_j
+            return np.einsum("npck,kj->npcj", d_theta, S)
 
         out = dict(position_dq=to_q(dRr), velocity_dq=to_q(-Rr * w), velocity_dv=to_q(dRr))
         if qdd is not None:
