@@ -110,10 +110,18 @@ _REAR_FOOT_CONSTRAINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _rear_foot_constraint(biped: Biped, baumgarte: Baumgarte) -> _RearFootConstraint:
-    per_biped = _REAR_FOOT_CONSTRAINTS.setdefault(biped, {})
-    if baumgarte not in per_biped:
-        per_biped[baumgarte] = _RearFootConstraint(biped, baumgarte)
-    return per_biped[baumgarte]
+    per_biped = _REAR_FOOT_CONSTRAINTS.get(biped)  # (setdefault would build a dict and a weakref per call)
+    if per_biped is None:
+        per_biped = _REAR_FOOT_CONSTRAINTS[biped] = {}
+    contact = per_biped.get(baumgarte)
+    if contact is None:
+        contact = per_biped[baumgarte] = _RearFootConstraint(biped, baumgarte)
+    return contact
+
+
+#: Rows x, vertical of a 3-D contact quantity (a slice: fancy indexing of Pinocchio's
+#: arrays costs several microseconds each, and the rollout does it every substep).
+_XZ = slice(0, 3, 2)
 
 
 def constrained_acceleration(biped: Biped, q, v, tau, anchor, baumgarte=Baumgarte(),
@@ -129,14 +137,13 @@ def constrained_acceleration(biped: Biped, q, v, tau, anchor, baumgarte=Baumgart
     contact = _rear_foot_constraint(biped, baumgarte)
     contact.set_anchor(anchor)
     qdd = pin.constraintDynamics(model, data, q, v, tau, contact.models, contact.datas, contact.settings).copy()
-    lam = data.lambda_c[[0, 2]].copy()
+    lam = data.lambda_c[_XZ].copy()
     if not derivatives:
         return ConstrainedAcceleration(qdd, lam)
     a_dq, a_dv, a_dtau, l_dq, l_dv, l_dtau = pin.computeConstraintDynamicsDerivatives(
         model, data, contact.models, contact.datas, contact.settings)
-    rows = [0, 2]
     return ConstrainedAcceleration(qdd, lam, (a_dq.copy(), a_dv.copy(), a_dtau.copy()),
-                                   (l_dq[rows], l_dv[rows], l_dtau[rows]))
+                                   (l_dq[_XZ].copy(), l_dv[_XZ].copy(), l_dtau[_XZ].copy()))
 
 
 def constrained_acceleration_kkt(biped: Biped, q, v, tau, anchor, baumgarte=Baumgarte(),
