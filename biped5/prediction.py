@@ -185,11 +185,14 @@ class Predictor:
         impact, baumgarte = None, None
         watch_touchdown = through_impact and phase == Phase.SSP
         height_a = self._swing_ankle(q, v)[0][1] if watch_touchdown else None  # at the substep's start
+        # (d tau / dU, tau) of each move before and after an impact, once per rollout
+        moves = [[(selection, selection @ U) for selection in selections]
+                 for selections in (self._selection, self._selection_after)]
         for i in range(n_p):
             j = torque_index(i, self.n_c)
             for k in range(n_sub):
-                selection = self._selection[j] if impact is None else self._selection_after[j]
-                a, da_dU = self._sample(samples, phase, q, v, dq, dv, selection @ U, selection, anchor, baumgarte)
+                selection, tau = moves[impact is not None][j]
+                a, da_dU = self._sample(samples, phase, q, v, dq, dv, tau, selection, anchor, baumgarte)
                 v_b = v + h * a
                 q_b = q + h * v_b
                 if derivatives:
@@ -201,9 +204,9 @@ class Predictor:
                     (x_b, height_b), vz_b = self._swing_ankle(q_b, v_b)
                     # from on or above the ground to below it, ahead of the stance ankle, descending
                     if height_a >= 0 > height_b and x_b > 0 and vz_b < 0:
-                        after = self._selection_after[j]
+                        after, tau_after = moves[True][j]
                         impact, anchor, (q_b, v_b, dq_b, dv_b) = self._impact(
-                            i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, after @ U, after)
+                            i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, tau_after, after)
                         phase, baumgarte = Phase.DSP, dynamics.Baumgarte(0.0, 0.0)
                     height_a = height_b
                 q, v, dq, dv = q_b, v_b, dq_b, dv_b
