@@ -98,7 +98,8 @@ class PlanarChain:
         theta, omega = np.add.accumulate(q), np.add.accumulate(v)  # bit for bit q @ S.T
         a, b = self._point_rows[index]
         Rr = a * np.cos(theta) + b * np.sin(theta)  # rows x, z of R(theta_k) r_k; R' r_k = (z, -x)
-        return Rr.sum(axis=1) + self.root, (Rr[::-1] * omega).sum(axis=1) * _FLIP
+        sum_links = np.add.reduce  # ndarray.sum's Python wrapper is a sizeable part of this call
+        return sum_links(Rr, 1) + self.root, sum_links(Rr[::-1] * omega, 1) * _FLIP
 
     def evaluate(self, q, v, qdd=None, derivatives: bool = False) -> ChainPoints:
         """Points at N states: q, v (N, nv) [rad], [rad/s]; qdd (N, nv) [rad/s^2] or None."""
@@ -112,16 +113,15 @@ class PlanarChain:
         velocity = (dRr * w).sum(axis=3)
         acceleration = None
         if qdd is not None:
-            alpha = (np.asarray(qdd) @ S.T)[:, None, None]
-            acceleration = (dRr * alpha - Rr * w**2).sum(axis=3)
+            alpha, w2 = (np.asarray(qdd) @ S.T)[:, None, None], w**2
+            acceleration = (dRr * alpha - Rr * w2).sum(axis=3)
         if not derivatives:
             return ChainPoints(position, velocity, acceleration)
-
-        def to_q(d_theta):  # (N, P, 2, nv) per theta_k -> per q_j
-            return np.einsum("npck,kj->npcj", d_theta, S)
-
-        out = dict(position_dq=to_q(dRr), velocity_dq=to_q(-Rr * w), velocity_dv=to_q(dRr))
+        # per q_j = sum over theta_k, k >= j: d_theta @ S. d velocity / dv = d position / dq
+        # (velocity = J v), as is d acceleration / d qdd, and d acceleration / dv = 2 d velocity / dq
+        position_dq, velocity_dq = dRr @ S, (-Rr * w) @ S
+        out = dict(position_dq=position_dq, velocity_dq=velocity_dq, velocity_dv=position_dq)
         if qdd is not None:
-            out.update(acceleration_dq=to_q(-Rr * alpha - dRr * w**2), acceleration_dv=to_q(-2 * Rr * w),
-                       acceleration_da=out["velocity_dv"])
+            out.update(acceleration_dq=(-Rr * alpha - dRr * w2) @ S, acceleration_dv=2 * velocity_dq,
+                       acceleration_da=position_dq)
         return ChainPoints(position, velocity, acceleration, **out)
