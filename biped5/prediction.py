@@ -181,7 +181,7 @@ class Predictor:
         dq, dv = (np.zeros((5, n_u)), np.zeros((5, n_u))) if derivatives else (None, None)
         qs, vs, phases = np.zeros((n_p, 5)), np.zeros((n_p, 5)), np.zeros(n_p, dtype=int)
         dqs, dvs = (np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))) if derivatives else (None, None)
-        samples = _ForceSamples(n_u, derivatives)
+        samples = _ForceSamples(n_p * n_sub + 1, n_u, derivatives)  # + 1 right after an impact
         impact, baumgarte = None, None
         watch_touchdown = through_impact and phase == Phase.SSP
         height_a = self._swing_ankle(q, v)[0][1] if watch_touchdown else None  # at the substep's start
@@ -215,7 +215,7 @@ class Predictor:
                 dqs[i], dvs[i] = dq, dv
         forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity)
         ankle, ankle_dU = samples.ankle_torque()
-        return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, np.array(samples.phase), ankle, ankle_dU,
+        return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, samples.phase[:samples.count], ankle, ankle_dU,
                        impact, height, height_dU)
 
     def _sample(self, samples, phase, q, v, dq, dv, tau, tau_dU, anchor, baumgarte):
@@ -291,43 +291,43 @@ class Predictor:
 
 
 class _ForceSamples:
-    """States, accelerations and rear reactions at the force samples of one rollout."""
+    """States, accelerations and rear reactions at the force samples of one rollout, in
+    arrays preallocated for up to ``n`` samples (filled in order by ``add``)."""
 
-    def __init__(self, n_u: int, derivatives: bool) -> None:
-        self.n_u, self.derivatives = n_u, derivatives
-        self.phase, self.ankle, self.ankle_dU = [], [], []
-        self.q, self.v, self.a, self.rear = [], [], [], []
-        self.dq, self.dv, self.da, self.d_rear = [], [], [], []
+    def __init__(self, n: int, n_u: int, derivatives: bool) -> None:
+        self.count, self.derivatives = 0, derivatives
+        self.phase = np.zeros(n, dtype=int)
+        self.ankle, self.ankle_dU = np.zeros(n), np.zeros((n, n_u))
+        self.q, self.v, self.a, self.rear = (np.zeros((n, k)) for k in (5, 5, 5, 2))
+        if derivatives:
+            self.dq, self.dv, self.da, self.d_rear = (np.zeros((n, k, n_u)) for k in (5, 5, 5, 2))
 
     def add(self, phase, ankle, ankle_dU, q, v, a, rear, dq, dv, da, d_rear) -> None:
-        self.phase.append(phase)
-        self.ankle.append(ankle)
-        self.ankle_dU.append(ankle_dU)
-        self.q.append(q)
-        self.v.append(v)
-        self.a.append(a)
-        self.rear.append(rear)
+        n = self.count
+        self.phase[n], self.ankle[n], self.ankle_dU[n] = phase, ankle, ankle_dU
+        self.q[n], self.v[n], self.a[n], self.rear[n] = q, v, a, rear
         if self.derivatives:
-            self.dq.append(dq)
-            self.dv.append(dv)
-            self.da.append(da)
-            self.d_rear.append(d_rear if d_rear is not None else np.zeros((2, self.n_u)))
+            self.dq[n], self.dv[n], self.da[n] = dq, dv, da
+            if d_rear is not None:  # else zero (SSP)
+                self.d_rear[n] = d_rear
+        self.count = n + 1
 
     def ankle_torque(self):
         """(n_f,) stance-ankle torque T1 [N m] at each sample and its (n_f, n_u) derivative."""
-        return np.array(self.ankle), np.array(self.ankle_dU)
+        return self.ankle[:self.count], self.ankle_dU[:self.count]
 
     def forces(self, chain: PlanarChain, gravity: np.ndarray):
         """(n_f, 4) reactions [N] (CONTACT_COLUMNS), the swing ankle's height (n_f,) [m], and
         their derivatives (n_f, 4, n_u), (n_f, n_u) (None without derivatives)."""
-        points = chain.evaluate(np.array(self.q), np.array(self.v), np.array(self.a), self.derivatives)
+        n = self.count
+        points = chain.evaluate(self.q[:n], self.v[:n], self.a[:n], self.derivatives)
         com, tip, mass = chain.index("com"), chain.index("swing_ankle"), chain.total_mass
-        rear = np.array(self.rear)
+        rear = self.rear[:n]
         forces = np.hstack((mass * (points.acceleration[:, com] + gravity) - rear, rear))
         height = points.position[:, tip, 1]
         if not self.derivatives:
             return forces, None, height, None
-        dQ, dV, dA, d_rear = (np.array(x) for x in (self.dq, self.dv, self.da, self.d_rear))
+        dQ, dV, dA, d_rear = self.dq[:n], self.dv[:n], self.da[:n], self.d_rear[:n]
         total_dU = mass * (np.einsum("ncj,nju->ncu", points.acceleration_dq[:, com], dQ)
                            + np.einsum("ncj,nju->ncu", points.acceleration_dv[:, com], dV)
                            + np.einsum("ncj,nju->ncu", points.acceleration_da[:, com], dA))
