@@ -20,7 +20,7 @@ import pinocchio as pin
 from .errors import ModelError
 from .model import PLANE_ROWS
 
-_FLIP = np.array([1.0, -1.0])
+_FLIP = np.array([1.0, -1.0])  # R' r = (z, -x) from the rows (x, z) of R r, reversed
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +95,7 @@ class PlanarChain:
         """Position and velocity (x, z) [m], [m/s] of point ``index`` at one state q, v (nv,):
         ``evaluate``'s sums for a single point and state, without its vectorisation (the
         rollout's touchdown detection asks for the swing ankle at every substep)."""
-        theta, omega = np.add.accumulate(q), np.add.accumulate(v)  # bit for bit q @ S.T
+        theta, omega = np.add.accumulate(q), np.add.accumulate(v)  # q @ S.T as cumulative sums
         a, b = self._point_rows[index]
         Rr = a * np.cos(theta) + b * np.sin(theta)  # rows x, z of R(theta_k) r_k; R' r_k = (z, -x)
         sum_links = np.add.reduce  # ndarray.sum's Python wrapper is a sizeable part of this call
