@@ -20,6 +20,8 @@ import pinocchio as pin
 from .errors import ModelError
 from .model import PLANE_ROWS
 
+_FLIP = np.array([1.0, -1.0])  # R' r = (z, -x) from the rows (x, z) of R r, reversed
+
 
 @dataclasses.dataclass(frozen=True)
 class ChainPoints:
@@ -82,33 +84,44 @@ class PlanarChain:
         self.total_mass = float(mass)
         self._r = np.array(points)  # (P, nv, 2)
         self._theta_from_q = np.tril(np.ones((nv, nv)))
+        rx, rz = self._r[..., 0], self._r[..., 1]
+        # (P, 2, 2, nv): [p, 0] * cos(theta) + [p, 1] * sin(theta) = rows x, z of R(theta_k) r_k of point p
+        self._point_rows = np.stack((np.stack((rx, rz), 1), np.stack((rz, -rx), 1)), 1)
 
     def index(self, name: str) -> int:
         return self.names.index(name)
+
+    def point(self, index: int, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity (x, z) [m], [m/s] of point ``index`` at one state q, v (nv,):
+        ``evaluate``'s sums for a single point and state, without its vectorisation (the
+        rollout's touchdown detection asks for the swing ankle at every substep)."""
+        theta, omega = np.add.accumulate(q), np.add.accumulate(v)  # q @ S.T as cumulative sums
+        a, b = self._point_rows[index]
+        Rr = a * np.cos(theta) + b * np.sin(theta)  # rows x, z of R(theta_k) r_k; R' r_k = (z, -x)
+        sum_links = np.add.reduce  # ndarray.sum's Python wrapper is a sizeable part of this call
+        return sum_links(Rr, 1) + self.root, sum_links(Rr[::-1] * omega, 1) * _FLIP
 
     def evaluate(self, q, v, qdd=None, derivatives: bool = False) -> ChainPoints:
         """Points at N states: q, v (N, nv) [rad], [rad/s]; qdd (N, nv) [rad/s^2] or None."""
         S = self._theta_from_q
         theta, omega = np.asarray(q) @ S.T, np.asarray(v) @ S.T  # (N, nv)
-        c, s = np.cos(theta)[:, None, :], np.sin(theta)[:, None, :]
-        rx, rz = self._r[None, :, :, 0], self._r[None, :, :, 1]
-        Rr = np.stack((rx * c + rz * s, -rx * s + rz * c), axis=-1)  # (N, P, nv, 2)
-        dRr = np.stack((-rx * s + rz * c, -rx * c - rz * s), axis=-1)
-        w = omega[:, None, :, None]
-        position = Rr.sum(axis=2) + self.root
-        velocity = (dRr * w).sum(axis=2)
+        a, b = self._point_rows[:, 0], self._point_rows[:, 1]  # (P, 2, nv)
+        Rr = a * np.cos(theta)[:, None, None] + b * np.sin(theta)[:, None, None]  # (N, P, 2, nv): R(theta_k) r_k
+        dRr = Rr[:, :, ::-1] * _FLIP[:, None]  # R'(theta_k) r_k = (z, -x)
+        w = omega[:, None, None]
+        position = Rr.sum(axis=3) + self.root
+        velocity = (dRr * w).sum(axis=3)
         acceleration = None
         if qdd is not None:
-            alpha = (np.asarray(qdd) @ S.T)[:, None, :, None]
-            acceleration = (dRr * alpha - Rr * w**2).sum(axis=2)
+            alpha, w2 = (np.asarray(qdd) @ S.T)[:, None, None], w**2
+            acceleration = (dRr * alpha - Rr * w2).sum(axis=3)
         if not derivatives:
             return ChainPoints(position, velocity, acceleration)
-
-        def to_q(d_theta):  # (N, P, nv, 2) per theta_k -> (N, P, 2, nv) per q_j
-            return np.einsum("npkc,kj->npcj", d_theta, S)
-
-        out = dict(position_dq=to_q(dRr), velocity_dq=to_q(-Rr * w), velocity_dv=to_q(dRr))
+        # per q_j = sum over theta_k, k >= j: d_theta @ S. d velocity / dv = d position / dq
+        # (velocity = J v), as is d acceleration / d qdd, and d acceleration / dv = 2 d velocity / dq
+        position_dq, velocity_dq = dRr @ S, (-Rr * w) @ S
+        out = dict(position_dq=position_dq, velocity_dq=velocity_dq, velocity_dv=position_dq)
         if qdd is not None:
-            out.update(acceleration_dq=to_q(-Rr * alpha - dRr * w**2), acceleration_dv=to_q(-2 * Rr * w),
-                       acceleration_da=out["velocity_dv"])
+            out.update(acceleration_dq=(-Rr * alpha - dRr * w2) @ S, acceleration_dv=2 * velocity_dq,
+                       acceleration_da=position_dq)
         return ChainPoints(position, velocity, acceleration, **out)

@@ -136,6 +136,7 @@ class Predictor:
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte = substeps, baumgarte
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
+        self._tip = self.chain.index("swing_ankle")
         self.n_u = 5 * n_c + 1
         # d tau / dU of move j before and after an impact
         self._selection, self._selection_after = [], []
@@ -193,15 +194,18 @@ class Predictor:
         dq, dv = (np.zeros((5, n_u)), np.zeros((5, n_u))) if derivatives else (None, None)
         qs, vs, phases = np.zeros((n_p, 5)), np.zeros((n_p, 5)), np.zeros(n_p, dtype=int)
         dqs, dvs = (np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))) if derivatives else (None, None)
-        samples = _ForceSamples(n_u, derivatives)
+        samples = _ForceSamples(n_p * n_sub + 1, n_u, derivatives)  # + 1 right after an impact
         impact, baumgarte = None, None
         watch_touchdown = through_impact and phase == Phase.SSP
-        height_a = self._swing_ankle(q)[1] if watch_touchdown else None  # at the substep's start
+        height_a = self._swing_ankle(q, v)[0][1] if watch_touchdown else None  # at the substep's start
+        # (d tau / dU, tau) of each move before and after an impact, once per rollout
+        moves = [[(selection, selection @ U) for selection in selections]
+                 for selections in (self._selection, self._selection_after)]
         for i in range(n_p):
             j = torque_index(i, self.n_c)
             for k in range(n_sub):
-                selection = self._selection[j] if impact is None else self._selection_after[j]
-                a, da_dU = self._sample(samples, phase, q, v, dq, dv, selection @ U, selection, anchor, baumgarte)
+                selection, tau = moves[impact is not None][j]
+                a, da_dU = self._sample(samples, phase, q, v, dq, dv, tau, selection, anchor, baumgarte)
                 v_b = v + h * a
                 q_b = q + h * v_b
                 if derivatives:
@@ -213,9 +217,9 @@ class Predictor:
                     (x_b, height_b), vz_b = self._swing_ankle(q_b, v_b)
                     # from on or above the ground to below it, ahead of the stance ankle, descending
                     if height_a >= 0 > height_b and x_b > 0 and vz_b < 0:
-                        after = self._selection_after[j]
+                        after, tau_after = moves[True][j]
                         impact, anchor, (q_b, v_b, dq_b, dv_b) = self._impact(
-                            i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, after @ U, after)
+                            i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, tau_after, after)
                         phase, baumgarte = Phase.DSP, dynamics.Baumgarte(0.0, 0.0)
                     height_a = height_b
                 q, v, dq, dv = q_b, v_b, dq_b, dv_b
@@ -224,7 +228,7 @@ class Predictor:
                 dqs[i], dvs[i] = dq, dv
         forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity)
         ankle, ankle_dU = samples.ankle_torque()
-        return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, np.array(samples.phase), ankle, ankle_dU,
+        return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, samples.phase[:samples.count], ankle, ankle_dU,
                        impact, height, height_dU)
 
     def _sample(self, samples, phase, q, v, dq, dv, tau, tau_dU, anchor, baumgarte):
@@ -242,13 +246,11 @@ class Predictor:
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
 
-    def _swing_ankle(self, q, v=None):
-        """The swing ankle's position (x, height) [m] at q, and with v its vertical velocity
-        [m/s]: ((x, z), zd)."""
-        points = self.chain.evaluate(q[None], (np.zeros_like(q) if v is None else v)[None])
-        tip = self.chain.index("swing_ankle")
-        position = points.position[0, tip]
-        return position if v is None else (position, points.velocity[0, tip, 1])
+    def _swing_ankle(self, q, v):
+        """The swing ankle's position (x, height) [m] and vertical velocity [m/s] at (q, v):
+        ((x, z), zd)."""
+        position, velocity = self.chain.point(self._tip, q, v)
+        return position, velocity[1]
 
     def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU):
         """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the
@@ -302,43 +304,43 @@ class Predictor:
 
 
 class _ForceSamples:
-    """States, accelerations and rear reactions at the force samples of one rollout."""
+    """States, accelerations and rear reactions at the force samples of one rollout, in
+    arrays preallocated for up to ``n`` samples (filled in order by ``add``)."""
 
-    def __init__(self, n_u: int, derivatives: bool) -> None:
-        self.n_u, self.derivatives = n_u, derivatives
-        self.phase, self.ankle, self.ankle_dU = [], [], []
-        self.q, self.v, self.a, self.rear = [], [], [], []
-        self.dq, self.dv, self.da, self.d_rear = [], [], [], []
+    def __init__(self, n: int, n_u: int, derivatives: bool) -> None:
+        self.count, self.derivatives = 0, derivatives
+        self.phase = np.zeros(n, dtype=int)
+        self.ankle, self.ankle_dU = np.zeros(n), np.zeros((n, n_u))
+        self.q, self.v, self.a, self.rear = (np.zeros((n, k)) for k in (5, 5, 5, 2))
+        if derivatives:
+            self.dq, self.dv, self.da, self.d_rear = (np.zeros((n, k, n_u)) for k in (5, 5, 5, 2))
 
     def add(self, phase, ankle, ankle_dU, q, v, a, rear, dq, dv, da, d_rear) -> None:
-        self.phase.append(phase)
-        self.ankle.append(ankle)
-        self.ankle_dU.append(ankle_dU)
-        self.q.append(q)
-        self.v.append(v)
-        self.a.append(a)
-        self.rear.append(rear)
+        n = self.count
+        self.phase[n], self.ankle[n], self.ankle_dU[n] = phase, ankle, ankle_dU
+        self.q[n], self.v[n], self.a[n], self.rear[n] = q, v, a, rear
         if self.derivatives:
-            self.dq.append(dq)
-            self.dv.append(dv)
-            self.da.append(da)
-            self.d_rear.append(d_rear if d_rear is not None else np.zeros((2, self.n_u)))
+            self.dq[n], self.dv[n], self.da[n] = dq, dv, da
+            if d_rear is not None:  # else zero (SSP)
+                self.d_rear[n] = d_rear
+        self.count = n + 1
 
     def ankle_torque(self):
         """(n_f,) stance-ankle torque T1 [N m] at each sample and its (n_f, n_u) derivative."""
-        return np.array(self.ankle), np.array(self.ankle_dU)
+        return self.ankle[:self.count], self.ankle_dU[:self.count]
 
     def forces(self, chain: PlanarChain, gravity: np.ndarray):
         """(n_f, 4) reactions [N] (CONTACT_COLUMNS), the swing ankle's height (n_f,) [m], and
         their derivatives (n_f, 4, n_u), (n_f, n_u) (None without derivatives)."""
-        points = chain.evaluate(np.array(self.q), np.array(self.v), np.array(self.a), self.derivatives)
+        n = self.count
+        points = chain.evaluate(self.q[:n], self.v[:n], self.a[:n], self.derivatives)
         com, tip, mass = chain.index("com"), chain.index("swing_ankle"), chain.total_mass
-        rear = np.array(self.rear)
+        rear = self.rear[:n]
         forces = np.hstack((mass * (points.acceleration[:, com] + gravity) - rear, rear))
         height = points.position[:, tip, 1]
         if not self.derivatives:
             return forces, None, height, None
-        dQ, dV, dA, d_rear = (np.array(x) for x in (self.dq, self.dv, self.da, self.d_rear))
+        dQ, dV, dA, d_rear = self.dq[:n], self.dv[:n], self.da[:n], self.d_rear[:n]
         total_dU = mass * (np.einsum("ncj,nju->ncu", points.acceleration_dq[:, com], dQ)
                            + np.einsum("ncj,nju->ncu", points.acceleration_dv[:, com], dV)
                            + np.einsum("ncj,nju->ncu", points.acceleration_da[:, com], dA))
