@@ -40,6 +40,8 @@ WALK_OPTIONS = (
     WalkOption("--push-torque", None, "push_torque", "push on joint 1, the stance ankle [N m] (0: none)", "NM"),
     WalkOption("--push-start", None, "push_start", "push onset [s]", "S"),
     WalkOption("--push-duration", None, "push_duration", "push length [s]", "S"),
+    WalkOption("--push-margin", "nmpc", "push_margin",
+               "unforeseen push on joint 1 the held torque keeps the feet in their cones under [N m] (0: off)", "NM"),
     WalkOption("--contact", "plant", "contact",
                "plant contact model: physical (wrench cone, impact rules) or ideal (pinned ankles)",
                type=str, choices=CONTACT_MODES),

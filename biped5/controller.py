@@ -8,6 +8,7 @@ from . import dynamics
 from .log import LogRecorder, Phase
 from .model import Biped
 from .nmpc import HorizonProblem, NmpcConfig
+from .observer import PushObserver
 from .plant import PlantState
 from .sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
 
@@ -38,6 +39,7 @@ class NmpcController:
         self.failures = 0
         self.reports: list[SolveReport] = []
         self._last_phase: int | None = None
+        self.observer = PushObserver(self.problem.predictor, config.dt)  # logged; used if estimate_push
 
     def warm_start(self) -> np.ndarray:
         return shift_plan(self.plan, self.config.n_c)
@@ -55,7 +57,8 @@ class NmpcController:
         return np.concatenate((moves.ravel(), self.plan[5 * n_c:]))
 
     def __call__(self, t: float, state: PlantState) -> np.ndarray:
-        self.problem.set_state(state)
+        estimate = self.observer.estimate(state)
+        self.problem.set_state(state, estimate if self.config.estimate_push else None)
         liftoff = self._last_phase == Phase.DSP and state.phase == Phase.SSP and self.config.liftoff_warm_start
         self._last_phase = state.phase
         guess = self.liftoff_guess(state) if liftoff else self.warm_start()
@@ -66,8 +69,10 @@ class NmpcController:
         else:
             self.plan = report.U.copy()
         self.reports.append(report)
+        self.observer.expect(state, self.plan, self.problem.push_response[0])
         if self.recorder is not None:
             self.recorder.nmpc(nmpc_time=t, nmpc_phase=state.phase, nmpc_status=report.status,
                                nmpc_iterations=report.iterations, nmpc_cost=report.cost,
-                               nmpc_violation=report.violation, nmpc_ms=report.wall_ms)
+                               nmpc_violation=report.violation, nmpc_ms=report.wall_ms,
+                               nmpc_push_estimate=self.observer.value)
         return self.plan[:5].copy()

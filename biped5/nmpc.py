@@ -66,9 +66,14 @@ class NmpcConfig:
         cop_margin: the predicted CoP stays this far inside [heel, toe] [m].
         push_margin: D [N m]; over the first control interval (the torque about to be
             held, which no later solve can correct) the stance/front foot's cone, with
-            the floor rear_force_min, also holds under an unforeseen extra torque +-D on
-            joint 1 (the push's input): the reactions F +- D dF/dtau_1, dF/dtau_1 at the
-            measured state (``Predictor.push_sensitivity``). 0: off (choice C32).
+            the floor rear_force_min (in DSP also the rear foot's friction faces), also
+            holds under an unforeseen extra torque +-D on joint 1 (the push's input): the
+            reactions F +- D dF/dtau_1, dF/dtau_1 at the measured state
+            (``Predictor.push_response``). 0: off (choice C32).
+        estimate_push: the prediction holds the external torque on joint 1 estimated from
+            the last control period's prediction error (``observer.PushObserver``; the
+            estimate is logged either way), to the horizon's end or a predicted impact.
+            Off by default: measured worse (choice C33).
         landing_speed_max: predicted swing-ankle speed (each component) allowed at the
             ground [m/s]; the bound grows with height by ``landing_speed_slope``.
         landing_speed_slope: [1/s], so at height y_e the bound is max + slope y_e.
@@ -127,6 +132,7 @@ class NmpcConfig:
     friction_margin: float = 0.1
     cop_margin: float = 0.01
     push_margin: float = 100.0
+    estimate_push: bool = False
     landing_speed_max: float = 0.4
     landing_speed_slope: float = 30.0
     approach_slope: float = 30.0
@@ -177,6 +183,7 @@ class NmpcConfig:
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
         require(isinstance(self.predict_touchdown, bool), f"predict_touchdown must be true or false, got {self.predict_touchdown!r}")
+        require(isinstance(self.estimate_push, bool), f"estimate_push must be true or false, got {self.estimate_push!r}")
         require(isinstance(self.liftoff_warm_start, bool), f"liftoff_warm_start must be true or false, got {self.liftoff_warm_start!r}")
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
@@ -259,16 +266,19 @@ class HorizonProblem:
         # violation of the contact cone (a fall in the plant) costs 100 times one of a state row
         self.weight = 0.01 * biped.total_mass * GRAVITY
 
-    def set_state(self, state: PlantState) -> None:
-        """Measure: phase, V (swing ankle behind or past the stance ankle), w22 (eq. 8)."""
+    def set_state(self, state: PlantState, disturbance: np.ndarray | None = None) -> None:
+        """Measure: phase, V (swing ankle behind or past the stance ankle), w22 (eq. 8);
+        ``disturbance``: the estimated external generalized torque (5,) [N m] the
+        prediction holds (``observer``), or None."""
         self.state = state
         kin = self.biped.kinematics(state.q, state.v)
         self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
         self.measured_com_x = float(kin.com[0])
         self.w22 = self.config.w22(self.measured_com_x)
         self.approach_rows = None
-        self.push_sensitivity = (self.predictor.push_sensitivity(state.phase, state.q, state.v, state.rear_anchor)
-                                 if self.config.push_margin > 0 else None)
+        self.disturbance = disturbance
+        # (d qdd, d reactions) / d tau_1 here: the push-robust rows' and the observer's
+        self.push_response = self.predictor.push_response(state.phase, state.q, state.v, state.rear_anchor)
         if self.lands:  # faces of the landing impulse's friction cone, P = L v_e, as rows on v_e
             landing, _ = dynamics.impact_impulse_maps(self.biped, state.q)
             mu = self.config.friction_coefficient - self.config.friction_margin
@@ -319,7 +329,7 @@ class HorizonProblem:
         cfg, state = self.config, self.state
         U = np.asarray(U, float)
         rollout = self.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives,
-                                         cfg.predict_touchdown)
+                                         cfg.predict_touchdown, self.disturbance)
         Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
@@ -392,12 +402,15 @@ class HorizonProblem:
             return rows
 
         rows = foot(F[:, :2], dF[:, :2] if d else None, cfg.stance_force_min, T1, dT1)
-        if self.push_sensitivity is not None:  # the first interval's samples, in the measured phase
+        if cfg.push_margin > 0:  # the first interval's samples, in the measured phase
             first = np.flatnonzero(rollout.force_phase[:self.predictor.substeps] == self.state.phase)
             for sign in (1.0, -1.0):
-                pushed = F[first, :2] + sign * cfg.push_margin * self.push_sensitivity[:2]
-                rows += foot(pushed, dF[first, :2] if d else None, cfg.rear_force_min, T1[first],
+                pushed = F[first] + sign * cfg.push_margin * self.push_response[1]
+                rows += foot(pushed[:, :2], dF[first, :2] if d else None, cfg.rear_force_min, T1[first],
                              dT1[first] if d else None)
+                if self.state.phase == Phase.DSP:  # the rear foot must not slip (its friction
+                    # faces; they keep it loaded too, a conservative side of "lifts or holds")
+                    rows += foot(pushed[:, 2:], dF[first, 2:] if d else None, 0.0)[1:]
         if dsp.any():  # the rear foot, at the DSP samples only
             rows += foot(F[dsp, 2:], dF[dsp, 2:] if d else None, cfg.rear_force_min)
         ssp = ~dsp

@@ -162,28 +162,31 @@ class Predictor:
                                                      derivatives)
         return solution.qdd, solution.derivatives, solution.rear_force, solution.rear_force_derivatives
 
-    def push_sensitivity(self, phase: int, q, v, anchor=None) -> np.ndarray:
-        """d contact_force / d tau_1 at (q, v): (4,) [N per N m], columns CONTACT_COLUMNS.
-
-        How the ground reactions move under an extra generalized torque on joint 1 (the
-        push's input, SPEC section 4) at a given state: the accelerations, hence the
-        reactions, are affine in tau, so this holds whatever the torque acting.
+    def push_response(self, phase: int, q, v, anchor=None) -> tuple[np.ndarray, np.ndarray]:
+        """How the state's accelerations and ground reactions move under an extra
+        generalized torque on joint 1 (the push's input, SPEC section 4) at (q, v):
+        (d qdd / d tau_1 (5,) [rad/s^2 per N m], d contact_force / d tau_1 (4,) [N per N m],
+        columns CONTACT_COLUMNS). Both are affine in tau, so this holds whatever torque acts.
         """
         _, partials, _, rear_partials = self._acceleration(phase, q, v, np.zeros(5), anchor, True)
+        da = partials[2][:, 0]
         d_rear = np.zeros(2) if rear_partials is None else rear_partials[2][:, 0]
         points = self.chain.evaluate(np.asarray(q, float)[None], np.asarray(v, float)[None], np.zeros((1, 5)), True)
-        total = self.chain.total_mass * points.acceleration_da[0, self.chain.index("com")] @ partials[2][:, 0]
-        return np.concatenate((total - d_rear, d_rear))
+        total = self.chain.total_mass * points.acceleration_da[0, self.chain.index("com")] @ da
+        return da, np.concatenate((total - d_rear, d_rear))
 
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True,
-                through_impact: bool = True) -> Rollout:
+                through_impact: bool = True, disturbance=None) -> Rollout:
         """Predict from (q0, v0) under U (n_u,) [N m] (see the class).
 
         The loop over substeps holds only what must be sequential (one Pinocchio call and
         the sensitivity recursion per substep); the ground reactions of every force sample
         are then computed at once from the closed-form CoM acceleration (``chain``):
         F = m (a_CoM + g), minus the rear-foot lambda in DSP. From SSP, the horizon crosses
-        a predicted touchdown unless ``through_impact`` is False.
+        a predicted touchdown unless ``through_impact`` is False. ``disturbance`` (5,) [N m]:
+        an external generalized torque acting in the measured phase (held to a predicted
+        impact, none after it); it moves the accelerations and reactions, not the ankle
+        torque T1 of the CoP.
         """
         U = np.asarray(U, float)
         if U.shape != (self.n_u,):
@@ -196,6 +199,7 @@ class Predictor:
         dqs, dvs = (np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))) if derivatives else (None, None)
         samples = _ForceSamples(n_p * n_sub + 1, n_u, derivatives)  # + 1 right after an impact
         impact, baumgarte = None, None
+        external = np.zeros(5) if disturbance is None else np.asarray(disturbance, float)
         watch_touchdown = through_impact and phase == Phase.SSP
         height_a = self._swing_ankle(q, v)[0][1] if watch_touchdown else None  # at the substep's start
         # (d tau / dU, tau) of each move before and after an impact, once per rollout
@@ -205,7 +209,8 @@ class Predictor:
             j = torque_index(i, self.n_c)
             for k in range(n_sub):
                 selection, tau = moves[impact is not None][j]
-                a, da_dU = self._sample(samples, phase, q, v, dq, dv, tau, selection, anchor, baumgarte)
+                a, da_dU = self._sample(samples, phase, q, v, dq, dv, tau, selection, anchor, baumgarte,
+                                        external if impact is None else None)
                 v_b = v + h * a
                 q_b = q + h * v_b
                 if derivatives:
@@ -231,11 +236,12 @@ class Predictor:
         return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, samples.phase[:samples.count], ankle, ankle_dU,
                        impact, height, height_dU)
 
-    def _sample(self, samples, phase, q, v, dq, dv, tau, tau_dU, anchor, baumgarte):
-        """Acceleration at (q, v) under tau (tau_dU: its (5, n_u) derivative), recorded as a
-        force sample."""
+    def _sample(self, samples, phase, q, v, dq, dv, tau, tau_dU, anchor, baumgarte, external=None):
+        """Acceleration at (q, v) under tau (tau_dU: its (5, n_u) derivative) and the external
+        generalized torque, recorded as a force sample."""
         derivatives = dq is not None
-        a, partials, rear, rear_partials = self._acceleration(phase, q, v, tau, anchor, derivatives, baumgarte)
+        acting = tau if external is None else tau + external
+        a, partials, rear, rear_partials = self._acceleration(phase, q, v, acting, anchor, derivatives, baumgarte)
         da_dU = d_rear = None
         if derivatives:
             da_dq, da_dv, da_dtau = partials

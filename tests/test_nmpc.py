@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,7 +15,7 @@ from biped5.errors import ConfigError, SolverError
 from biped5.log import Phase
 from biped5.model import FOOT_LENGTH, double_support_posture, load_model
 from biped5.nmpc import HorizonProblem, NmpcConfig
-from biped5.plant import Plant, PlantState
+from biped5.plant import Plant, PlantConfig, PlantState
 from biped5.prediction import Predictor
 from biped5.slsqp import solve_slsqp
 from biped5.sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
@@ -194,8 +195,12 @@ def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, setting
     reference = slsqp_reference[name]
     check_report(report, problem)
     check_report(reference, problem)
-    if name == "dsp":  # no touchdown in the horizon: a smooth NLP, SLSQP must converge
-        assert reference.status == SolveStatus.CONVERGED, reference.message
+    if name == "dsp":  # no touchdown in the horizon: a smooth NLP, SLSQP must converge, or
+        # stop where its own line search cannot go on ("Positive directional derivative",
+        # its mode 8) at a feasible point (measured with the push-robust rows: violation
+        # 5e-8, merit 1.2e-5 above SQP's)
+        assert (reference.status == SolveStatus.CONVERGED
+                or ("directional derivative" in reference.message and reference.violation <= 1e-6)), reference.message
     assert report.status != SolveStatus.FAILED, report.message
     sqp_merit = solver.merit(problem.evaluate(report.U, derivatives=False))
     slsqp_merit = solver.merit(problem.evaluate(reference.U, derivatives=False))
@@ -367,20 +372,23 @@ def test_sqp_step_never_raises_the_l1_model(biped, states):
 # ------------------------------------------------------------ push-robust contact rows
 @pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
 def test_push_sensitivity_is_the_plants_response_to_a_torque_on_joint_1(biped, states, name):
-    """Predictor.push_sensitivity is d(stance force, rear force)/d tau_1 of the plant's own
+    """Predictor.push_response is d(qdd, stance force, rear force)/d tau_1 of the plant's own
     reactions (exactly linear: central differences of 10 N m)."""
     state = states[name]
     problem = problem_at(biped, state)
     plant = Plant(biped)
     tau = gravity_guess(biped, state)[:5]
 
-    def reactions(d):
+    def response(d):
         measured = plant.measure(state, tau, np.array([d, 0, 0, 0, 0.0]))
-        return np.concatenate((measured["stance_force"], measured["rear_force"]))
+        return np.concatenate((measured["qdd"], measured["stance_force"], measured["rear_force"]))
 
-    numeric = (reactions(10.0) - reactions(-10.0)) / 20.0
-    np.testing.assert_allclose(problem.push_sensitivity, numeric, rtol=1e-7, atol=1e-9)
-    assert problem.push_sensitivity[1] < 0  # a forward push unloads the stance foot
+    numeric = (response(10.0) - response(-10.0)) / 20.0
+    qdd, force = problem.predictor.push_response(state.phase, state.q, state.v, state.rear_anchor)
+    np.testing.assert_allclose(qdd, numeric[:5], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(force, numeric[5:], rtol=1e-7, atol=1e-9)
+    np.testing.assert_array_equal(problem.push_response[1], force)
+    assert force[1] < 0  # a forward push unloads the stance foot
 
 
 @pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
@@ -402,8 +410,9 @@ def test_a_solved_plan_keeps_the_cone_under_a_push_of_push_margin(biped, states,
         reasons = []
         for d in (margin or CONFIG.push_margin, -(margin or CONFIG.push_margin)):
             measured = plant.measure(state, report.U[:5], np.array([d, 0, 0, 0, 0.0]))
+            rear = measured["rear_force"] if state.phase == Phase.DSP else None
             reasons.append(cone_violation(measured["stance_force"], measured["ankle_torque"],
-                                          config.friction_coefficient, FOOT_LENGTH))
+                                          config.friction_coefficient, FOOT_LENGTH, rear))
         outcome[margin] = reasons
     assert outcome[CONFIG.push_margin] == [None, None]
     PUSH_UNSAFE.append(outcome[0.0] != [None, None])
@@ -416,3 +425,29 @@ def test_without_push_rows_some_plan_leaves_the_cone_under_the_push():
     """The check above can fail: with push_margin = 0 a plan at one of the states tips or
     lifts the foot under the same push (so the rows, not luck, keep it)."""
     assert len(PUSH_UNSAFE) == 3 and any(PUSH_UNSAFE)
+
+
+# ------------------------------------------------------------------ push observer
+@pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
+@pytest.mark.parametrize("push", (0.0, 80.0, -150.0))
+def test_observer_finds_a_push_on_joint_1_in_one_control_period(biped, states, name, push):
+    """The plant (RK4, 1 ms) holds the planned torque and a push for one control period;
+    the observer, from the prediction it made (semi-implicit Euler, 10 ms), finds the push
+    within 10 N m (the prediction model's own error), and resets after a phase change."""
+    from biped5.observer import PushObserver
+    from biped5.plant import Push
+
+    state = states[name]
+    problem = problem_at(biped, state)
+    plan = SqpSolver(problem).solve(gravity_guess(biped, state)).U  # a plan that keeps the contacts
+    observer = PushObserver(problem.predictor, CONFIG.dt)
+    observer.expect(state, plan, problem.push_response[0])
+    run = Plant(biped, PlantConfig(contact="ideal")).simulate(
+        lambda t, s: plan[:5], state, CONFIG.dt, pushes=[Push(state.t, 1.0, (push, 0, 0, 0, 0))])
+    assert run.final_state.phase == state.phase and run.final_state.t == pytest.approx(state.t + CONFIG.dt, abs=1e-12)
+    assert observer.estimate(run.final_state)[0] == pytest.approx(push, abs=10.0)
+    assert np.all(observer.disturbance()[1:] == 0)
+    other = dataclasses.replace(run.final_state, phase=Phase.SSP if state.phase == Phase.DSP else Phase.DSP,
+                                rear_anchor=np.zeros(2))
+    observer.expect(run.final_state, plan, problem.push_response[0])
+    assert observer.estimate(other)[0] == 0.0  # not the phase it predicted: no estimate
