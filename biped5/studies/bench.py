@@ -152,7 +152,10 @@ def stats_ms(values) -> dict[str, float]:
 
 def slsqp_tolerance(solver: SqpSolver, phi: float) -> float:
     """SQP's stopping tolerance (predicted merit decrease <= tol (1 + |phi|)) expressed in
-    the units of SLSQP's ftol (its objective is the merit times ``objective_scale(mu)``)."""
+    the units of SLSQP's ftol (its objective is the merit times ``objective_scale(mu)``),
+    phi the merit where the SQP stopped: the same test at the optimum (from the warm
+    start's merit, which holds mu times its violation, SLSQP's ftol was up to 1e3 times
+    looser and it stopped at merits 2-10 times the SQP's, measured)."""
     mu = solver.problem.config.constraint_penalty
     return solver.settings.tolerance * (1.0 + abs(phi)) * objective_scale(mu)
 
@@ -333,20 +336,21 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
     for rec in _bar(states, progress, "solvers (SQP, RTI, SLSQP)"):
         problem.set_state(rec.state)
         phi0 = sqp.merit(problem.evaluate(np.clip(rec.guess, -limit, limit)))
-        tol = slsqp_tol if slsqp_tol is not None else slsqp_tolerance(sqp, phi0)
         t0 = time.perf_counter()
         a = sqp.solve(rec.guess)
         t1 = time.perf_counter()
         b = rti.solve(rec.guess)
         t2 = time.perf_counter()
-        c = solve_slsqp(problem, rec.guess, tolerance=tol)
-        t3 = time.perf_counter()
         merit_sqp = sqp.merit(problem.evaluate(a.U, derivatives=False))
+        tol = slsqp_tol if slsqp_tol is not None else slsqp_tolerance(sqp, merit_sqp)
+        t3 = time.perf_counter()
+        c = solve_slsqp(problem, rec.guess, tolerance=tol)
+        t4 = time.perf_counter()
         merit_slsqp = sqp.merit(problem.evaluate(c.U, derivatives=False))
         merit_rti = sqp.merit(problem.evaluate(b.U, derivatives=False))
         rows.append({
             "phase": rec.state.phase, "t": rec.state.t,
-            "sqp_ms": 1e3 * (t1 - t0), "rti_ms": 1e3 * (t2 - t1), "slsqp_ms": 1e3 * (t3 - t2),
+            "sqp_ms": 1e3 * (t1 - t0), "rti_ms": 1e3 * (t2 - t1), "slsqp_ms": 1e3 * (t4 - t3),
             "sqp_iterations": a.iterations, "sqp_qp_iterations": a.qp_iterations, "sqp_evaluations": a.evaluations,
             "sqp_status": a.status, "slsqp_status": c.status,
             "slsqp_iterations": c.iterations, "merit_sqp": merit_sqp, "merit_slsqp": merit_slsqp,
