@@ -391,40 +391,47 @@ def test_push_sensitivity_is_the_plants_response_to_a_torque_on_joint_1(biped, s
     assert force[1] < 0  # a forward push unloads the stance foot
 
 
-@pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
-def test_a_solved_plan_keeps_the_cone_under_a_push_of_push_margin(biped, states, name):
-    """The torque the controller holds keeps the plant's stance foot in its wrench cone when
-    an unforeseen push of +-push_margin on joint 1 starts now; without the rows it does not
-    (at one of these states at least, checked below)."""
+PUSH_STATES = ("dsp", "ssp_behind", "ssp_passed")
+
+
+@pytest.fixture(scope="module")
+def push_outcomes(biped, states):
+    """{(state, push_margin): [fall reason or None under +D, under -D]}: the plan solved at
+    the state with that push_margin, held by the plant under an unforeseen push of
+    +-D = +-CONFIG.push_margin on joint 1 starting now."""
     from biped5.contact import cone_violation
 
-    state = states[name]
-    plant = Plant(biped)
-    outcome = {}
-    for margin in (CONFIG.push_margin, 0.0):
-        config = NmpcConfig(push_margin=margin)
-        problem = HorizonProblem(biped, config)
-        problem.set_state(state)
-        report = SqpSolver(problem).solve(gravity_guess(biped, state))
-        assert report.violation <= 1e-6  # rows in units of 1 % of the weight
-        reasons = []
-        for d in (margin or CONFIG.push_margin, -(margin or CONFIG.push_margin)):
-            measured = plant.measure(state, report.U[:5], np.array([d, 0, 0, 0, 0.0]))
-            rear = measured["rear_force"] if state.phase == Phase.DSP else None
-            reasons.append(cone_violation(measured["stance_force"], measured["ankle_torque"],
-                                          config.friction_coefficient, FOOT_LENGTH, rear))
-        outcome[margin] = reasons
-    assert outcome[CONFIG.push_margin] == [None, None]
-    PUSH_UNSAFE.append(outcome[0.0] != [None, None])
+    plant, D = Plant(biped), CONFIG.push_margin
+    outcomes = {}
+    for name in PUSH_STATES:
+        state = states[name]
+        for margin in (D, 0.0):
+            config = NmpcConfig(push_margin=margin)
+            problem = HorizonProblem(biped, config)
+            problem.set_state(state)
+            report = SqpSolver(problem).solve(gravity_guess(biped, state))
+            assert report.violation <= 1e-6  # rows in units of 1 % of the weight
+            reasons = []
+            for d in (D, -D):
+                measured = plant.measure(state, report.U[:5], np.array([d, 0, 0, 0, 0.0]))
+                rear = measured["rear_force"] if state.phase == Phase.DSP else None
+                reasons.append(cone_violation(measured["stance_force"], measured["ankle_torque"],
+                                              config.friction_coefficient, FOOT_LENGTH, rear))
+            outcomes[name, margin] = reasons
+    return outcomes
 
 
-PUSH_UNSAFE: list[bool] = []
+@pytest.mark.parametrize("name", PUSH_STATES)
+def test_a_solved_plan_keeps_the_cone_under_a_push_of_push_margin(push_outcomes, name):
+    """The torque the controller holds keeps the plant's feet in their wrench cones when an
+    unforeseen push of +-push_margin on joint 1 starts now."""
+    assert push_outcomes[name, CONFIG.push_margin] == [None, None]
 
 
-def test_without_push_rows_some_plan_leaves_the_cone_under_the_push():
-    """The check above can fail: with push_margin = 0 a plan at one of the states tips or
-    lifts the foot under the same push (so the rows, not luck, keep it)."""
-    assert len(PUSH_UNSAFE) == 3 and any(PUSH_UNSAFE)
+def test_without_push_rows_some_plan_leaves_the_cone_under_the_push(push_outcomes):
+    """The check above can fail: with push_margin = 0 a plan at one of the states tips,
+    lifts or slides a foot under the same push (so the rows, not luck, keep it)."""
+    assert any(push_outcomes[name, 0.0] != [None, None] for name in PUSH_STATES)
 
 
 # ------------------------------------------------------------------ push observer
@@ -447,7 +454,24 @@ def test_observer_finds_a_push_on_joint_1_in_one_control_period(biped, states, n
     assert run.final_state.phase == state.phase and run.final_state.t == pytest.approx(state.t + CONFIG.dt, abs=1e-12)
     assert observer.estimate(run.final_state)[0] == pytest.approx(push, abs=10.0)
     assert np.all(observer.disturbance()[1:] == 0)
-    other = dataclasses.replace(run.final_state, phase=Phase.SSP if state.phase == Phase.DSP else Phase.DSP,
-                                rear_anchor=np.zeros(2))
-    observer.expect(run.final_state, plan, problem.push_response[0])
-    assert observer.estimate(other)[0] == 0.0  # not the phase it predicted: no estimate
+    # a correction from a non-zero estimate: the same push is found again one period on
+    later = run.final_state
+    problem.set_state(later)
+    plan = SqpSolver(problem).solve(plan).U
+    observer.expect(later, plan, problem.push_response[0])
+    run = Plant(biped, PlantConfig(contact="ideal")).simulate(
+        lambda t, s: plan[:5], later, CONFIG.dt, pushes=[Push(later.t, 1.0, (push, 0, 0, 0, 0))])
+    if run.final_state.phase == later.phase:
+        assert observer.estimate(run.final_state)[0] == pytest.approx(push, abs=10.0)
+    # not the state it predicted (other phase, other stance leg, moved stance foot, off the
+    # grid): no estimate
+    due = dataclasses.replace(later, t=later.t + CONFIG.dt)
+    flipped = Phase.SSP if later.phase == Phase.DSP else Phase.DSP
+    for other in (dataclasses.replace(due, phase=flipped, rear_anchor=np.zeros(2)),
+                  dataclasses.replace(due, stance_leg=1 - later.stance_leg),
+                  dataclasses.replace(due, stance_ankle_x=later.stance_ankle_x + 0.3),
+                  dataclasses.replace(due, t=due.t - 0.005)):
+        observer.expect(later, plan, problem.push_response[0])
+        assert observer.estimate(other)[0] == 0.0
+    observer.expect(later, plan, problem.push_response[0])
+    assert observer.estimate(due)[0] != 0.0  # the state it predicted (however wrong): a correction
