@@ -90,7 +90,7 @@ NMPC_FIELDS = {
     "nmpc_cost": float,
     "nmpc_violation": float,  # max constraint violation of the accepted plan
     "nmpc_ms": float,  # wall time of the solve [ms]
-    "nmpc_push_estimate": float,  # the observer's external torque on joint 1 the prediction held [N m]
+    "nmpc_push_estimate": float,  # the observer's external torque on joint 1 [N m] (in the prediction only with estimate_push)
 }
 
 

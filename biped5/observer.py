@@ -12,17 +12,22 @@ d += (r . e) / (dt r . r), r = d qdd / d tau_1 at the state the prediction start
 found in one period, and its end is seen one period later. The estimate acts on joint 1
 only, the push's input (SPEC section 4): in double support a generalized torque is seen
 only through its effect in the 3 free directions, and joint 1 is the prior that makes the
-answer unique (choice C33). Any phase change in between (lift-off, impact, relabelling),
-and a control call off the period's grid (the plant calls the controller at a lift-off),
-resets the estimate to zero: the prediction did not model it.
+answer unique (choice C33).
+
+Where the prediction did not model what happened, there is no correction: a lift-off in
+between, or a control call off the period's grid (the plant calls the controller at a
+lift-off), keeps the estimate as it is (joint 1 is still the same stance ankle); an
+impact (another stance leg or stance foot) resets it to zero.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
+from .errors import ConfigError
 from .plant import PlantState
 from .prediction import Predictor
 
@@ -42,12 +47,16 @@ class PushObserver:
     what the previous control step predicted (``expect``).
 
     Args:
-        predictor: the controller's prediction model. dt: control period [s].
+        predictor: the controller's prediction model (its biped, substeps and Baumgarte
+            gains; the observer predicts one control period with them). dt: control period [s].
         limit: the estimate is clipped to +-limit [N m] (a failed prediction is no push).
     """
 
     def __init__(self, predictor: Predictor, dt: float, limit: float = 1000.0) -> None:
-        self.predictor, self.dt, self.limit = predictor, dt, limit
+        if not (math.isfinite(dt) and dt > 0 and math.isfinite(limit) and limit > 0):
+            raise ConfigError(f"PushObserver needs dt > 0 s and limit > 0 N m, got {dt!r}, {limit!r}")
+        self.predictor = Predictor(predictor.biped, dt, 1, 1, predictor.substeps, predictor.baumgarte)
+        self.dt, self.limit = dt, limit
         self.value = 0.0
         self._expected: _Expectation | None = None
 
@@ -58,11 +67,13 @@ class PushObserver:
     def estimate(self, state: PlantState) -> np.ndarray:
         """Correct the estimate with the state measured now; returns ``disturbance()``."""
         expected, self._expected = self._expected, None
-        if expected is None or abs(state.t - expected.t) > 1e-9 or (
-                expected.phase, expected.stance_leg, expected.stance_ankle_x) != (
-                state.phase, state.stance_leg, state.stance_ankle_x):
-            self.value = 0.0
+        if expected is None:
             return self.disturbance()
+        if (expected.stance_leg, expected.stance_ankle_x) != (state.stance_leg, state.stance_ankle_x):
+            self.value = 0.0  # an impact: another stance ankle
+            return self.disturbance()
+        if abs(state.t - expected.t) > 1e-9 or expected.phase != state.phase:
+            return self.disturbance()  # a lift-off or an off-grid call: not what was predicted
         r = expected.response
         correction = float(r @ (np.asarray(state.v, float) - expected.v)) / (self.dt * float(r @ r))
         self.value = float(np.clip(self.value + correction, -self.limit, self.limit))
@@ -71,10 +82,8 @@ class PushObserver:
     def expect(self, state: PlantState, plan: np.ndarray, response: np.ndarray) -> None:
         """Record what the torque about to be held (the plan's first move) should lead to;
         ``response``: d qdd / d tau_1 at the state (``Predictor.push_response``)."""
-        rollout = self.predictor.rollout(state.phase, state.q, state.v, plan, state.rear_anchor, derivatives=False,
-                                         through_impact=False, disturbance=self.disturbance())
-        if rollout.phase[0] != state.phase:
-            self._expected = None
-            return
+        first_move = np.append(np.asarray(plan, float)[:5], 0.0)  # one interval, no impact
+        rollout = self.predictor.rollout(state.phase, state.q, state.v, first_move, state.rear_anchor,
+                                         derivatives=False, through_impact=False, disturbance=self.disturbance())
         self._expected = _Expectation(state.t + self.dt, state.phase, state.stance_leg, state.stance_ankle_x,
                                       rollout.v[0], response)

@@ -58,8 +58,8 @@ def test_one_point_at_one_state_equals_evaluate(chain):
     for k in range(len(chain.names)):
         for n in range(len(q)):
             position, velocity = chain.point(k, q[n], v[n])
-            np.testing.assert_allclose(position, out.position[n, k], rtol=0, atol=1e-14)
-            np.testing.assert_allclose(velocity, out.velocity[n, k], rtol=0, atol=1e-14)
+            np.testing.assert_array_equal(position, out.position[n, k])  # bit for bit: the walks rely on it
+            np.testing.assert_array_equal(velocity, out.velocity[n, k])
 
 
 def test_derivatives_match_finite_differences(chain):

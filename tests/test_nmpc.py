@@ -463,15 +463,17 @@ def test_observer_finds_a_push_on_joint_1_in_one_control_period(biped, states, n
         lambda t, s: plan[:5], later, CONFIG.dt, pushes=[Push(later.t, 1.0, (push, 0, 0, 0, 0))])
     if run.final_state.phase == later.phase:
         assert observer.estimate(run.final_state)[0] == pytest.approx(push, abs=10.0)
-    # not the state it predicted (other phase, other stance leg, moved stance foot, off the
-    # grid): no estimate
+    # not the state it predicted: after an impact (other stance leg or stance foot) no
+    # estimate; after a lift-off (other phase, same stance ankle) or off the grid, the
+    # estimate is kept as it was, uncorrected
     due = dataclasses.replace(later, t=later.t + CONFIG.dt)
     flipped = Phase.SSP if later.phase == Phase.DSP else Phase.DSP
-    for other in (dataclasses.replace(due, phase=flipped, rear_anchor=np.zeros(2)),
-                  dataclasses.replace(due, stance_leg=1 - later.stance_leg),
-                  dataclasses.replace(due, stance_ankle_x=later.stance_ankle_x + 0.3),
-                  dataclasses.replace(due, t=due.t - 0.005)):
+    for other, expected in ((dataclasses.replace(due, phase=flipped, rear_anchor=np.zeros(2)), 50.0),
+                            (dataclasses.replace(due, t=due.t - 0.005), 50.0),
+                            (dataclasses.replace(due, stance_leg=1 - later.stance_leg), 0.0),
+                            (dataclasses.replace(due, stance_ankle_x=later.stance_ankle_x + 0.3), 0.0)):
+        observer.value = 50.0
         observer.expect(later, plan, problem.push_response[0])
-        assert observer.estimate(other)[0] == 0.0
+        assert observer.estimate(other)[0] == expected
     observer.expect(later, plan, problem.push_response[0])
     assert observer.estimate(due)[0] != 0.0  # the state it predicted (however wrong): a correction
