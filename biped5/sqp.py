@@ -15,7 +15,11 @@ H the Gauss-Newton Hessian of f plus a proximal term rho I. Only when the linear
 constraints cannot be met does it switch to the elastic QP, one slack s_i >= 0 per row of
 the working set, c + A dU <= s, price mu each: the violation goes where it is cheapest
 (one slack for all rows, tried first, let every row be violated as much as the worst
-one: the hip row's 7 mm freed the contact rows too). The step is globalised by a
+one: the hip row's 7 mm freed the contact rows too). That QP is solved on fewer
+variables with the same optimum (choice C34): slacks first only on the rows violated at
+the current iterate, the others hard (dU = 0 stays feasible); a hard row whose multiplier
+exceeds a slack's price would be violated in the full elastic QP, so it gets its slack
+and the QP is solved again. The step is globalised by a
 backtracking (Armijo) line search on the merit; trial points are evaluated without
 derivatives, and derivatives are computed only at the accepted point.
 """
@@ -137,18 +141,21 @@ def _finite(ev: Evaluation) -> bool:
 
 
 def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: float,
-             rows: np.ndarray | None = None, elastic: bool = False) -> QpProblem:
-    """The QP of one SQP iteration at ev, in scaled units: x = dU / TORQUE_SCALE, and with
-    ``elastic`` one slack s_i >= 0 per row (price mu each).
+             rows: np.ndarray | None = None, soft: np.ndarray | None = None) -> QpProblem:
+    """The QP of one SQP iteration at ev, in scaled units: x = dU / TORQUE_SCALE, and in the
+    elastic form (``soft`` given) one slack s_i >= 0 per soft row (price mu each).
 
     The objective is divided by mu / SLACK_PRICE (so a slack's price is 100) and the torques are
     in units of TORQUE_SCALE: unscaled, ProxQP's tolerances act on very different numbers.
-    ``rows`` selects the constraint rows of the working set (default: all).
+    ``rows`` selects the constraint rows of the working set (default: all); ``soft`` the
+    positions, in ``rows``, of the rows that get a slack (None: the hard QP). The slacks
+    come after the torques in x, in the order of ``soft``.
     """
     n_u = ev.U.size
     rows = np.arange(ev.constraint.size) if rows is None else rows
+    n_soft = 0 if soft is None else soft.size
     cost_scale = objective_scale(mu)
-    n = n_u + (rows.size if elastic else 0)
+    n = n_u + n_soft
     H = np.zeros((n, n))
     H[:n_u, :n_u] = cost_scale * TORQUE_SCALE**2 * (ev.cost_hessian() + settings.proximal * np.eye(n_u))
     g = cost_scale * TORQUE_SCALE * ev.cost_gradient()
@@ -156,13 +163,27 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     radius = settings.trust_radius
     l_box = np.maximum(-torque_limit - ev.U, -radius) / TORQUE_SCALE
     u_box = np.minimum(torque_limit - ev.U, radius) / TORQUE_SCALE
-    if elastic:
-        H[n_u:, n_u:] = ELASTIC_CURVATURE * np.eye(rows.size)
-        g = np.append(g, np.full(rows.size, SLACK_PRICE))
-        C = np.hstack((C, -np.eye(rows.size)))
-        l_box, u_box = np.append(l_box, np.zeros(rows.size)), np.append(u_box, np.full(rows.size, INF))
+    if soft is not None:
+        H[n_u:, n_u:] = ELASTIC_CURVATURE * np.eye(n_soft)
+        g = np.append(g, np.full(n_soft, SLACK_PRICE))
+        slack = np.zeros((rows.size, n_soft))
+        slack[soft, np.arange(n_soft)] = -1.0
+        C = np.hstack((C, slack))
+        l_box, u_box = np.append(l_box, np.zeros(n_soft)), np.append(u_box, np.full(n_soft, INF))
     u = -ev.constraint[rows]
     return QpProblem(H, g, C, np.full(u.size, -INF), u, l_box, u_box)
+
+
+def over_priced(solution: QpSolution, soft: np.ndarray, n_rows: int) -> np.ndarray:
+    """Positions of the hard rows of an elastic QP whose multiplier exceeds a slack's price.
+
+    In the elastic QP with a slack on every row, a row's slack is zero exactly when its
+    multiplier is at most SLACK_PRICE (stationarity in s_i: SLACK_PRICE + s_i - z_i = nu_i
+    >= 0). So a solution of the QP with fewer slacks is that QP's solution iff no hard
+    row's multiplier exceeds the price (tolerance 1e-6 relative).
+    """
+    hard = np.setdiff1d(np.arange(n_rows), soft)
+    return hard[solution.z[hard] > SLACK_PRICE * (1 + 1e-6)]
 
 
 class SqpSolver:
@@ -201,23 +222,58 @@ class SqpSolver:
             backend = BACKENDS[self.settings.qp_backend]
             options = {}
             if backend is QpWorkspace:  # ProxQP's own knobs; an optional backend keeps its defaults
-                options = {"max_iter": 3000} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}
+                options = {"max_iter": 300, "max_iter_in": 20} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}
             self._workspaces[key] = backend(n, n_in, eps_abs=self.settings.qp_eps_abs, **options)
         return self._workspaces[key]
 
-    def _solve_rows(self, ev: Evaluation, rows: np.ndarray, elastic_only: bool = False):
-        """Hard-constrained QP on the rows; if it cannot be solved (infeasible linearisation),
-        the elastic QP on the same rows. Returns (dU, QP solution)."""
+    def _solve_hard(self, ev: Evaluation, rows: np.ndarray):
+        """The hard-constrained QP on the rows; the rows left out that its step would violate
+        join the set and it is solved again (twice at most). Returns (dU, QP solution, rows)."""
         cfg = self.problem.config
-        solution = None
-        for elastic in ((True,) if (self._elastic or elastic_only) else (False, True)):
-            qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, elastic)
+        for _ in range(3):
+            qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows)
             self.last_qp = qp
-            solution = self._workspace(qp.n, qp.n_in, elastic).solve_problem(qp)
-            if solution.solved:
-                self._elastic = elastic  # an infeasible linearisation tends to stay so this solve
+            solution = self._workspace(qp.n, qp.n_in, False).solve_problem(qp)
+            dU = TORQUE_SCALE * solution.x[:ev.U.size]
+            if not solution.solved or rows.size == ev.constraint.size:
                 break
-        return TORQUE_SCALE * solution.x[:ev.U.size], solution
+            outside = np.setdiff1d(np.flatnonzero(ev.constraint + ev.constraint_jac @ dU > 1e-9), rows)
+            if outside.size == 0:
+                break
+            rows = np.union1d(rows, outside)
+        return dU, solution, rows
+
+    def _solve_elastic(self, ev: Evaluation, rows: np.ndarray, rounds: int = 12):
+        """The elastic QP on the rows plus every row violated at ev, grown round by round
+        (C34): the slacks sit on the violated rows, the other rows are hard (dU = 0 stays
+        feasible, so every round's QP has a solution). After each solve, a hard row whose
+        multiplier exceeds the slack price gets a slack (``over_priced``: without it the
+        optimum differs from the elastic QP's with a slack on every row), and the rows left
+        out that the step would violate join the set. It stops when neither happens; the
+        last round gives every row of the set its slack. Returns (dU, QP solution, rows)."""
+        cfg = self.problem.config
+        n_u = ev.U.size
+        c = ev.constraint
+        rows = np.union1d(rows, np.flatnonzero(c > 0))
+        soft_rows = np.flatnonzero(c > 0)  # constraint indices, as the set grows
+        for round_ in range(rounds):
+            soft = np.arange(rows.size) if round_ == rounds - 1 else np.searchsorted(rows, soft_rows)
+            qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, soft)
+            self.last_qp = qp
+            solution = self._workspace(qp.n, qp.n_in, True).solve_problem(qp, warm_start=False)
+            dU = TORQUE_SCALE * solution.x[:n_u]
+            if not solution.solved:
+                break
+            more = over_priced(solution, soft, rows.size)
+            outside = np.setdiff1d(np.flatnonzero(c + ev.constraint_jac @ dU > 1e-9), rows)
+            if more.size == 0 and outside.size == 0:
+                break
+            # with the over-priced rows, every row near the price: one at a time, they took
+            # up to 8 rounds (measured)
+            near = np.flatnonzero(solution.z > 0.5 * SLACK_PRICE)
+            soft_rows = np.union1d(soft_rows, rows[np.union1d(more, near)])
+            rows = np.union1d(rows, outside)
+        return dU, solution, rows
 
     def _predicted_decrease(self, ev: Evaluation, dU: np.ndarray) -> float:
         """phi(U) minus the l1 model of the merit after the step dU."""
@@ -231,45 +287,28 @@ class SqpSolver:
 
         Working set: the ``working_rows`` rows closest to active (largest c) enter the QP.
         If the step would violate a row left out, those rows join the set and the QP is
-        solved again (at most twice). The merit and the line search use every row. The
-        elastic QP's step never increases the l1 model (dU = 0 is feasible for it); if the
-        hard QP's does (its trust box or a row left out made it so), the elastic QP on the
-        enlarged set is solved instead.
+        solved again (at most twice). The merit and the line search use every row. If the
+        hard QP has no solution, or its step raises the l1 model (its trust box or a row
+        left out made it so), the elastic QP is solved instead (``_solve_elastic``), on
+        every row if its step still raises the model; an elastic step that holds every
+        row it would violate cannot raise it (dU = 0 is feasible for it).
         """
         n_rows = ev.constraint.size
         k = min(self.settings.working_rows or n_rows, n_rows)
-        order = np.argsort(-ev.constraint, kind="stable")
-        rows = np.sort(order[:k])
-        for _ in range(3):
-            dU, solution = self._solve_rows(ev, rows)
-            if not solution.solved or rows.size == n_rows:
-                break
-            predicted = ev.constraint + ev.constraint_jac @ dU
-            outside = np.setdiff1d(np.flatnonzero(predicted > 1e-9), rows)
-            if outside.size == 0:
-                break
-            rows = np.union1d(rows, outside)
-        decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
-        if solution.solved and decrease < 0 and not self._elastic:
-            dU, solution = self._solve_rows(ev, rows, elastic_only=True)
-            decrease = self._predicted_decrease(ev, dU)
-        if decrease < 0 and rows.size < n_rows:
-            # the l1 model rose through rows outside the working set (more rows violated than
-            # the set holds, e.g. right after a loaded lift-off): a negative decrease is no
-            # convergence. The elastic QP cannot raise the model on the rows it holds (dU = 0
-            # is feasible for it): give it every violated row and every row its step would
-            # violate (at most three rounds), and every row if the model still rises.
-            rows = np.union1d(rows, np.flatnonzero(ev.constraint > 0))
-            for _ in range(3):
-                dU, solution = self._solve_rows(ev, rows, elastic_only=True)
-                outside = np.setdiff1d(np.flatnonzero(ev.constraint + ev.constraint_jac @ dU > 1e-9), rows)
-                if outside.size == 0:
-                    break
-                rows = np.union1d(rows, outside)
-            decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
-            if decrease < 0:
-                dU, solution = self._solve_rows(ev, np.arange(n_rows), elastic_only=True)
+        rows = np.sort(np.argsort(-ev.constraint, kind="stable")[:k])
+        if not self._elastic:
+            dU, solution, rows = self._solve_hard(ev, rows)
+            if solution.solved:
                 decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
+                if decrease >= 0:
+                    return dU, decrease, solution
+        self._elastic = True  # an infeasible linearisation tends to stay so this solve
+        dU, solution, rows = self._solve_elastic(ev, rows)
+        decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
+        if decrease < 0 and rows.size < n_rows:
+            # the l1 model still rose through rows outside the set (C30): every row
+            dU, solution, _ = self._solve_elastic(ev, np.arange(n_rows))
+            decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
         return dU, decrease, solution
 
     def solve(self, U0: np.ndarray) -> SolveReport:
@@ -315,6 +354,10 @@ class SqpSolver:
                 evaluations += 1
                 trial_phi = self.merit(trial)
                 finite = _finite(trial)
+                # below alpha = 1e-3 the step is taken even without a decrease: a predicted
+                # contact event can make the merit jump along every QP step; measured on 30
+                # recorded states, stopping there instead left 2 of them at a merit 8-3000x
+                # higher than the SQP reaches by stepping through the jump
                 if finite and (trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3):
                     break
                 if alpha < 1e-3:  # no finite point along the step: keep the current iterate

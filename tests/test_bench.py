@@ -242,8 +242,10 @@ def test_recorded_qps_are_one_per_sqp_iteration(recorded_qps):
     assert recorded_qps and {r.state_index for r in recorded_qps} <= {0, 1}
     for rec in recorded_qps:
         qp = rec.problem
-        # the hard QP in U alone, or the elastic one with a slack per row of its working set
-        assert qp.H.shape == (qp.n, qp.n) and qp.C.shape == (qp.n_in, qp.n) and qp.n in (rec.n_u, rec.n_u + qp.n_in)
+        # the hard QP in U alone, or the elastic one with a slack on some rows of its set (C34)
+        assert qp.H.shape == (qp.n, qp.n) and qp.C.shape == (qp.n_in, qp.n) and rec.n_u <= qp.n <= rec.n_u + qp.n_in
+        slacks = qp.C[:, rec.n_u:]
+        assert np.all(np.sum(slacks == -1.0, axis=0) == 1) and np.count_nonzero(slacks) == slacks.shape[1]
         assert rec.solution.x.shape == (qp.n,)
 
 

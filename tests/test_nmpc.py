@@ -369,6 +369,29 @@ def test_sqp_step_never_raises_the_l1_model(biped, states):
     assert decrease >= -1e-6 * (1 + abs(solver.merit(ev))), decrease
 
 
+@pytest.mark.parametrize("name", ("dsp", "ssp_passed"))
+def test_elastic_qp_on_fewer_slacks_has_the_full_elastic_optimum(biped, states, name):
+    """C34: the elastic QP solved with slacks on the violated rows first, and on any hard
+    row whose multiplier exceeds the slack price, reaches the optimum of the elastic QP with
+    a slack on every row (its KKT conditions are those of the full QP), on fewer variables."""
+    from biped5.sqp import build_qp
+
+    state = states[name]
+    problem = problem_at(biped, state)
+    U = gravity_guess(biped, state) + np.random.default_rng(7).normal(0.0, 15.0, problem.n_u)
+    ev = problem.evaluate(U)
+    solver = SqpSolver(problem, SqpSettings())
+    rows = np.arange(ev.constraint.size)
+    assert 0 < np.sum(ev.constraint > 0) < rows.size  # some rows violated, not all
+    dU, reduced, _ = solver._solve_elastic(ev, rows)
+    cfg = problem.config
+    full_qp = build_qp(ev, solver.settings, cfg.torque_limit, cfg.constraint_penalty, rows, rows)
+    full = qp_module.QpWorkspace(full_qp.n, full_qp.n_in, eps_abs=1e-10, max_iter=5000).solve_problem(full_qp)
+    assert reduced.solved and full.solved
+    assert reduced.x.size < full.x.size
+    assert np.abs(dU - 100.0 * full.x[:problem.n_u]).max() < 1e-3  # [N m]
+
+
 # ------------------------------------------------------------ push-robust contact rows
 @pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
 def test_push_sensitivity_is_the_plants_response_to_a_torque_on_joint_1(biped, states, name):
