@@ -392,10 +392,11 @@ class HorizonProblem:
 
         def foot(F, dF, floor, T1=None, dT1=None):
             """Rows of one foot from its reactions F (n, 2) (x, normal), dF (n, 2, n_u):
-            the normal force floor, the two friction faces and, with T1, the CoP."""
-            rows = [((floor - F[:, 1]) / W, -dF[:, 1] / W if d else None),
-                    ((F[:, 0] - mu * F[:, 1]) / W, (dF[:, 0] - mu * dF[:, 1]) / W if d else None),
-                    ((-F[:, 0] - mu * F[:, 1]) / W, (-dF[:, 0] - mu * dF[:, 1]) / W if d else None)]
+            the normal force floor (none if ``floor`` is None), the two friction faces and,
+            with T1, the CoP."""
+            rows = [] if floor is None else [((floor - F[:, 1]) / W, -dF[:, 1] / W if d else None)]
+            rows += [((F[:, 0] - mu * F[:, 1]) / W, (dF[:, 0] - mu * dF[:, 1]) / W if d else None),
+                     ((-F[:, 0] - mu * F[:, 1]) / W, (-dF[:, 0] - mu * dF[:, 1]) / W if d else None)]
             if T1 is not None:
                 rows += [((T1 + low * F[:, 1]) / W, (dT1 + low * dF[:, 1]) / W if d else None),
                          ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
@@ -410,7 +411,7 @@ class HorizonProblem:
                              dT1[first] if d else None)
                 if self.state.phase == Phase.DSP:  # the rear foot must not slip (its friction
                     # faces; they keep it loaded too, a conservative side of "lifts or holds")
-                    rows += foot(pushed[:, 2:], dF[first, 2:] if d else None, 0.0)[1:]
+                    rows += foot(pushed[:, 2:], dF[first, 2:] if d else None, None)
         if dsp.any():  # the rear foot, at the DSP samples only
             rows += foot(F[dsp, 2:], dF[dsp, 2:] if d else None, cfg.rear_force_min)
         ssp = ~dsp

@@ -23,11 +23,10 @@ impact (another stance leg or stance foot) resets it to zero.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import is_finite_number, require
 from .plant import PlantState
 from .prediction import Predictor
 
@@ -53,8 +52,9 @@ class PushObserver:
     """
 
     def __init__(self, predictor: Predictor, dt: float, limit: float = 1000.0) -> None:
-        if not (math.isfinite(dt) and dt > 0 and math.isfinite(limit) and limit > 0):
-            raise ConfigError(f"PushObserver needs dt > 0 s and limit > 0 N m, got {dt!r}, {limit!r}")
+        require(is_finite_number(dt) and dt > 0, f"PushObserver dt must be a finite number > 0 [s], got {dt!r}")
+        require(is_finite_number(limit) and limit > 0,
+                f"PushObserver limit must be a finite number > 0 [N m], got {limit!r}")
         self.predictor = Predictor(predictor.biped, dt, 1, 1, predictor.substeps, predictor.baumgarte)
         self.dt, self.limit = dt, limit
         self.value = 0.0

@@ -500,3 +500,12 @@ def test_observer_finds_a_push_on_joint_1_in_one_control_period(biped, states, n
         assert observer.estimate(other)[0] == expected
     observer.expect(later, plan, problem.push_response[0])
     assert observer.estimate(due)[0] != 0.0  # the state it predicted (however wrong): a correction
+
+
+@pytest.mark.parametrize("dt, limit, name", [(0.0, 1000.0, "dt"), (float("nan"), 1000.0, "dt"),
+                                             (0.02, -1.0, "limit"), (0.02, True, "limit")])
+def test_observer_refuses_bad_settings_naming_them(biped, dt, limit, name):
+    from biped5.observer import PushObserver
+
+    with pytest.raises(ConfigError, match=f"PushObserver {name} must be"):
+        PushObserver(HorizonProblem(biped, CONFIG).predictor, dt, limit)
