@@ -56,6 +56,8 @@ SLACK_PRICE = 100.0
 #: with 1e-6 (nearly an LP) ProxQP ran out of iterations on 6 of 141 solves of a 3.5 s
 #: walk; 1 adds 0.5 s^2 to 100 s, immaterial for the small violations it prices.
 ELASTIC_CURVATURE = 1.0
+#: Elastic-QP workspaces an SqpSolver keeps (the newest; ~0.6 MB each at 300 rows).
+ELASTIC_WORKSPACES = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -214,8 +216,14 @@ class SqpSolver:
     def _workspace(self, n: int, n_in: int, elastic: bool) -> QpWorkspace:
         """One workspace per QP size and kind. The hard QP's iterations are capped low: an
         infeasible linearisation ran ProxQP to 100-400 ms before it said so (measured); the
-        elastic QP, always feasible, then solves it."""
+        elastic QP, always feasible, then solves it. Elastic QPs come in many sizes (C34)
+        and are solved cold, which gives the same bits in a new workspace as in a used one
+        (checked on 160 recorded QPs): only the ``ELASTIC_WORKSPACES`` newest are kept."""
         key = (n, n_in, elastic)
+        if elastic and key not in self._workspaces:
+            stale = [k for k in self._workspaces if k[2]]
+            for k in stale[:max(0, len(stale) - ELASTIC_WORKSPACES + 1)]:
+                del self._workspaces[k]  # (dicts keep insertion order: the oldest first)
         if key not in self._workspaces:
             from .qp import BACKENDS
 
@@ -266,8 +274,8 @@ class SqpSolver:
                 break
             more = over_priced(solution, soft, rows.size)
             outside = np.setdiff1d(np.flatnonzero(c + ev.constraint_jac @ dU > 1e-9), rows)
-            if more.size == 0 and outside.size == 0:
-                break
+            if (more.size == 0 and outside.size == 0) or round_ == rounds - 1:
+                break  # (at the cap: the rows this solution saw, so the caller's fallback runs)
             # with the over-priced rows, every row near the price: one at a time, they took
             # up to 8 rounds (measured)
             near = np.flatnonzero(solution.z > 0.5 * SLACK_PRICE)
@@ -291,7 +299,8 @@ class SqpSolver:
         hard QP has no solution, or its step raises the l1 model (its trust box or a row
         left out made it so), the elastic QP is solved instead (``_solve_elastic``), on
         every row if its step still raises the model; an elastic step that holds every
-        row it would violate cannot raise it (dU = 0 is feasible for it).
+        row it would violate can raise it only by its slacks' small curvature term (dU = 0
+        is feasible for it).
         """
         n_rows = ev.constraint.size
         k = min(self.settings.working_rows or n_rows, n_rows)

@@ -390,6 +390,23 @@ def test_elastic_qp_on_fewer_slacks_has_the_full_elastic_optimum(biped, states, 
     assert reduced.solved and full.solved
     assert reduced.x.size < full.x.size
     assert np.abs(dU - 100.0 * full.x[:problem.n_u]).max() < 1e-3  # [N m]
+    # at the round cap it returns the rows its last QP was built on (the caller's fallback
+    # to every row depends on them), from the working set of the 30 largest rows
+    working = np.sort(np.argsort(-ev.constraint)[:30])
+    for rounds in (1, 2):
+        _, _, returned = solver._solve_elastic(ev, working, rounds=rounds)
+        assert solver.last_qp.n_in == returned.size
+
+
+def test_solver_keeps_few_elastic_workspaces(biped, states):
+    from biped5.sqp import ELASTIC_WORKSPACES
+
+    problem = problem_at(biped, states["ssp_passed"])
+    solver = SqpSolver(problem, SqpSettings())
+    for seed in range(6):  # perturbed guesses: elastic QPs of many sizes
+        solver.solve(gravity_guess(biped, states["ssp_passed"]) + np.random.default_rng(seed).normal(0.0, 30.0, problem.n_u))
+    elastic = [key for key in solver._workspaces if key[2]]
+    assert 0 < len(elastic) <= ELASTIC_WORKSPACES
 
 
 # ------------------------------------------------------------ push-robust contact rows
