@@ -188,6 +188,11 @@ def over_priced(solution: QpSolution, soft: np.ndarray, n_rows: int) -> np.ndarr
     return hard[solution.z[hard] > SLACK_PRICE * (1 + 1e-6)]
 
 
+def _violated_outside(ev: Evaluation, dU: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The rows not in ``rows`` that the linearised step dU would violate (c + A dU > 1e-9)."""
+    return np.setdiff1d(np.flatnonzero(ev.constraint + ev.constraint_jac @ dU > 1e-9), rows)
+
+
 class SqpSolver:
     """SQP on one HorizonProblem; one QP workspace per problem size, reused (warm-started
     across SQP iterations and control steps).
@@ -245,7 +250,7 @@ class SqpSolver:
             dU = TORQUE_SCALE * solution.x[:ev.U.size]
             if not solution.solved or rows.size == ev.constraint.size:
                 break
-            outside = np.setdiff1d(np.flatnonzero(ev.constraint + ev.constraint_jac @ dU > 1e-9), rows)
+            outside = _violated_outside(ev, dU, rows)
             if outside.size == 0:
                 break
             rows = np.union1d(rows, outside)
@@ -261,9 +266,8 @@ class SqpSolver:
         last round gives every row of the set its slack. Returns (dU, QP solution, rows)."""
         cfg = self.problem.config
         n_u = ev.U.size
-        c = ev.constraint
-        rows = np.union1d(rows, np.flatnonzero(c > 0))
-        soft_rows = np.flatnonzero(c > 0)  # constraint indices, as the set grows
+        soft_rows = np.flatnonzero(ev.constraint > 0)  # constraint indices, as the set grows
+        rows = np.union1d(rows, soft_rows)
         for round_ in range(rounds):
             soft = np.arange(rows.size) if round_ == rounds - 1 else np.searchsorted(rows, soft_rows)
             qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, soft)
@@ -273,7 +277,7 @@ class SqpSolver:
             if not solution.solved:
                 break
             more = over_priced(solution, soft, rows.size)
-            outside = np.setdiff1d(np.flatnonzero(c + ev.constraint_jac @ dU > 1e-9), rows)
+            outside = _violated_outside(ev, dU, rows)
             if (more.size == 0 and outside.size == 0) or round_ == rounds - 1:
                 break  # (at the cap: the rows this solution saw, so the caller's fallback runs)
             # with the over-priced rows, every row near the price: one at a time, they took
@@ -284,7 +288,10 @@ class SqpSolver:
         return dU, solution, rows
 
     def _predicted_decrease(self, ev: Evaluation, dU: np.ndarray) -> float:
-        """phi(U) minus the l1 model of the merit after the step dU."""
+        """phi(U) minus the l1 model of the merit after the step dU (-inf for a non-finite
+        step: no decrease to take)."""
+        if not np.all(np.isfinite(dU)):
+            return -np.inf
         cfg = self.problem.config
         model_cost = ev.cost() + ev.cost_gradient() @ dU + 0.5 * dU @ (ev.cost_hessian() @ dU)
         model_violation = float(np.maximum(ev.constraint + ev.constraint_jac @ dU, 0).sum())
@@ -308,16 +315,16 @@ class SqpSolver:
         if not self._elastic:
             dU, solution, rows = self._solve_hard(ev, rows)
             if solution.solved:
-                decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
+                decrease = self._predicted_decrease(ev, dU)
                 if decrease >= 0:
                     return dU, decrease, solution
         self._elastic = True  # an infeasible linearisation tends to stay so this solve
         dU, solution, rows = self._solve_elastic(ev, rows)
-        decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
+        decrease = self._predicted_decrease(ev, dU)
         if decrease < 0 and rows.size < n_rows:
             # the l1 model still rose through rows outside the set (C30): every row
             dU, solution, _ = self._solve_elastic(ev, np.arange(n_rows))
-            decrease = self._predicted_decrease(ev, dU) if np.all(np.isfinite(dU)) else -np.inf
+            decrease = self._predicted_decrease(ev, dU)
         return dU, decrease, solution
 
     def solve(self, U0: np.ndarray) -> SolveReport:
