@@ -36,6 +36,10 @@ class NmpcConfig:
         substeps: Euler substeps per dt in the prediction model.
         desired_speed: xd_CoM^d [m/s]. liftoff_offset: dx [m].
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
+        fixed_w22_com_x: fixed mode's constant w22 is eq. 8's value at this CoM position
+            ahead of the stance ankle [m] (choice C16; default the toe, F_L: as urgent
+            throughout V = 2 as adaptive mode is at the edge of the support; 0 gives h e,
+            with which the undisturbed fixed walk let the CoM run 10 mm past the toe and fell).
         fixed_step_length: L_fix of fixed mode [m] (default: the undisturbed adaptive
             walk's step length, as SPEC asks). In fixed mode the swing ankle may not pass
             L_fix, and once past the stance ankle it keeps above the corridor
@@ -107,6 +111,7 @@ class NmpcConfig:
     liftoff_offset: float = 0.02
     mode: str = "adaptive"
     fixed_step_length: float = 0.24
+    fixed_w22_com_x: float = FOOT_LENGTH
     max_step_length: float = 0.42
     w1_dsp: float = 0.001
     w2_dsp: float = 1000.0
@@ -169,6 +174,8 @@ class NmpcConfig:
         require(math.isfinite(self.torso_backoff) and 0 <= self.torso_backoff < self.torso_limit,
              f"torso_backoff must be in [0, torso_limit) rad, got {self.torso_backoff}")
         require(0 < self.hip_min < self.hip_max, f"need 0 < hip_min < hip_max, got {self.hip_min}, {self.hip_max}")
+        require(is_finite_number(self.fixed_w22_com_x) and 0 <= self.fixed_w22_com_x <= FOOT_LENGTH,
+                f"fixed_w22_com_x must be in [0, {FOOT_LENGTH}] m, got {self.fixed_w22_com_x!r}")
         require(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
         require(is_finite_number(self.rear_force_min) and self.rear_force_min >= 0,
              f"rear_force_min must be a finite number >= 0 N, got {self.rear_force_min!r}")
@@ -197,9 +204,9 @@ class NmpcConfig:
 
     def w22(self, com_x: float) -> float:
         """Eq. (8) as printed: h exp((F_L + s) / (F_L + s - x_CoM)), x_CoM from the stance
-        ankle [m] (h e at x_CoM = 0). Fixed mode: the constant h e."""
+        ankle [m] (h e at x_CoM = 0). Fixed mode: the constant eq. (8) at fixed_w22_com_x."""
         if self.mode == "fixed":
-            return self.weight_h * math.e
+            com_x = self.fixed_w22_com_x
         denominator = max(FOOT_LENGTH + self.weight_s - com_x, 1e-3)
         return self.weight_h * math.exp(min((FOOT_LENGTH + self.weight_s) / denominator, 50.0))
 

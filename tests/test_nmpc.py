@@ -262,7 +262,9 @@ def test_adaptive_weight_eq8():
     s = config.weight_s
     assert config.w22(x) == pytest.approx(config.weight_h * math.exp((FOOT_LENGTH + s) / (FOOT_LENGTH + s - x)))
     fixed = NmpcConfig(mode="fixed")
-    assert {fixed.w22(x) for x in xs} == {fixed.w22(0.0)}
+    assert {fixed.w22(x) for x in xs} == {fixed.w22(0.0)}  # constant: no adaptive term
+    assert fixed.w22(0.0) == config.w22(FOOT_LENGTH) == pytest.approx(config.weight_h * math.exp(4.0))
+    assert NmpcConfig(mode="fixed", fixed_w22_com_x=0.0).w22(0.1) == config.w22(0.0)  # the paper's h e
 
 
 # ----------------------------------------------------------------------- fallback

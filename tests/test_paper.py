@@ -52,6 +52,19 @@ def test_ten_steps_undisturbed_within_every_limit(long_walk):
     assert s["impacts_to_ssp"] == 0  # every landing keeps both feet down: a DSP follows
 
 
+def test_fixed_baseline_walks_undisturbed_at_its_step_length():
+    """SPEC: the baseline must walk undisturbed. Fixed mode lands at L_fix and keeps the CoM
+    inside the support area (measured with w22 at h e, C16's old constant: the CoM ran
+    10 mm past the toe at the fourth touchdown and the run fell at 3.14 s)."""
+    config = NmpcConfig(mode="fixed")
+    s = run_walk(WalkConfig(duration=5.0, nmpc=config)).summary
+    assert not s["fell"], s["fall_reason"]
+    steps = np.array(s["step_lengths"])
+    assert steps.size >= 5 and np.all(np.abs(steps - config.fixed_step_length) < 0.01)
+    assert s["com_support_margin_min"] >= 0.0
+    assert s["normal_force_min"]["stance"] >= 0 and s["cop_margin_min"] >= 0
+
+
 def test_swing_foot_path_rises_then_falls_in_every_step(long_walk):
     log = long_walk.log
     height = log.points[:, 5, 1]
