@@ -8,7 +8,6 @@ dynamics run the "ideal" contact mode; tests/test_contact.py covers the physical
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 from pathlib import Path

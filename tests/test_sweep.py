@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from biped5 import NmpcConfig, WalkConfig, run_walk
+from biped5 import WalkConfig, run_walk
 from biped5.cli import main
 from biped5.errors import ConfigError
 from biped5.log import WalkLog
 from biped5.studies import executor, mismatch, push_sweep
-from biped5.studies.push_sweep import GaitCycle, PushCase
+from biped5.studies.push_sweep import PushCase
 
 
 def _events_log(events):

@@ -1,6 +1,5 @@
 """Closed loop: one step of the NMPC walk on the plant, with physical assertions; the CLI."""
 
-import dataclasses
 import json
 import math
 
