@@ -84,6 +84,7 @@ JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
     _walk("walk_ideal", "--duration", "10", "--contact", "ideal", alone=True),
+    _walk("walk_fixed", "--duration", "10", "--mode", "fixed"),
     _walk("speed_0.2", "--duration", "10", "--speed", "0.2"),
     _walk("speed_0.4", "--duration", "10", "--speed", "0.4"),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
@@ -283,6 +284,9 @@ def render_results(jobs: dict) -> str:
         ("contact cone, every 1 ms sample", "(pinned ankles)", _cone(walk), _cone(ideal), "same"),
         ("landings", "-", _landings(walk), _landings(ideal), "same"),
         ("limits (SPEC 3)", "held", _limits(walk), _limits(ideal), "same"),
+        ("undisturbed walk, fixed step (the baseline), 10 s", "-",
+         f"{_outcome(r['walk_fixed'])}, {_steps(r['walk_fixed'])}, CoM margin >= "
+         f"{r['walk_fixed']['com_support_margin_min']:.3f} m", "-", f"`{c['walk_fixed']}`"),
         ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in ("speed_0.2", "speed_0.4")), "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
          _after_push(r["push_adaptive"], 1.46), _after_push(r["push_adaptive_ideal"], 1.46),
@@ -317,6 +321,11 @@ def render_results(jobs: dict) -> str:
               f"rerun): {_outcome(paper)}, steps {', '.join(f'{x:.3f}' for x in paper['step_lengths'])} m, "
               f"{paper['mean_speed']:.3f} m/s."]
     return "\n".join(lines)
+
+
+def bench_iterations_cap(b: dict) -> str:
+    caps = sorted({h["max_iterations"] for h in b["horizon_scaling"] if h["capped"]})
+    return "/".join(str(c) for c in caps) or "-"
 
 
 def render_benchmarks(jobs: dict) -> str:
@@ -358,7 +367,13 @@ def render_benchmarks(jobs: dict) -> str:
               f"chain {100 * p['rollout_and_sensitivities']:.0f} %, Pinocchio dynamics {100 * p['dynamics']:.0f} %, "
               f"QP assembly {100 * p['qp_assembly']:.0f} %. Per solve: {p['calls_per_solve']['qp_step']:.0f} SQP "
               f"iterations, {p['calls_per_solve']['qp_solve']:.0f} QP solves, {p['calls_per_solve']['evaluate']:.0f} "
-              f"evaluations at {p['profiled_ms_per_call']['evaluate']:.1f} ms (profiled).", ""]
+              f"evaluations at {p['profiled_ms_per_call']['evaluate']:.1f} ms (profiled).", "",
+              "Horizon scaling (SQP per solve, median over the states solved; * capped at "
+              f"{bench_iterations_cap(b)} SQP iterations): "
+              + "; ".join(f"n_p {h['n_p']}, n_c {h['n_c']}: {h['median_ms']:.0f} ms{'*' if h['capped'] else ''} "
+                          f"({h['iterations_median']:.0f} it, QPs up to {max(v for v, _ in h['qp_sizes'] or [(0, 0)])} "
+                          f"variables x {max(r for _, r in h['qp_sizes'] or [(0, 0)])} rows)"
+                          for h in b["horizon_scaling"]) + ".", ""]
     k, plant = d["kernel_us"], d["plant_wall_s_per_simulated_s"]
     lines.append(f"`{jobs['bench_dynamics']['command']}` (per-call cost, best of {d['repeat']}): DSP on "
                  f"`pin.constraintDynamics` {k['DSP constrained_acceleration']:.1f} us "

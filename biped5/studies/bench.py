@@ -48,7 +48,7 @@ from ..sqp import TORQUE_SCALE, SolveStatus, SqpSettings, SqpSolver, objective_s
 from .writers import write_json
 
 HORIZONS = (5, 10, 20, 40)
-#: SQP iteration cap for n_c = n_p >= 20 in the full run (a 40 x 40 QP can take seconds).
+#: SQP iteration cap for n_p >= 20 in the full run (an elastic QP there can take seconds).
 LONG_HORIZON_ITERATIONS = 5
 
 
@@ -544,9 +544,11 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
                     progress: bool = False) -> list[dict[str, Any]]:
     """SQP time per solve for each (n_p, n_c) of ``horizon_configs`` on the same states.
 
-    Every configuration solves the same ``per_config`` states (both phases); the largest
-    problems (n_c = n_p >= 20) only the first ``long_horizon_states`` of them, and with
-    ``long_horizon_iterations`` as SQP iteration cap if given. The times come from a plain
+    Every configuration solves the same ``per_config`` states (both phases); the long
+    horizons (n_p >= 20) only the first ``long_horizon_states`` of them, and with
+    ``long_horizon_iterations`` as SQP iteration cap if given: there hundreds of predicted
+    rows are violated at the warm start, so every QP is elastic with 150-600 slacks (at
+    n_p = 40, n_c = 3 one uncapped solve took 100-230 s, 17-20 iterations, measured). The times come from a plain
     pass; the split (``profile_split`` groups, and its old evaluate / qp_assembly /
     qp_solve / rest view) and the QP counts from a second, profiled pass of the same solves.
     """
@@ -555,7 +557,7 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
     configs = horizon_configs(quick)
     for n_p, n_c in _bar(configs, progress, "horizon scaling"):
         config = dataclasses.replace(NmpcConfig(), n_p=n_p, n_c=n_c)
-        large = n_c == n_p and n_p >= 20
+        large = n_p >= 20
         settings = SqpSettings()
         if large and long_horizon_iterations is not None:
             settings = dataclasses.replace(settings, max_iterations=long_horizon_iterations)
