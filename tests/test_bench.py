@@ -219,7 +219,7 @@ def test_adapt_guess_keeps_the_entries_after_the_moves():
 
 def test_horizon_configs():
     full = bench.horizon_configs(quick=False)
-    assert full == [(5, 3), (10, 3), (20, 3), (40, 3), (5, 5), (10, 10), (20, 20), (40, 40)]
+    assert full == [(5, 3), (10, 3), (20, 3), (40, 3), (5, 5), (10, 10), (20, 20)]
     assert bench.horizon_configs(quick=True) == [(5, 3), (10, 3), (20, 3), (5, 5), (10, 10)]
 
 

@@ -15,8 +15,8 @@
    (``biped5.qp_backends``: DAQP, PIQP when installed): time, iterations, failures and
    the torque difference to ProxQP cold [N m];
 3. the closed-loop wall time of the paper scenario and its real-time factor;
-4. the SQP time per solve against the horizon (n_p in {5, 10, 20, 40}, n_c = 3 and
-   n_c = n_p), with the split of each solve (from a second, profiled pass);
+4. the SQP time per solve against the horizon (n_p in {5, 10, 20, 40}, n_c = 3, and
+   n_c = n_p up to 20), with the split of each solve (from a second, profiled pass);
 5. a cProfile split of a batch of SQP solves into dynamics, rollout and sensitivities,
    outputs and constraints, QP assembly, QP solve and the rest.
 
@@ -48,6 +48,8 @@ from ..sqp import TORQUE_SCALE, SolveStatus, SqpSettings, SqpSolver, objective_s
 from .writers import write_json
 
 HORIZONS = (5, 10, 20, 40)
+#: Largest n_p measured with n_c = n_p.
+FULL_HORIZON_MAX = 20
 #: SQP iteration cap for n_p >= 20 in the full run (an elastic QP there can take seconds).
 LONG_HORIZON_ITERATIONS = 5
 
@@ -533,7 +535,9 @@ def _qp_solve_calls(stats: pstats.Stats) -> int:
 
 # ------------------------------------------------------------------ 4. horizon
 def horizon_configs(quick: bool) -> list[tuple[int, int]]:
-    configs = [(n_p, min(3, n_p)) for n_p in HORIZONS] + [(n_p, n_p) for n_p in HORIZONS if n_p != 3]
+    # n_c = n_p only up to FULL_HORIZON_MAX: at 40 x 40 (201 torques) one 5-iteration SQP solve
+    # ran over 8 min (every QP elastic, hundreds of slacks; measured) and the bench never ended
+    configs = [(n_p, min(3, n_p)) for n_p in HORIZONS] + [(n_p, n_p) for n_p in HORIZONS if 3 < n_p <= FULL_HORIZON_MAX]
     if quick:  # skip n_p = 40 and n_c = n_p beyond 10
         configs = [(n_p, n_c) for n_p, n_c in configs if n_p < 40 and (n_c == 3 or n_c <= 10)]
     return list(dict.fromkeys(configs))
