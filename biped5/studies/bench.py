@@ -552,8 +552,8 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
     horizons (n_p >= 20) only the first ``long_horizon_states`` of them, and with
     ``long_horizon_iterations`` as SQP iteration cap if given: there hundreds of predicted
     rows are violated at the warm start, so every QP is elastic with 150-600 slacks (at
-    n_p = 40, n_c = 3 one uncapped solve took 100-230 s, 17-20 iterations, measured). The times come from a plain
-    pass; the split (``profile_split`` groups, and its old evaluate / qp_assembly /
+    n_p = 40, n_c = 3 one uncapped solve took 100-230 s, 17-20 iterations, measured).
+    The times come from a plain pass; the split (``profile_split`` groups, and its old evaluate / qp_assembly /
     qp_solve / rest view) and the QP counts from a second, profiled pass of the same solves.
     """
     base = pick_states(states, per_config)
