@@ -328,6 +328,13 @@ def bench_iterations_cap(b: dict) -> str:
     return "/".join(str(c) for c in caps) or "-"
 
 
+def _horizon_row(h: dict) -> str:
+    """One horizon-scaling entry: time per solve, iterations, the largest QP dimensions."""
+    variables, rows = (max(sizes) for sizes in zip(*h["qp_sizes"])) if h["qp_sizes"] else (0, 0)
+    return (f"n_p {h['n_p']}, n_c {h['n_c']}: {h['median_ms']:.0f} ms{'*' if h['capped'] else ''} "
+            f"({h['iterations_median']:.0f} it, QPs up to {variables} variables x {rows} rows)")
+
+
 def render_benchmarks(jobs: dict) -> str:
     b, d = jobs["bench"]["result"], jobs["bench_dynamics"]["result"]
     q, s, p = b["qp_replay"], b["scenario"], b["profile"]
@@ -370,10 +377,7 @@ def render_benchmarks(jobs: dict) -> str:
               f"evaluations at {p['profiled_ms_per_call']['evaluate']:.1f} ms (profiled).", "",
               "Horizon scaling (SQP per solve, median over the states solved; * capped at "
               f"{bench_iterations_cap(b)} SQP iterations): "
-              + "; ".join(f"n_p {h['n_p']}, n_c {h['n_c']}: {h['median_ms']:.0f} ms{'*' if h['capped'] else ''} "
-                          f"({h['iterations_median']:.0f} it, QPs up to {max(v for v, _ in h['qp_sizes'] or [(0, 0)])} "
-                          f"variables x {max(r for _, r in h['qp_sizes'] or [(0, 0)])} rows)"
-                          for h in b["horizon_scaling"]) + ".", ""]
+              + "; ".join(_horizon_row(h) for h in b["horizon_scaling"]) + ".", ""]
     k, plant = d["kernel_us"], d["plant_wall_s_per_simulated_s"]
     lines.append(f"`{jobs['bench_dynamics']['command']}` (per-call cost, best of {d['repeat']}): DSP on "
                  f"`pin.constraintDynamics` {k['DSP constrained_acceleration']:.1f} us "

@@ -537,7 +537,8 @@ def _qp_solve_calls(stats: pstats.Stats) -> int:
 def horizon_configs(quick: bool) -> list[tuple[int, int]]:
     # n_c = n_p only up to FULL_HORIZON_MAX: at 40 x 40 (201 torques) one 5-iteration SQP solve
     # ran over 8 min (every QP elastic, hundreds of slacks; measured) and the bench never ended
-    configs = [(n_p, min(3, n_p)) for n_p in HORIZONS] + [(n_p, n_p) for n_p in HORIZONS if 3 < n_p <= FULL_HORIZON_MAX]
+    configs = [(n_p, min(3, n_p)) for n_p in HORIZONS]
+    configs += [(n_p, n_p) for n_p in HORIZONS if 3 < n_p <= FULL_HORIZON_MAX]
     if quick:  # skip n_p = 40 and n_c = n_p beyond 10
         configs = [(n_p, n_c) for n_p, n_c in configs if n_p < 40 and (n_c == 3 or n_c <= 10)]
     return list(dict.fromkeys(configs))
@@ -553,8 +554,9 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
     ``long_horizon_iterations`` as SQP iteration cap if given: there hundreds of predicted
     rows are violated at the warm start, so every QP is elastic with 150-600 slacks (at
     n_p = 40, n_c = 3 one uncapped solve took 100-230 s, 17-20 iterations, measured).
-    The times come from a plain pass; the split (``profile_split`` groups, and its old evaluate / qp_assembly /
-    qp_solve / rest view) and the QP counts from a second, profiled pass of the same solves.
+    The times come from a plain pass; the split (``profile_split`` groups, and its old
+    evaluate / qp_assembly / qp_solve / rest view) and the QP counts from a second,
+    profiled pass of the same solves.
     """
     base = pick_states(states, per_config)
     rows = []
