@@ -68,12 +68,16 @@ class NmpcConfig:
             differ: this is the controller's belief).
         friction_margin: the predicted friction ratio is held below mu - this [-].
         cop_margin: the predicted CoP stays this far inside [heel, toe] [m].
-        push_margin: D [N m]; over the first control interval (the torque about to be
-            held, which no later solve can correct) the stance/front foot's cone, with
-            the floor rear_force_min (in DSP also the rear foot's friction faces), also
-            holds under an unforeseen extra torque +-D on joint 1 (the push's input): the
-            reactions F +- D dF/dtau_1, dF/dtau_1 at the measured state
-            (``Predictor.push_response``). 0: off (choice C32).
+        push_margin: D [N m]; over the intervals of the n_c moves (the first, the torque
+            about to be held, which no later solve can correct, and the later ones) the
+            stance/front foot's cone, with the floor rear_force_min (in DSP also the rear
+            foot's friction faces), also holds under an unforeseen extra torque +-D on
+            joint 1 (the push's input): the reactions F +- D dF/dtau_1, dF/dtau_1 at the
+            measured state (``Predictor.push_response``). 0: off (choice C32).
+        push_margin_every_move: the push-robust rows hold under every move, so the plan
+            never counts on a later move it could not hold when its turn comes; false:
+            under the first move only (measured: the plan then put off the acceleration
+            to its later moves, solve after solve, and stalled in double support).
         estimate_push: the prediction holds the external torque on joint 1 estimated from
             the last control period's prediction error (``observer.PushObserver``; the
             estimate is logged either way), to the horizon's end or a predicted impact.
@@ -137,6 +141,7 @@ class NmpcConfig:
     friction_margin: float = 0.1
     cop_margin: float = 0.01
     push_margin: float = 100.0
+    push_margin_every_move: bool = True
     estimate_push: bool = False
     landing_speed_max: float = 0.4
     landing_speed_slope: float = 30.0
@@ -191,6 +196,8 @@ class NmpcConfig:
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
         require(isinstance(self.predict_touchdown, bool), f"predict_touchdown must be true or false, got {self.predict_touchdown!r}")
         require(isinstance(self.estimate_push, bool), f"estimate_push must be true or false, got {self.estimate_push!r}")
+        require(isinstance(self.push_margin_every_move, bool),
+                f"push_margin_every_move must be true or false, got {self.push_margin_every_move!r}")
         require(isinstance(self.liftoff_warm_start, bool), f"liftoff_warm_start must be true or false, got {self.liftoff_warm_start!r}")
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
@@ -410,15 +417,16 @@ class HorizonProblem:
             return rows
 
         rows = foot(F[:, :2], dF[:, :2] if d else None, cfg.stance_force_min, T1, dT1)
-        if cfg.push_margin > 0:  # the first interval's samples, in the measured phase
-            first = np.flatnonzero(rollout.force_phase[:self.predictor.substeps] == self.state.phase)
+        if cfg.push_margin > 0:  # the held moves' samples, in the measured phase
+            moves = self.config.n_c if cfg.push_margin_every_move else 1
+            held = np.flatnonzero(rollout.force_phase[:moves * self.predictor.substeps] == self.state.phase)
             for sign in (1.0, -1.0):
-                pushed = F[first] + sign * cfg.push_margin * self.push_response[1]
-                rows += foot(pushed[:, :2], dF[first, :2] if d else None, cfg.rear_force_min, T1[first],
-                             dT1[first] if d else None)
+                pushed = F[held] + sign * cfg.push_margin * self.push_response[1]
+                rows += foot(pushed[:, :2], dF[held, :2] if d else None, cfg.rear_force_min, T1[held],
+                             dT1[held] if d else None)
                 if self.state.phase == Phase.DSP:  # the rear foot must not slip (its friction
                     # faces; they keep it loaded too, a conservative side of "lifts or holds")
-                    rows += foot(pushed[:, 2:], dF[first, 2:] if d else None, None)
+                    rows += foot(pushed[:, 2:], dF[held, 2:] if d else None, None)
         if dsp.any():  # the rear foot, at the DSP samples only
             rows += foot(F[dsp, 2:], dF[dsp, 2:] if d else None, cfg.rear_force_min)
         ssp = ~dsp
