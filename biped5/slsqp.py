@@ -31,9 +31,10 @@ from .sqp import TORQUE_SCALE, SolveReport, SolveStatus, objective_scale
 def max_rows(problem: HorizonProblem) -> int:
     """An upper bound on the constraint rows of the problem at any U: per output sample
     (state rows), per force sample (contact rows), the impact rows, and the push-robust
-    rows of the first interval (2 signs x 7 rows per force sample)."""
+    rows of the held moves' intervals (2 signs x 7 rows per force sample)."""
     cfg = problem.config
-    return cfg.n_p * 20 + (cfg.n_p * cfg.substeps + 1) * 8 + 8 + 2 * 7 * cfg.substeps
+    held_moves = cfg.n_c if cfg.push_margin_every_move else 1
+    return cfg.n_p * 20 + (cfg.n_p * cfg.substeps + 1) * 8 + 8 + 2 * 7 * cfg.substeps * held_moves
 
 
 def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: int = 500) -> SolveReport:
