@@ -85,8 +85,7 @@ JOBS = (
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
     _walk("walk_ideal", "--duration", "10", "--contact", "ideal", alone=True),
     _walk("walk_fixed", "--duration", "10", "--mode", "fixed"),
-    _walk("speed_0.2", "--duration", "10", "--speed", "0.2"),
-    _walk("speed_0.4", "--duration", "10", "--speed", "0.4"),
+    *(_walk(f"speed_{v}", "--duration", "10", "--speed", v) for v in ("0.15", "0.2", "0.4", "0.45")),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -287,7 +286,7 @@ def render_results(jobs: dict) -> str:
         ("undisturbed walk, fixed step (the baseline), 10 s", "-",
          f"{_outcome(r['walk_fixed'])}, {_steps(r['walk_fixed'])}, CoM margin >= "
          f"{r['walk_fixed']['com_support_margin_min']:.3f} m", "-", f"`{c['walk_fixed']}`"),
-        ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in ("speed_0.2", "speed_0.4")), "-", "as shown"),
+        ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in ("speed_0.15", "speed_0.2", "speed_0.4", "speed_0.45")), "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
          _after_push(r["push_adaptive"], 1.46), _after_push(r["push_adaptive_ideal"], 1.46),
          f"`{c['push_adaptive']}` (`... --contact ideal`)"),

@@ -15,7 +15,7 @@ from biped5.errors import ConfigError, SolverError
 from biped5.log import Phase
 from biped5.model import FOOT_LENGTH, double_support_posture, load_model
 from biped5.nmpc import HorizonProblem, NmpcConfig
-from biped5.plant import Plant, PlantConfig, PlantState
+from biped5.plant import Plant, PlantConfig, PlantState, Push
 from biped5.prediction import Predictor
 from biped5.slsqp import solve_slsqp
 from biped5.sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
@@ -474,6 +474,34 @@ def test_without_push_rows_some_plan_leaves_the_cone_under_the_push(push_outcome
     """The check above can fail: with push_margin = 0 a plan at one of the states tips,
     lifts or slides a foot under the same push (so the rows, not luck, keep it)."""
     assert any(push_outcomes[name, 0.0] != [None, None] for name in PUSH_STATES)
+
+
+def _held_plan_outcomes(biped, state, every_move: bool) -> list:
+    """[fall reason or None] under a push of +D, -D (D = CONFIG.push_margin) on joint 1
+    starting now, while the plant holds the plan's n_c moves one after the other."""
+    config = NmpcConfig(push_margin_every_move=every_move)
+    problem = HorizonProblem(biped, config)
+    problem.set_state(state)
+    plan = SqpSolver(problem).solve(gravity_guess(biped, state)).U
+    moves = plan[:5 * config.n_c].reshape(config.n_c, 5)
+    outcomes = []
+    for d in (CONFIG.push_margin, -CONFIG.push_margin):
+        calls = iter(moves)
+        push = Push(state.t, 1.0, (d, 0.0, 0.0, 0.0, 0.0))
+        run = Plant(biped).simulate(lambda t, s: next(calls), state, config.n_c * config.dt, config.dt, (push,))
+        outcomes.append(run.fall_reason)
+    return outcomes
+
+
+def test_every_move_of_a_dsp_plan_keeps_the_feet_in_their_cones_under_a_push(biped, states):
+    """C32 over every move: the plant holding the whole DSP plan (60 ms, no re-solve) under
+    +-push_margin on joint 1 keeps both feet in their cones; with the rows under the first
+    move only, the later moves lift or slide a foot (the plan counted on moves it could not
+    hold; in the closed loop it then put them off, solve after solve, and stalled). In SSP
+    the rows follow the unpushed prediction, so there a held plan may still tip near the
+    landing; the closed loop re-solves every 20 ms."""
+    assert _held_plan_outcomes(biped, states["dsp"], every_move=True) == [None, None]
+    assert _held_plan_outcomes(biped, states["dsp"], every_move=False) != [None, None]
 
 
 # ------------------------------------------------------------------ push observer
