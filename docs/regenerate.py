@@ -80,12 +80,13 @@ def _limit(name: str, *options: str) -> Job:
     return Job(name, (("biped5", "push-limit", *options, "--json", "{json}"),))
 
 
+SPEED_JOBS = ("speed_0.15", "speed_0.2", "speed_0.4", "speed_0.45")  # the range, ends and inside
 JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
     _walk("walk_ideal", "--duration", "10", "--contact", "ideal", alone=True),
     _walk("walk_fixed", "--duration", "10", "--mode", "fixed"),
-    *(_walk(f"speed_{v}", "--duration", "10", "--speed", v) for v in ("0.15", "0.2", "0.4", "0.45")),
+    *(_walk(name, "--duration", "10", "--speed", name.split("_")[1]) for name in SPEED_JOBS),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -105,7 +106,10 @@ JOBS = (
         ("ablation_D6", ("--speed", "0.4", "--config", "docs/ablations/d6_no_stance_floor.toml")),
         ("ablation_C24", ("--config", "docs/ablations/c24_no_touchdown_prediction.toml")),
         ("ablation_C31", ("--speed", "0.2", "--config", "docs/ablations/c31_no_liftoff_warm_start.toml")),
-        ("ablation_C32", ("--push-torque", "100", "--config", "docs/ablations/c32_no_push_margin.toml")))),
+        ("ablation_C32", ("--push-torque", "100", "--config", "docs/ablations/c32_no_push_margin.toml")),
+        ("push_back_100", ("--push-torque", "-100", "--push-start", "1.294")),
+        ("ablation_C32_moves", ("--push-torque", "-100", "--push-start", "1.294",
+                                "--config", "docs/ablations/c32_first_move_only.toml")))),
     Job("long_walk", (("biped5", "long-walk", "--quiet", "--duration", "60", "--json", "{json}"),)),
     Job("mismatch", (("biped5", "mismatch", "--quiet", "--duration", "6", "--json", "{json}"),)),
     Job("figures", (("biped5", "walk", "--quiet", "--duration", "10", "--summary-json", "{json}",
@@ -286,7 +290,7 @@ def render_results(jobs: dict) -> str:
         ("undisturbed walk, fixed step (the baseline), 10 s", "-",
          f"{_outcome(r['walk_fixed'])}, {_steps(r['walk_fixed'])}, CoM margin >= "
          f"{r['walk_fixed']['com_support_margin_min']:.3f} m", "-", f"`{c['walk_fixed']}`"),
-        ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in ("speed_0.15", "speed_0.2", "speed_0.4", "speed_0.45")), "-", "as shown"),
+        ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in SPEED_JOBS), "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
          _after_push(r["push_adaptive"], 1.46), _after_push(r["push_adaptive_ideal"], 1.46),
          f"`{c['push_adaptive']}` (`... --contact ideal`)"),
@@ -425,6 +429,8 @@ ABLATIONS = (  # job, what is switched off, the run it is compared with
     ("ablation_C31", "C31 off at 0.2 m/s: `liftoff_warm_start = false`", "speed_0.2"),
     ("ablation_D6", "D6 off at 0.4 m/s: `stance_force_min = 20`", "speed_0.4"),
     ("ablation_C32", "C32 off under a 100 N m push at 1.46 s: `push_margin = 0`", "push_100"),
+    ("ablation_C32_moves", "C32 under the first move only, -100 N m push at 1.294 s (early in the single support): "
+                           "`push_margin_every_move = false`", "push_back_100"),
 )
 
 
