@@ -67,6 +67,17 @@ def build_from_options(build, fields_to_flags: dict[str, str]):
         raise ConfigError(option_names(str(error), fields_to_flags)) from None
 
 
+def study_base(args):
+    """A study's ``--config`` and ``--contact``: (the config file's WalkConfig or None, the
+    contact model its runs use, that config as a JSON-able dict for the report or None)."""
+    from .config_io import load_config
+    from .scenario import config_dict
+
+    base = load_config(args.config) if args.config is not None else None
+    contact = args.contact or (base.plant.contact if base is not None else "physical")
+    return base, contact, config_dict(base) if base is not None else None
+
+
 def finite_positive(text: str) -> float:
     """argparse type: a finite number > 0."""
     try:
@@ -230,24 +241,23 @@ def cmd_config(args) -> int:
 
 
 def cmd_push_limit(args) -> int:
-    from .nmpc import NmpcConfig
     from .outputs import check_output, write_text
-    from .plant import PlantConfig
-    from .scenario import WalkConfig, largest_survivable_push
+    from .scenario import largest_survivable_push, study_config
 
+    base, contact, settings = study_base(args)
     config = build_from_options(
-        lambda: WalkConfig(duration=args.duration, push_torque=args.sign * 1.0, push_start=args.push_start,
-                           push_duration=args.push_duration, nmpc=NmpcConfig(mode=args.mode),
-                           plant=PlantConfig(contact=args.contact)),
+        lambda: study_config(base, args.mode, contact, duration=args.duration, push_torque=args.sign * 1.0,
+                             push_start=args.push_start, push_duration=args.push_duration),
         {"duration": "--duration", "push_start": "--push-start", "push_duration": "--push-duration"})
     check_output(args.json, "--json")
     best, runs = largest_survivable_push(config, args.high, args.tolerance)
     for magnitude, fell in runs:
         print(f"  {args.sign * magnitude:8.1f} N m: {'fell' if fell else 'walked'}")
-    print(f"{args.mode}, {args.contact} contact: largest survived push {args.sign * best:.1f} N m "
+    print(f"{args.mode}, {contact} contact: largest survived push {args.sign * best:.1f} N m "
           f"(onset {args.push_start} s, {args.push_duration} s long, within {args.tolerance} N m)")
     if args.json:
-        report = {"mode": args.mode, "contact": args.contact, "sign": args.sign, "push_start": args.push_start,
+        report = {"mode": args.mode, "contact": contact, "config": settings,
+                  "sign": args.sign, "push_start": args.push_start,
                   "push_duration": args.push_duration, "tolerance": args.tolerance, "high": args.high,
                   "largest_survived": args.sign * best,
                   "runs": [{"torque": args.sign * m, "fell": fell} for m, fell in runs]}
@@ -333,7 +343,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="upper end of the bisection [N m]")
     limit.add_argument("--tolerance", type=finite_positive, default=25.0, metavar="NM", help="bisection resolution [N m]")
     limit.add_argument("--sign", type=float, choices=(1.0, -1.0), default=1.0, help="+1 forward, -1 backward push")
-    limit.add_argument("--contact", choices=CONTACT_MODES, default="physical", help="plant contact model")
+    limit.add_argument("--contact", choices=CONTACT_MODES, help="plant contact model (default: physical, or the config file's)")
+    limit.add_argument("--config", type=Path, metavar="FILE.toml",
+                       help="TOML file of settings every run starts from (as walk --config); the bisection sets "
+                            "each run's mode, duration and push over it (default: none)")
     limit.add_argument("--json", type=Path, metavar="PATH.json", help="the bisection's runs and result (default: not written)")
     limit.set_defaults(func=cmd_push_limit)
     plot = sub.add_parser("plot", help="replot saved logs (one, or several overlaid)", formatter_class=HelpFormatter)

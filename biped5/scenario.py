@@ -79,6 +79,16 @@ def paper_scenario(mode: str = "adaptive", push: bool = True, **overrides) -> Wa
     return WalkConfig(duration=3.0, push_torque=400.0 if push else 0.0, nmpc=nmpc, **overrides)
 
 
+def study_config(base: WalkConfig | None, mode: str, contact: str | None = None, **fields) -> WalkConfig:
+    """A study's run (sweep, push limit, long walk, mismatch): ``base`` (its ``--config``;
+    None: ``WalkConfig()``) with the foot-placement ``mode``, the plant's ``contact`` model
+    (None: the base's) and WalkConfig ``fields`` (duration [s], push_torque [N m],
+    push_start [s], push_duration [s]) put over it; validated as built."""
+    base = base if base is not None else WalkConfig()
+    plant = base.plant if contact is None else dataclasses.replace(base.plant, contact=contact)
+    return dataclasses.replace(base, nmpc=dataclasses.replace(base.nmpc, mode=mode), plant=plant, **fields)
+
+
 def initial_state(biped: Biped, config: WalkConfig) -> PlantState:
     """DSP at rest in the configured posture, front ankle at x = 0."""
     q = double_support_posture(config.hip_x, config.hip_height, config.feet_apart)

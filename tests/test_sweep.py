@@ -199,3 +199,43 @@ def test_dask_local_executor_runs_a_map():
     with executor.make_executor("local", max_workers=1) as pool:
         out = executor.run_parallel(dict, [[("x", 1)], [("x", 2)]], pool, progress=False)
     assert sorted(r["x"] for r in out) == [1, 2]
+
+
+# ------------------------------------------------------------------ --config in studies
+SETTINGS = "[nmpc]\npush_margin = 150.0\nn_p = 8\n[plant]\ncontact = \"ideal\"\n"
+
+
+def test_a_study_config_reaches_every_run_and_the_study_sets_the_rest(tmp_path):
+    """The sweep's and the mismatch's runs start from --config's settings, with the case's
+    mode, contact, duration and push over them, and walk as the same config walks alone."""
+    from biped5.config_io import load_config
+    from biped5.scenario import study_config
+
+    (tmp_path / "s.toml").write_text(SETTINGS)
+    base = load_config(tmp_path / "s.toml")
+    case = PushCase("fixed", -50.0, 0.05, 0.1, contact="physical", base=base)
+    config = case.walk_config()
+    assert (config.nmpc.push_margin, config.nmpc.n_p, config.nmpc.mode) == (150.0, 8, "fixed")
+    assert (config.plant.contact, config.duration, config.push_torque, config.push_start) == ("physical", 0.1, -50.0, 0.05)
+    assert study_config(base, "adaptive").plant.contact == "ideal"  # no contact given: the file's
+    ran = push_sweep.run_case(case)
+    direct = run_walk(config).summary
+    default = run_walk(PushCase("fixed", -50.0, 0.05, 0.1).walk_config()).summary
+    assert ran["error"] is None and ran["mean_speed"] == direct["mean_speed"]
+    assert default["mean_speed"] != direct["mean_speed"]  # the settings changed the run
+    record = mismatch.run_mismatch_case(mismatch.MismatchCase("nominal", "fixed", 1.0, 1.0, 0.1, "physical", base))
+    unpushed = run_walk(study_config(base, "fixed", "physical", duration=0.1)).summary
+    assert record["error"] is None and record["mean_speed"] == unpushed["mean_speed"]  # nominal plant: the same run
+
+
+def test_study_config_errors_are_named_and_resume_keeps_one_config(tmp_path, capsys):
+    assert main(["push-limit", "--config", str(tmp_path / "nope.toml")]) == 2
+    assert "config file not found" in capsys.readouterr().err
+    (tmp_path / "bad.toml").write_text("[nmpc]\npush_margin = -1.0\n")
+    assert main(["long-walk", "--config", str(tmp_path / "bad.toml"), "--quiet"]) == 2
+    assert "push_margin must be in [0, 1000] N m" in capsys.readouterr().err
+    (tmp_path / "s.toml").write_text(SETTINGS)
+    (tmp_path / "s.json").write_text(json.dumps({"meta": {"contact": "physical", "config": None}, "cases": []}))
+    assert main(["sweep", "--resume", "--json", str(tmp_path / "s.json"), "--out", str(tmp_path),
+                 "--config", str(tmp_path / "s.toml"), "--contact", "physical", "--quiet"]) == 2
+    assert "swept with other settings (--config)" in capsys.readouterr().err

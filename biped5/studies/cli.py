@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli import build_from_options, finite_positive
+from ..cli import build_from_options, finite_positive, study_base
 from ..contact import CONTACT_MODES
 from ..errors import EXIT_INTERRUPTED, ConfigError
 from ..nmpc import MODES
@@ -56,9 +56,13 @@ def _add_parallel_options(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _add_contact_option(parser) -> None:
-    parser.add_argument("--contact", choices=CONTACT_MODES, default="physical",
-                         help="plant contact model (docs/contact.md)")
+def _add_settings_options(parser) -> None:
+    parser.add_argument("--contact", choices=CONTACT_MODES,
+                        help="plant contact model (docs/contact.md) (default: physical, or the config file's)")
+    parser.add_argument("--config", type=Path, metavar="FILE.toml",
+                        help="TOML file of settings every run starts from (as biped5 walk --config: WalkConfig "
+                             "keys, [nmpc] [sqp] [plant] tables); the study sets each run's mode, duration and "
+                             "push over it (default: none)")
 
 
 def _check_workers(args) -> None:
@@ -79,6 +83,7 @@ def cmd_sweep(args) -> int:
                                      args.png or out / "sweep.png")
     for option, path in (("--json", json_path), ("--csv", csv_path), ("--png", png_path), ("--markdown", args.markdown)):
         check_output(path, option)
+    base, contact, settings = study_base(args)
     done: list[dict] = []
     gaits = None
     if args.resume and Path(json_path).is_file():
@@ -87,14 +92,16 @@ def cmd_sweep(args) -> int:
         except (json.JSONDecodeError, UnicodeDecodeError) as error:
             raise ConfigError(f"--resume: {json_path} is not a sweep's JSON ({error})") from None
         earlier = previous.get("meta", {}).get("contact", "ideal")  # sweeps before contact modes: ideal
-        if earlier != args.contact:
-            raise ConfigError(f"--resume: {json_path} holds a '{earlier}' contact sweep, not '{args.contact}'")
+        if earlier != contact:
+            raise ConfigError(f"--resume: {json_path} holds a '{earlier}' contact sweep, not '{contact}'")
+        if previous.get("meta", {}).get("config") != json.loads(json.dumps(settings)):
+            raise ConfigError(f"--resume: {json_path} was swept with other settings (--config) than these")
         done = [r for r in previous.get("cases", []) if not r.get("error")]
         gaits = previous.get("gait")
     with make_executor(args.dask, args.workers) as executor:
         if not gaits or any(m not in gaits for m in args.modes):
             print(f"measuring the undisturbed gait cycle ({', '.join(args.modes)}) ...", file=sys.stderr)
-            cycles = run_parallel(functools.partial(_gait_or_error, contact=args.contact), list(args.modes),
+            cycles = run_parallel(functools.partial(_gait_or_error, contact=contact, base=base), list(args.modes),
                                   executor, progress=False)
             errors = [c["error"] for c in cycles if c.get("error")]
             if errors:
@@ -105,8 +112,9 @@ def cmd_sweep(args) -> int:
             cycle = GaitCycle(**g)
             print(f"{mode}: cycle {cycle.impact:.3f} -> {cycle.next_impact:.3f} s (period {cycle.period:.3f} s, "
                   f"DSP {cycle.dsp_fraction:.0%}), onsets {cycle.onsets(n_dsp, n_ssp)}", file=sys.stderr)
-        cases = build_cases(gaits, torques, n_dsp, n_ssp, args.after, args.push_duration, args.contact)
-        meta = {"kind": "biped5 push sweep", "contact": args.contact, "grid": args.grid, "torques": torques, "dsp_onsets": n_dsp,
+        cases = build_cases(gaits, torques, n_dsp, n_ssp, args.after, args.push_duration, contact, base)
+        meta = {"kind": "biped5 push sweep", "contact": contact, "config": settings, "grid": args.grid,
+                "torques": torques, "dsp_onsets": n_dsp,
                 "ssp_onsets": n_ssp, "push_duration": args.push_duration, "after_push": args.after,
                 "gait": gaits, "executor": "dask " + args.dask if args.dask else f"processes x{args.workers}"}
         start = time.perf_counter()
@@ -126,26 +134,26 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _gait_or_error(mode: str, contact: str = "physical") -> dict:
+def _gait_or_error(mode: str, contact: str = "physical", base=None) -> dict:
     try:
-        return measure_gait(mode, contact=contact)
+        return measure_gait(mode, contact=contact, base=base)
     except Exception as error:
         return {"mode": mode, "error": f"{mode}: {type(error).__name__}: {error}"}
 
 
 def cmd_long_walk(args) -> int:
-    from ..nmpc import NmpcConfig
-    from ..plant import PlantConfig
-    from ..scenario import WalkConfig, run_walk
+    from ..scenario import run_walk, study_config
 
-    config = build_from_options(lambda: WalkConfig(duration=args.duration, nmpc=NmpcConfig(mode=args.mode),
-                                                   plant=PlantConfig(contact=args.contact)), {"duration": "--duration"})
+    base, contact, settings = study_base(args)
+    config = build_from_options(lambda: study_config(base, args.mode, contact, duration=args.duration),
+                                {"duration": "--duration"})
     check_output(args.json, "--json")
     check_output(args.log, "--log")
     start = time.perf_counter()
 
     def save(result) -> dict:
-        report = {"kind": "biped5 long walk", "mode": args.mode, "contact": args.contact,
+        report = {"kind": "biped5 long walk", "mode": args.mode, "contact": contact,
+                  "config": settings,
                   **long_walk_report(result.summary, result.log, args.skip_steps), "wall_s": time.perf_counter() - start}
         if args.json:
             write_json(Path(args.json), report)
@@ -175,12 +183,14 @@ def cmd_mismatch(args) -> int:
     _check_workers(args)
     check_output(args.json, "--json")
     check_output(args.markdown, "--markdown")
-    cases = [MismatchCase(name, mode, mass, inertia, args.duration, args.contact)
+    base, contact, settings = study_base(args)
+    cases = [MismatchCase(name, mode, mass, inertia, args.duration, contact, base)
              for name, mass, inertia in MISMATCH_CASES for mode in args.modes]
     records: list[dict] = []
 
     def save() -> None:
         report = {"kind": "biped5 model mismatch", "duration": args.duration,
+                  "config": settings,
                   "note": "plant: modified model; controller: nominal model", "n_cases": len(cases),
                   "n_done": len(records), "cases": sorted(records, key=lambda r: (r["name"], r["mode"]))}
         if args.json:
@@ -224,7 +234,7 @@ def add_study_subcommands(sub) -> None:
     sweep.add_argument("--markdown", type=Path, metavar="PATH",
                        help="largest survivable push per onset, markdown table (default: not written)")
     sweep.add_argument("--resume", action="store_true", help="keep the finished cases of an existing --json file")
-    _add_contact_option(sweep)
+    _add_settings_options(sweep)
     _add_parallel_options(sweep)
     sweep.set_defaults(func=cmd_sweep)
 
@@ -235,7 +245,7 @@ def add_study_subcommands(sub) -> None:
     long.add_argument("--json", type=Path, metavar="PATH", help="the statistics (default: not written)")
     long.add_argument("--log", type=Path, metavar="PATH.npz", help="the walk's log (default: not written)")
     long.add_argument("--quiet", action="store_true", help="no progress bar")
-    _add_contact_option(long)
+    _add_settings_options(long)
     long.set_defaults(func=cmd_long_walk)
 
     mismatch = sub.add_parser("mismatch", help="plant model != controller model (torso mass, inertias)")
@@ -243,7 +253,7 @@ def add_study_subcommands(sub) -> None:
     mismatch.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2", help="modes to run")
     mismatch.add_argument("--json", type=Path, metavar="PATH", help="every case (default: not written)")
     mismatch.add_argument("--markdown", type=Path, metavar="PATH", help="the table (default: not written)")
-    _add_contact_option(mismatch)
+    _add_settings_options(mismatch)
     _add_parallel_options(mismatch)
     mismatch.set_defaults(func=cmd_mismatch)
 

@@ -10,10 +10,15 @@ import dataclasses
 import math
 import time
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..errors import ConfigError
 from .writers import mode_rank
+
+if TYPE_CHECKING:
+    from ..scenario import WalkConfig
 
 
 def perturbed_biped(torso_mass_scale: float = 1.0, inertia_scale: float = 1.0, urdf: str | None = None):
@@ -66,6 +71,7 @@ class MismatchCase:
     inertia_scale: float
     duration: float
     contact: str = "physical"
+    base: WalkConfig | None = None  # every other setting (``--config``; None: the defaults)
 
 
 def mismatch_record(case: MismatchCase) -> dict:
@@ -76,16 +82,13 @@ def mismatch_record(case: MismatchCase) -> dict:
 
 def run_mismatch_case(case: MismatchCase) -> dict:
     """One mismatch run (plant perturbed, controller nominal); never raises."""
-    from ..nmpc import NmpcConfig
-    from ..plant import PlantConfig
-    from ..scenario import WalkConfig
+    from ..scenario import study_config
 
     record = mismatch_record(case)
     start = time.perf_counter()
     try:
-        plant = perturbed_biped(case.torso_mass_scale, case.inertia_scale)
-        config = WalkConfig(duration=case.duration, nmpc=NmpcConfig(mode=case.mode),
-                            plant=PlantConfig(contact=case.contact))
+        config = study_config(case.base, case.mode, case.contact, duration=case.duration)
+        plant = perturbed_biped(case.torso_mass_scale, case.inertia_scale, config.urdf)
         s = run_with_models(config, plant_biped=plant).summary
     except Exception as error:
         record.update(error=f"{type(error).__name__}: {error}", wall_s=time.perf_counter() - start)

@@ -14,7 +14,7 @@ import dataclasses
 import itertools
 import time
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from ..errors import ConfigError
 from ..nmpc import MODES
 from .executor import run_parallel
 from .writers import mode_rank, write_csv, write_json
+
+if TYPE_CHECKING:
+    from ..scenario import WalkConfig
 
 PUSH_DURATION = 0.2  # [s], the paper's push length
 AFTER_PUSH = 1.5  # [s] simulated after the push ends
@@ -87,13 +90,13 @@ def gait_cycle(log, mode: str, first: int = 0) -> GaitCycle:
     return GaitCycle(mode, float(start), float(between[0]), float(end), length)
 
 
-def measure_gait(mode: str, duration: float = REFERENCE_DURATION, contact: str = "physical") -> dict:
-    """Run the undisturbed walk and return its 1st-to-2nd-impact cycle (JSON-able)."""
-    from ..nmpc import NmpcConfig
-    from ..plant import PlantConfig
-    from ..scenario import WalkConfig, run_walk
+def measure_gait(mode: str, duration: float = REFERENCE_DURATION, contact: str | None = "physical",
+                 base: WalkConfig | None = None) -> dict:
+    """Run the undisturbed walk (``base``, a WalkConfig or None, with ``mode`` and
+    ``contact``; ``scenario.study_config``) and return its 1st-to-2nd-impact cycle (JSON-able)."""
+    from ..scenario import run_walk, study_config
 
-    result = run_walk(WalkConfig(duration=duration, nmpc=NmpcConfig(mode=mode), plant=PlantConfig(contact=contact)))
+    result = run_walk(study_config(base, mode, contact, duration=duration, push_torque=0.0))
     if result.summary["fell"]:
         raise ConfigError(f"the undisturbed {mode} walk fell at {result.summary['fall_time']:.3f} s")
     return dataclasses.asdict(gait_cycle(result.log, mode))
@@ -113,6 +116,7 @@ class PushCase:
     support: str | None = None  # "DSP" or "SSP" in the reference cycle
     slot: str | None = None  # "DSP 2/5": the onset's place in its support phase (compares modes)
     contact: str = "physical"  # the plant's contact mode (PlantConfig.contact)
+    base: WalkConfig | None = None  # every setting not above (``--config``; None: the defaults)
 
     @property
     def phase_label(self) -> str:
@@ -125,18 +129,15 @@ class PushCase:
         return (self.mode, float(self.torque), round(float(self.onset), 6))
 
     def walk_config(self):
-        from ..nmpc import NmpcConfig
-        from ..plant import PlantConfig
-        from ..scenario import WalkConfig
+        from ..scenario import study_config
 
-        return WalkConfig(duration=self.duration, push_torque=float(self.torque), push_start=float(self.onset),
-                          push_duration=self.push_duration, nmpc=NmpcConfig(mode=self.mode),
-                          plant=PlantConfig(contact=self.contact))
+        return study_config(self.base, self.mode, self.contact, duration=self.duration, push_torque=float(self.torque),
+                            push_start=float(self.onset), push_duration=self.push_duration)
 
 
 def build_cases(gaits: dict[str, dict], torques: Sequence[float], n_dsp: int, n_ssp: int,
                 after: float = AFTER_PUSH, push_duration: float = PUSH_DURATION,
-                contact: str = "physical") -> list[PushCase]:
+                contact: str = "physical", base: WalkConfig | None = None) -> list[PushCase]:
     """The grid: for each mode's cycle, n_dsp + n_ssp onsets x torques; run to push end + after."""
     per_mode = []
     for mode, gait in gaits.items():
@@ -148,7 +149,7 @@ def build_cases(gaits: dict[str, dict], torques: Sequence[float], n_dsp: int, n_
             fraction, support = cycle.phase(onset)
             for torque in torques:
                 cases.append(PushCase(mode, float(torque), onset, round(onset + push_duration + after, 3),
-                                      push_duration, round(fraction, 3), support, slot, contact))
+                                      push_duration, round(fraction, 3), support, slot, contact, base))
     # modes interleaved (same slot and torque side by side): a partial sweep still compares them
     return [case for group in itertools.zip_longest(*per_mode) for case in group if case is not None]
 
