@@ -80,13 +80,16 @@ def _limit(name: str, *options: str) -> Job:
     return Job(name, (("biped5", "push-limit", *options, "--json", "{json}"),))
 
 
-SPEED_JOBS = ("speed_0.15", "speed_0.2", "speed_0.4", "speed_0.45")  # the issue's range, ends and inside
+SPEED_JOBS = {  # the issue's range, its ends and inside; the ends also without C32's push margin
+    "speed_0.15": ("--speed", "0.15"), "speed_0.2": ("--speed", "0.2"), "speed_0.4": ("--speed", "0.4"),
+    "speed_0.45": ("--speed", "0.45"), "speed_0.15_no_margin": ("--speed", "0.15", "--push-margin", "0"),
+    "speed_0.45_no_margin": ("--speed", "0.45", "--push-margin", "0")}
 JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
     _walk("walk_ideal", "--duration", "10", "--contact", "ideal", alone=True),
     _walk("walk_fixed", "--duration", "10", "--mode", "fixed"),
-    *(_walk(name, "--duration", "10", "--speed", name.split("_")[1]) for name in SPEED_JOBS),
+    *(_walk(name, "--duration", "10", *options) for name, options in SPEED_JOBS.items()),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
