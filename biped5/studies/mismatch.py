@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-
 from typing import TYPE_CHECKING
 
 import numpy as np
