@@ -220,7 +220,7 @@ def add_study_subcommands(sub) -> None:
                                        "undisturbed walk.")
     sweep.add_argument("--grid", choices=tuple(GRIDS), default="small",
                        help="small: 3 torques x 2 onsets (minutes); paper: +-100..600 N m x 8 onsets")
-    sweep.add_argument("--torques", type=_floats, metavar="T1,T2,...", help="override the grid's torques [N m] (default: the grid's)")
+    sweep.add_argument("--torques", type=_floats, metavar="T1,T2,...", help="override the grid's torques [N m]; a list that starts negative needs =, as in --torques=-200,100 (default: the grid's)")
     sweep.add_argument("--dsp-onsets", type=int, metavar="N", help="onsets inside the DSP (default: the grid's)")
     sweep.add_argument("--ssp-onsets", type=int, metavar="N", help="onsets inside the SSP (default: the grid's)")
     sweep.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2", help="modes to sweep")
