@@ -67,6 +67,16 @@ def build_from_options(build, fields_to_flags: dict[str, str]):
         raise ConfigError(option_names(str(error), fields_to_flags)) from None
 
 
+def add_study_settings_options(parser: argparse.ArgumentParser) -> None:
+    """A study's ``--contact`` and ``--config`` (read back by ``study_base``)."""
+    parser.add_argument("--contact", choices=CONTACT_MODES,
+                        help="plant contact model (docs/contact.md) (default: physical, or the config file's)")
+    parser.add_argument("--config", type=Path, metavar="FILE.toml",
+                        help="TOML file of settings every run starts from (as biped5 walk --config: WalkConfig "
+                             "keys, [nmpc] [sqp] [plant] tables); the study sets each run's mode, duration and "
+                             "push over it (default: none)")
+
+
 def study_base(args):
     """A study's ``--config`` and ``--contact``: (the config file's WalkConfig or None, the
     contact model its runs use, that config as a JSON-able dict for the report or None)."""
@@ -343,10 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="upper end of the bisection [N m]")
     limit.add_argument("--tolerance", type=finite_positive, default=25.0, metavar="NM", help="bisection resolution [N m]")
     limit.add_argument("--sign", type=float, choices=(1.0, -1.0), default=1.0, help="+1 forward, -1 backward push")
-    limit.add_argument("--contact", choices=CONTACT_MODES, help="plant contact model (default: physical, or the config file's)")
-    limit.add_argument("--config", type=Path, metavar="FILE.toml",
-                       help="TOML file of settings every run starts from (as walk --config); the bisection sets "
-                            "each run's mode, duration and push over it (default: none)")
+    add_study_settings_options(limit)
     limit.add_argument("--json", type=Path, metavar="PATH.json", help="the bisection's runs and result (default: not written)")
     limit.set_defaults(func=cmd_push_limit)
     plot = sub.add_parser("plot", help="replot saved logs (one, or several overlaid)", formatter_class=HelpFormatter)

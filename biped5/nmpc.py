@@ -209,6 +209,11 @@ class NmpcConfig:
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be a finite number, got {value!r}")
 
+    @property
+    def push_robust_moves(self) -> int:
+        """How many moves, from the first, the push-robust rows hold under (C32)."""
+        return self.n_c if self.push_margin_every_move else 1
+
     def w22(self, com_x: float) -> float:
         """Eq. (8) as printed: h exp((F_L + s) / (F_L + s - x_CoM)), x_CoM from the stance
         ankle [m] (h e at x_CoM = 0). Fixed mode: the constant eq. (8) at fixed_w22_com_x."""
@@ -418,8 +423,8 @@ class HorizonProblem:
 
         rows = foot(F[:, :2], dF[:, :2] if d else None, cfg.stance_force_min, T1, dT1)
         if cfg.push_margin > 0:  # the held moves' samples, in the measured phase
-            moves = self.config.n_c if cfg.push_margin_every_move else 1
-            held = np.flatnonzero(rollout.force_phase[:moves * self.predictor.substeps] == self.state.phase)
+            held = np.flatnonzero(rollout.force_phase[:cfg.push_robust_moves * self.predictor.substeps]
+                                  == self.state.phase)
             for sign in (1.0, -1.0):
                 pushed = F[held] + sign * cfg.push_margin * self.push_response[1]
                 rows += foot(pushed[:, :2], dF[held, :2] if d else None, cfg.rear_force_min, T1[held],

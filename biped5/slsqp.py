@@ -33,8 +33,7 @@ def max_rows(problem: HorizonProblem) -> int:
     (state rows), per force sample (contact rows), the impact rows, and the push-robust
     rows of the held moves' intervals (2 signs x 7 rows per force sample)."""
     cfg = problem.config
-    held_moves = cfg.n_c if cfg.push_margin_every_move else 1
-    return cfg.n_p * 20 + (cfg.n_p * cfg.substeps + 1) * 8 + 8 + 2 * 7 * cfg.substeps * held_moves
+    return cfg.n_p * 20 + (cfg.n_p * cfg.substeps + 1) * 8 + 8 + 2 * 7 * cfg.substeps * cfg.push_robust_moves
 
 
 def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: int = 500) -> SolveReport:

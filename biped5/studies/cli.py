@@ -14,8 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli import build_from_options, finite_positive, study_base
-from ..contact import CONTACT_MODES
+from ..cli import add_study_settings_options, build_from_options, finite_positive, study_base
 from ..errors import EXIT_INTERRUPTED, ConfigError
 from ..nmpc import MODES
 from ..outputs import check_output
@@ -54,15 +53,6 @@ def _add_parallel_options(parser) -> None:
     parser.add_argument("--workers", type=int, default=2, metavar="N", help="local worker processes")
     parser.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler at ADDRESS, or 'local' for a LocalCluster (default: local processes, --workers)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def _add_settings_options(parser) -> None:
-    parser.add_argument("--contact", choices=CONTACT_MODES,
-                        help="plant contact model (docs/contact.md) (default: physical, or the config file's)")
-    parser.add_argument("--config", type=Path, metavar="FILE.toml",
-                        help="TOML file of settings every run starts from (as biped5 walk --config: WalkConfig "
-                             "keys, [nmpc] [sqp] [plant] tables); the study sets each run's mode, duration and "
-                             "push over it (default: none)")
 
 
 def _check_workers(args) -> None:
@@ -234,7 +224,7 @@ def add_study_subcommands(sub) -> None:
     sweep.add_argument("--markdown", type=Path, metavar="PATH",
                        help="largest survivable push per onset, markdown table (default: not written)")
     sweep.add_argument("--resume", action="store_true", help="keep the finished cases of an existing --json file")
-    _add_settings_options(sweep)
+    add_study_settings_options(sweep)
     _add_parallel_options(sweep)
     sweep.set_defaults(func=cmd_sweep)
 
@@ -245,7 +235,7 @@ def add_study_subcommands(sub) -> None:
     long.add_argument("--json", type=Path, metavar="PATH", help="the statistics (default: not written)")
     long.add_argument("--log", type=Path, metavar="PATH.npz", help="the walk's log (default: not written)")
     long.add_argument("--quiet", action="store_true", help="no progress bar")
-    _add_settings_options(long)
+    add_study_settings_options(long)
     long.set_defaults(func=cmd_long_walk)
 
     mismatch = sub.add_parser("mismatch", help="plant model != controller model (torso mass, inertias)")
@@ -253,7 +243,7 @@ def add_study_subcommands(sub) -> None:
     mismatch.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2", help="modes to run")
     mismatch.add_argument("--json", type=Path, metavar="PATH", help="every case (default: not written)")
     mismatch.add_argument("--markdown", type=Path, metavar="PATH", help="the table (default: not written)")
-    _add_settings_options(mismatch)
+    add_study_settings_options(mismatch)
     _add_parallel_options(mismatch)
     mismatch.set_defaults(func=cmd_mismatch)
 
