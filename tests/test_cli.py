@@ -269,6 +269,40 @@ def test_a_real_ctrl_c_exits_130_with_readable_partial_outputs(tmp_path):
     assert log.n_samples > 0 and log.t[-1] == pytest.approx(summary["stop_time"]) and "KeyboardInterrupt" in log.meta["interrupted"]
 
 
+def test_import_biped5_leaves_pinocchio_unloaded_until_a_name_is_used():
+    """The package's names load on first use, so the command's start-up (``biped5.entry``)
+    is inside its Ctrl-C handler; every public name still resolves."""
+    code = ("import sys, biped5, biped5.entry; light = 'pinocchio' not in sys.modules; "
+            "[getattr(biped5, name) for name in biped5.__all__]; "
+            "print(light, 'pinocchio' in sys.modules, sorted(set(biped5.__all__) - set(dir(biped5))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "True True []"
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        biped5.no_such_name
+
+
+def test_a_ctrl_c_while_the_command_starts_up_is_one_line_and_exit_130(monkeypatch, capsys):
+    """A KeyboardInterrupt raised while ``biped5.entry`` imports the command line (what a
+    Ctrl-C in the first ~0.4 s does) is caught there, as ``cli.main`` catches one in a run."""
+    import builtins
+
+    import biped5.entry
+
+    real_import = builtins.__import__
+
+    def interrupted_import(name, globals=None, locals=None, fromlist=(), level=0):
+        if name == "cli" and level == 1:
+            raise KeyboardInterrupt
+        return real_import(name, globals, locals, fromlist, level)
+
+    monkeypatch.setattr(builtins, "__import__", interrupted_import)
+    assert biped5.entry.main(["config"]) == 130
+    err = capsys.readouterr().err
+    assert err == "biped5: interrupted\n"
+    monkeypatch.setattr(builtins, "__import__", real_import)
+    assert biped5.entry.main(["config"]) == 0 and "[nmpc]" in capsys.readouterr().out
+
+
 def test_walk_view_serves_the_walk_it_just_ran(monkeypatch):
     import biped5.live
 
