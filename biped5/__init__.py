@@ -29,7 +29,13 @@ _EXPORTS = {
     "SqpSettings": "sqp", "SqpSolver": "sqp",
 }
 
-__all__ = sorted([*_EXPORTS, "__version__"])
+__all__ = [  # (a literal list, so linters see the re-exports below; a test holds it to _EXPORTS)
+    "Biped", "Biped5Error", "ConfigError", "HorizonProblem", "ImpactOutcome", "ModelError", "NmpcConfig",
+    "NmpcController", "Plant", "PlantConfig", "PlantState", "PredictedImpact", "Predictor", "Push", "Rollout",
+    "SolverError", "SqpSettings", "SqpSolver", "StateError", "WalkConfig", "WalkLog", "WalkResult", "__version__",
+    "cone_violation", "config_from_log", "config_to_toml", "ground_height", "load_config", "load_model",
+    "paper_scenario", "q_from_theta", "relabel", "run_walk", "summarize", "theta_from_q",
+]
 
 
 def __getattr__(name: str):

@@ -122,6 +122,8 @@ JOBS = (
                    "--png", str(FIGURES / "push_envelope.png")),), alone=True),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
+    Job("solve_classes", (("python", "benchmarks/solve_classes.py", "--duration", "4", "--json", "{json}"),),
+        alone=True),
 )
 
 
@@ -341,6 +343,16 @@ def _horizon_row(h: dict) -> str:
             f"({h['iterations_median']:.0f} it, QPs up to {variables} variables x {rows} rows)")
 
 
+def _benchmark_script(name: str):
+    """benchmarks/NAME.py as a module (the scripts are not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def render_benchmarks(jobs: dict) -> str:
     b, d = jobs["bench"]["result"], jobs["bench_dynamics"]["result"]
     q, s, p = b["qp_replay"], b["scenario"], b["profile"]
@@ -392,6 +404,11 @@ def render_benchmarks(jobs: dict) -> str:
                  f"KKT reference, SSP ABA {k['SSP free_acceleration (ABA)']:.1f} us "
                  f"({k['SSP free_acceleration_derivatives']:.1f} us with derivatives); 1 s of plant simulation "
                  f"{plant['DSP, PD + gravity compensation']:.2f} s wall in DSP, {plant['SSP, zero torque']:.2f} s in SSP.")
+    c, solve_classes = jobs["solve_classes"]["result"], _benchmark_script("solve_classes")
+    lines += ["", f"The closed loop's solves by the state they start from (`{jobs['solve_classes']['command']}`; "
+              "above h_m - backoff: the swing ankle higher than the backed-off bound, C17; "
+              f"near the ground: below {100 * solve_classes.NEAR_GROUND:.0f} cm; plan lands: the solved plan's horizon crosses "
+              "a predicted touchdown):", "", solve_classes.format_table(c)]
     return "\n".join(lines)
 
 

@@ -330,3 +330,30 @@ def test_bench_qp_script_runs(tmp_path, capsys):
     assert json.loads(out.read_text())["backends"]["proxqp_cold"]["failures"] == 0
     with pytest.raises(SystemExit):
         script.main(["--qp", "nope"])
+
+
+def test_solve_classes_script_sorts_every_solve_once(tmp_path, capsys):
+    """benchmarks/solve_classes.py: each solve of a short walk falls in exactly one class by
+    its measured state, and the classes' time shares add up to the NMPC time."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "solve_classes.py"
+    spec = importlib.util.spec_from_file_location("solve_classes", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    cap = 0.088
+    assert script.solve_class(Phase.DSP, 0.05, -0.2, cap) == script.CLASSES[0]
+    assert [script.solve_class(Phase.SSP, z, -0.1, cap) for z in (0.01, 0.05, 0.09)] == list(script.CLASSES[1:4])
+    assert [script.solve_class(Phase.SSP, z, 0.1, cap) for z in (0.05, 0.01)] == list(script.CLASSES[4:6])
+    out = tmp_path / "classes.json"
+    assert script.main(["--duration", "0.6", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    classes = result["classes"]
+    assert sum(c["solves"] for c in classes.values()) == result["solves"] >= 30  # 0.02 s apart, and
+    assert result["unmatched_solves"] == 0  # one more at each phase change
+    assert sum(c["time_share"] for c in classes.values()) == pytest.approx(1.0)
+    assert classes["DSP"]["solves"] >= 15 and any(name.startswith("SSP") for name in classes)
+    assert "| DSP |" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        script.main(["--duration", "-1"])

@@ -277,6 +277,7 @@ def test_import_biped5_leaves_pinocchio_unloaded_until_a_name_is_used():
             "print(light, 'pinocchio' in sys.modules, sorted(set(biped5.__all__) - set(dir(biped5))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "True True []"
+    assert set(biped5.__all__) == set(biped5._EXPORTS) | {"__version__"}
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         biped5.no_such_name
 
