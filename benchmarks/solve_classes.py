@@ -90,10 +90,11 @@ def measure(duration: float, speed: float) -> dict:
 
 def format_table(r: dict) -> str:
     lines = [f"{r['solves']} solves, NMPC {r['nmpc_s']:.1f} s of {r['wall_s']:.1f} s wall "
-             f"({r['duration']} s walk at {r['speed']} m/s{', fell' if r['fell'] else ''})",
+             f"({r['duration']} s walk at {r['speed']} m/s{', fell' if r['fell'] else ''}):", "",
              "| class | solves | time share | median [ms] | median SQP it. | at cap | ended violated | plan lands |",
              "|---|---|---|---|---|---|---|---|"]
-    for name, c in r["classes"].items():
+    for name in (name for name in CLASSES if name in r["classes"]):  # (JSON may sort the keys)
+        c = r["classes"][name]
         lines.append(f"| {name} | {c['solves']} | {100 * c['time_share']:.0f} % | {c['median_ms']:.0f} | "
                      f"{c['median_iterations']:.0f} | {c['at_iteration_cap']} | {c['ended_violated']} | "
                      f"{c['plan_lands'] if name != CLASSES[0] else '-'} |")
