@@ -8,6 +8,7 @@ up is then caught by ``biped5.entry`` like any other (one line, exit 130).
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
@@ -39,10 +40,14 @@ __all__ = [  # (a literal list, so linters see the re-exports below; a test hold
 
 
 def __getattr__(name: str):
+    """A public name, or a submodule (``biped5.log`` after ``import biped5``), on first use."""
     module = _EXPORTS.get(name)
-    if module is None:
+    if module is not None:
+        value = getattr(importlib.import_module(f".{module}", __name__), name)
+    elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
         raise AttributeError(f"module 'biped5' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
     globals()[name] = value  # later look-ups skip this function
     return value
 

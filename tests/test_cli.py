@@ -278,6 +278,9 @@ def test_import_biped5_leaves_pinocchio_unloaded_until_a_name_is_used():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "True True []"
     assert set(biped5.__all__) == set(biped5._EXPORTS) | {"__version__"}
+    code = "import biped5; print(biped5.log.POINT_NAMES[0], biped5.dynamics.__name__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == [biped5.log.POINT_NAMES[0], "biped5.dynamics"]  # submodules as before
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         biped5.no_such_name
 
