@@ -1,9 +1,11 @@
 """Where the closed loop's NMPC time goes, by the part of the gait each solve starts in
 (a script, not a test; issue 10's profile by cause rather than by function).
 
-Usage: python benchmarks/solve_classes.py [--duration S] [--speed M_S] [--json PATH]
+Usage: python benchmarks/solve_classes.py [--duration S] [--speed M_S] [--config FILE.toml] [--json PATH]
 
-Runs the undisturbed walk (``run_walk(WalkConfig(duration, speed))``) and sorts every
+Runs the undisturbed walk (``run_walk(WalkConfig(duration, speed))``; with ``--config``,
+the walk's settings file, as ``biped5 walk --config`` reads it, under the duration and
+speed given) and sorts every
 solve by the measured state it starts from: double support; single support with the
 swing ankle behind the stance ankle (V = 1) near the ground, rising, or above the
 backed-off swing-height bound h_m - backoff (the rows there cannot all hold: C17); with
@@ -16,6 +18,7 @@ single support, solved plans whose horizon crosses a predicted touchdown.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -28,6 +31,8 @@ try:
 except ImportError:  # run from a source checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from biped5.config_io import load_config  # noqa: E402
+from biped5.errors import Biped5Error  # noqa: E402
 from biped5.log import Phase  # noqa: E402
 from biped5.nmpc import NmpcConfig  # noqa: E402
 from biped5.scenario import WalkConfig, run_walk  # noqa: E402
@@ -50,8 +55,11 @@ def solve_class(phase: int, height: float, ahead: float, cap: float) -> str:
     return CLASSES[5] if height < NEAR_GROUND else CLASSES[4]
 
 
-def measure(duration: float, speed: float) -> dict:
-    config = WalkConfig(duration=duration, nmpc=NmpcConfig(desired_speed=speed))
+def measure(duration: float, speed: float | None = None, base: WalkConfig = WalkConfig()) -> dict:
+    """The solve classes of ``base`` walked for ``duration`` [s] at ``speed`` [m/s] (None:
+    base's own)."""
+    nmpc = base.nmpc if speed is None else dataclasses.replace(base.nmpc, desired_speed=speed)
+    config = dataclasses.replace(base, duration=duration, nmpc=nmpc)
     start = time.perf_counter()
     result = run_walk(config)
     wall = time.perf_counter() - start
@@ -83,7 +91,7 @@ def measure(duration: float, speed: float) -> dict:
                          "at_iteration_cap": int(np.sum(iterations >= cap_iterations)),
                          "ended_violated": int(sum(r[3] > VIOLATED for r in mine)),
                          "plan_lands": int(sum(r[4] for r in mine))}
-    return {"duration": duration, "speed": speed, "fell": bool(result.summary["fell"]),
+    return {"duration": duration, "speed": config.nmpc.desired_speed, "fell": bool(result.summary["fell"]),
             "wall_s": wall, "nmpc_s": total / 1e3, "solves": len(rows), "unmatched_solves": len(reports) - len(rows),
             "classes": classes}
 
@@ -104,12 +112,18 @@ def format_table(r: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=4.0, help="simulated time [s]")
-    parser.add_argument("--speed", type=float, default=NmpcConfig().desired_speed, help="desired CoM speed [m/s]")
+    parser.add_argument("--speed", type=float, help="desired CoM speed [m/s] (default: the config's, "
+                        f"{NmpcConfig().desired_speed} without one)")
+    parser.add_argument("--config", type=Path, help="the walk's settings file (biped5 walk --config)")
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
     if not 0 < args.duration <= 600:
         parser.error(f"--duration must be in (0, 600] s, got {args.duration}")
-    result = measure(args.duration, args.speed)
+    try:
+        base = load_config(args.config) if args.config else WalkConfig()
+        result = measure(args.duration, args.speed, base)
+    except (Biped5Error, ValueError) as error:
+        parser.error(str(error))
     print(format_table(result))
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")

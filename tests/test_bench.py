@@ -354,6 +354,11 @@ def test_solve_classes_script_sorts_every_solve_once(tmp_path, capsys):
     assert result["unmatched_solves"] == 0  # one more at each phase change
     assert sum(c["time_share"] for c in classes.values()) == pytest.approx(1.0)
     assert classes["DSP"]["solves"] >= 15 and any(name.startswith("SSP") for name in classes)
-    assert "| DSP |" in capsys.readouterr().out
-    with pytest.raises(SystemExit):
-        script.main(["--duration", "-1"])
+    assert "| DSP |" in capsys.readouterr().out and result["speed"] == 0.3
+    config = tmp_path / "slow.toml"
+    config.write_text("[nmpc]\ndesired_speed = 0.25\n")
+    assert script.main(["--duration", "0.1", "--config", str(config), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["speed"] == 0.25  # the file's settings reach the walk
+    for bad in (["--duration", "-1"], ["--config", str(tmp_path / "none.toml")], ["--speed", "-3"]):
+        with pytest.raises(SystemExit):
+            script.main(bad)
