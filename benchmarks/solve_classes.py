@@ -36,6 +36,7 @@ from biped5.errors import Biped5Error  # noqa: E402
 from biped5.log import Phase  # noqa: E402
 from biped5.nmpc import NmpcConfig  # noqa: E402
 from biped5.scenario import WalkConfig, run_walk  # noqa: E402
+from biped5.studies.bench import sample_after_solve  # noqa: E402
 
 #: swing-ankle height below which a single-support state counts as near the ground [m]
 NEAR_GROUND = 0.03
@@ -68,9 +69,9 @@ def measure(duration: float, speed: float | None = None, base: WalkConfig = Walk
     cap_iterations = config.sqp.max_iterations
     predictor = result.controller.problem.predictor
     rows = []
-    for k, t in enumerate(log.nmpc_time):
-        i = int(np.searchsorted(log.t, t))  # the sample recorded right after the solve: its state
-        if i >= log.n_samples or log.t[i] != t:
+    for k in range(len(log.nmpc_time)):
+        i = sample_after_solve(log, k)
+        if i is None:
             continue
         phase = int(log.nmpc_phase[k])
         swing, stance = log.points[i, 5], log.points[i, 0]

@@ -315,15 +315,21 @@ def test_optional_backend_refuses_a_wrong_size_or_non_finite_qp():
             BACKENDS[name](8, 6).solve_problem(bad)
 
 
-def test_bench_qp_script_runs(tmp_path, capsys):
-    """benchmarks/bench_qp.py (the QP replay alone) on a short recording."""
+def _benchmark_script(name: str):
+    """benchmarks/NAME.py as a module (the scripts are not a package)."""
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_qp.py"
-    spec = importlib.util.spec_from_file_location("bench_qp", path)
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
+    return script
+
+
+def test_bench_qp_script_runs(tmp_path, capsys):
+    """benchmarks/bench_qp.py (the QP replay alone) on a short recording."""
+    script = _benchmark_script("bench_qp")
     out = tmp_path / "replay.json"
     assert script.main(["--states", "2", "--record-duration", "0.2", "--qp", "proxqp", "--json", str(out)]) == 0
     assert "proxqp_warm" in capsys.readouterr().out
@@ -335,13 +341,7 @@ def test_bench_qp_script_runs(tmp_path, capsys):
 def test_solve_classes_script_sorts_every_solve_once(tmp_path, capsys):
     """benchmarks/solve_classes.py: each solve of a short walk falls in exactly one class by
     its measured state, and the classes' time shares add up to the NMPC time."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "solve_classes.py"
-    spec = importlib.util.spec_from_file_location("solve_classes", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = _benchmark_script("solve_classes")
     cap = 0.088
     assert script.solve_class(Phase.DSP, 0.05, -0.2, cap) == script.CLASSES[0]
     assert [script.solve_class(Phase.SSP, z, -0.1, cap) for z in (0.01, 0.05, 0.09)] == list(script.CLASSES[1:4])

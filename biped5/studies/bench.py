@@ -82,6 +82,17 @@ def _bar(iterable, progress: bool, desc: str, total: int | None = None):
     return tqdm(iterable, desc=desc, total=total, leave=False, file=sys.stderr)
 
 
+def sample_after_solve(log, k: int) -> int | None:
+    """Index of the log sample recorded right after solve k: the state that solve started
+    from (same time, same phase), or None if the log holds none (cannot happen with
+    ``Plant.simulate``)."""
+    t = log.nmpc_time[k]
+    i = int(np.searchsorted(log.t, t))
+    if i >= log.n_samples or log.t[i] != t or log.phase[i] != log.nmpc_phase[k]:
+        return None
+    return i
+
+
 def record_states(duration: float, progress: bool = False) -> Recording:
     """Run the undisturbed walk ``run_walk(WalkConfig(duration=duration))`` and return the
     controller's problem state and warm start at every control step."""
@@ -95,14 +106,14 @@ def record_states(duration: float, progress: bool = False) -> Recording:
     n_c = config.nmpc.n_c
     plan = np.zeros(result.controller.problem.n_u)  # replays NmpcController's warm start exactly
     states = []
-    for k, t in enumerate(log.nmpc_time):
+    for k in range(len(log.nmpc_time)):
         guess = shift_plan(plan, n_c)
         report = reports[k]
         failed = report.status == SolveStatus.FAILED or not np.all(np.isfinite(report.U))
         plan = guess if failed else report.U.copy()
-        i = int(np.searchsorted(log.t, t))  # the sample recorded right after the solve
-        if i >= log.n_samples or log.t[i] != t or log.phase[i] != log.nmpc_phase[k]:
-            continue  # no sample of that exact state (cannot happen with Plant.simulate)
+        i = sample_after_solve(log, k)
+        if i is None:
+            continue
         phase = int(log.phase[i])
         anchor = log.points[i, 5] - log.points[i, 0] if phase == Phase.DSP else None
         state = PlantState(float(log.t[i]), phase, log.q[i].copy(), log.v[i].copy(),
