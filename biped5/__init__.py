@@ -11,6 +11,10 @@ import importlib
 import importlib.util
 from typing import TYPE_CHECKING
 
+from . import numerics as _numerics
+
+_numerics.pin_kernels()  # before anything imports numpy: the same last bits on every x86-64 CPU
+
 __version__ = "0.1.0"
 
 #: public name -> the submodule that defines it

@@ -185,10 +185,11 @@ def _write(result, args) -> int:
 
 
 def _warn_versions(args, config) -> None:
-    """--config-from reruns bit for bit only on the versions and the robot file that made
-    the log: say so when either differs."""
+    """--config-from reruns bit for bit only on the versions, the robot file and the
+    numeric kernels (``biped5.numerics``) that made the log: say so when one differs."""
     from .log import WalkLog
     from .model import default_urdf_path
+    from .numerics import numeric_platform
     from .versions import file_sha256, software_versions
 
     meta = WalkLog.read_meta(args.config_from)
@@ -203,6 +204,11 @@ def _warn_versions(args, config) -> None:
     elif logged != now:
         print(f"biped5: note: the log was made with {logged}, this run uses {now}: the walk may differ",
               file=sys.stderr)
+    made_on, here = meta.get("platform"), numeric_platform()
+    if made_on is not None and made_on != here:  # (logs before it recorded none: no note)
+        differs = ", ".join(f"{key} {made_on.get(key)!r} -> {here[key]!r}" for key in here if made_on.get(key) != here[key])
+        print(f"biped5: note: the log was made on other numeric kernels ({differs}; biped5.numerics): "
+              "the walk may differ in its last bits, and then in its gait", file=sys.stderr)
 
 
 def cmd_walk(args) -> int:

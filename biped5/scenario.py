@@ -17,6 +17,7 @@ from .nmpc import NmpcConfig
 from .plant import Plant, PlantConfig, PlantState, Push, require_finite_positive
 from .outputs import write_text
 from .sqp import SolveStatus, SqpSettings
+from .numerics import numeric_platform
 from .versions import file_sha256, software_versions
 
 
@@ -133,7 +134,7 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
                 bar.update(done - bar.n)
     meta = {"mode": config.nmpc.mode, "contact": config.plant.contact, "config": config_dict(config),
             "plant_total_mass": plant_biped.total_mass, "controller_total_mass": biped.total_mass,
-            "versions": software_versions(),
+            "versions": software_versions(), "platform": numeric_platform(),
             "urdf_sha256": file_sha256(biped.urdf_path) if biped.urdf_path is not None else None}
     try:
         result = plant.simulate(controller, initial_state(plant_biped, config), config.duration,
@@ -169,7 +170,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
            "fall_reason": log.meta.get("fall_reason"),
            "interrupted": log.meta.get("interrupted") is not None,  # Ctrl-C or an error mid-run
            "stop_time": float(a["t"][-1]) if log.n_samples else None,  # last sample [s]
-           "versions": log.meta.get("versions")}
+           "versions": log.meta.get("versions"), "platform": log.meta.get("platform")}
     if log.n_samples == 0:  # stopped before the first sample
         return {**run, "duration": 0.0, "step_lengths": [], "step_times": [], "nmpc_solves": 0,
                 "qp_failures": int(qp_failures or 0)}

@@ -146,7 +146,16 @@ def run_job(job: Job, work: Path) -> dict:
             raise RuntimeError(f"{job.name}: `{shlex.join(argv)}` exited {completed.returncode}: {tail}")
     result = json.loads((ROOT / work / f"{job.name}.json").read_text())
     return {"command": job.shown(), "wall_s": round(time.perf_counter() - start, 1), "code": _code_version(),
-            "result": result}
+            "cpu": _cpu(), "result": result}
+
+
+def _cpu() -> str:
+    """The machine the job ran on: its CPU model and, for the last bits, the numeric
+    kernels the ``biped5`` command pins there (``biped5.numerics``)."""
+    from biped5.numerics import X86_V3_FLAGS, cpu_flags, cpu_model
+
+    pinned = "x86-64-v3 kernels" if X86_V3_FLAGS <= cpu_flags() else "its own kernels"
+    return f"{cpu_model()} ({pinned})"
 
 
 def _code_version() -> dict:
@@ -267,6 +276,7 @@ def provenance(jobs: dict) -> str:
     for name, job in sorted(jobs.items()):
         code = job.get("code") or {}
         label = (code.get("commit") or "unknown")[:10] + (" with uncommitted code changes" if code.get("dirty") else "")
+        label += f" on {job['cpu']}" if job.get("cpu") else ""  # (recorded from session 9 on)
         by_commit.setdefault(label, []).append(name)
     if len(by_commit) == 1:
         return f"every job on commit {next(iter(by_commit))}"

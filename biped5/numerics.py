@@ -1,0 +1,128 @@
+"""The same numbers on every x86-64 machine: numpy's and OpenBLAS's kernels fixed before
+numpy loads.
+
+A walk is a chaotic closed loop: a difference in the last bit of one matrix product grows
+into another gait within seconds. Pinocchio and ProxSuite (its portable build, choice C19)
+run the same machine code on every x86-64 CPU, but numpy picks its SIMD loops (AVX2,
+AVX-512) and OpenBLAS its matrix kernels (Haswell, SkylakeX, ...) from the CPU at import.
+So the same code and versions walked differently on two machines (measured: ``biped5 walk
+--duration 10 --speed 0.45 --push-margin 0`` walked 10 s on session 7's machine and falls
+at 1.24 s on an AVX2-only AMD EPYC; here, OpenBLAS's Sandybridge kernels instead of its
+Haswell ones change the 3 s walk's steps in the sixth decimal).
+
+``pin_kernels`` (called by ``import biped5``, before biped5 imports numpy) asks both for
+the x86-64-v3 level (AVX2 + FMA) that every such CPU of the last decade has:
+``OPENBLAS_CORETYPE=Haswell`` and numpy's AVX-512 loops off
+(``NPY_DISABLE_CPU_FEATURES``). It changes nothing where numpy is already imported (import
+biped5 first in a notebook, or set the two variables before Python starts), where the user
+set a variable already (theirs is kept), or on a CPU without AVX2 and FMA. On an AVX2
+machine these are the kernels numpy and OpenBLAS choose anyway. ``numeric_platform`` says
+what a run used; logs record it, and a rerun from a log says when it differs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import platform
+import re
+import sys
+from importlib import metadata
+
+#: The x86-64-v3 CPU flags the pinned kernels need (/proc/cpuinfo names).
+X86_V3_FLAGS = frozenset({"avx2", "fma"})
+#: OpenBLAS's x86-64-v3 kernels (AMD Zen CPUs run the same ones under this name).
+BLAS_CORE = "Haswell"
+#: numpy's AVX-512 dispatch targets: x86-64-v4 levels from numpy 2.4, single features before.
+NUMPY_AVX512 = {True: "X86_V4 AVX512_ICL AVX512_SPR",
+                False: "AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL "
+                       "AVX512_SPR"}
+
+
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags from /proc/cpuinfo (empty where it cannot be read)."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as info:
+            for line in info:
+                if line.startswith("flags"):
+                    return frozenset(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return frozenset()
+
+
+def _numpy_has_x86_levels() -> bool:
+    """Whether the installed numpy names its dispatch targets X86_V3/X86_V4 (2.4 and later)."""
+    try:
+        major, minor = (int(part) for part in re.findall(r"\d+", metadata.version("numpy"))[:2])
+    except (metadata.PackageNotFoundError, ValueError):
+        return True
+    return (major, minor) >= (2, 4)
+
+
+def pin_kernels(environ=None, flags: frozenset[str] | None = None, machine: str | None = None,
+                numpy_loaded: bool | None = None) -> dict[str, str]:
+    """Set OPENBLAS_CORETYPE and NPY_DISABLE_CPU_FEATURES (see the module) unless numpy is
+    imported, the CPU is not x86-64 with AVX2 and FMA, or the variable is set already.
+    The arguments default to this process's (``os.environ``, the CPU's flags, the machine,
+    numpy in ``sys.modules``). Returns the variables this call set (name -> value)."""
+    environ = os.environ if environ is None else environ
+    machine = (platform.machine() if machine is None else machine).lower()
+    flags = cpu_flags() if flags is None else flags
+    numpy_loaded = "numpy" in sys.modules if numpy_loaded is None else numpy_loaded
+    if numpy_loaded or machine not in ("x86_64", "amd64") or not X86_V3_FLAGS <= flags:
+        return {}
+    wanted = {"OPENBLAS_CORETYPE": BLAS_CORE, "NPY_DISABLE_CPU_FEATURES": NUMPY_AVX512[_numpy_has_x86_levels()]}
+    chosen = {name: value for name, value in wanted.items() if name not in environ}
+    environ.update(chosen)
+    return chosen
+
+
+def blas_core() -> str:
+    """The kernel set OpenBLAS runs in this process (e.g. "Haswell"), "unknown" if no
+    OpenBLAS is loaded or it does not say. Loads numpy."""
+    import numpy  # noqa: F401  (loads its OpenBLAS)
+
+    try:
+        with open("/proc/self/maps", encoding="ascii", errors="replace") as maps:
+            libraries = sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps.read())))
+    except OSError:
+        return "unknown"
+    for path in libraries:
+        library = ctypes.CDLL(path)
+        for name in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename", "openblas_get_corename64_",
+                     "openblas_get_corename"):
+            function = getattr(library, name, None)
+            if function is not None:
+                function.restype = ctypes.c_char_p
+                return function().decode("ascii", "replace").strip()
+    return "unknown"
+
+
+def numpy_simd() -> list[str]:
+    """numpy's dispatch targets this process runs (compiled in, present on the CPU, not
+    disabled). Loads numpy."""
+    import numpy
+
+    umath = getattr(numpy, "_core", None) or numpy.core
+    native = umath._multiarray_umath
+    features = getattr(native, "__cpu_features__", {})
+    return [name for name in getattr(native, "__cpu_dispatch__", []) if features.get(name)]
+
+
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo, else the platform module's)."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as info:
+            for line in info:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def numeric_platform() -> dict[str, object]:
+    """What decides a run's last bits besides the versions: the machine, the CPU, OpenBLAS's
+    kernels and numpy's SIMD targets in this process."""
+    return {"machine": platform.machine(), "cpu": cpu_model(), "blas_core": blas_core(), "numpy_simd": numpy_simd()}
