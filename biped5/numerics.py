@@ -23,6 +23,7 @@ what a run used; logs record it, and a rerun from a log says when it differs.
 from __future__ import annotations
 
 import ctypes
+import importlib
 import os
 import platform
 import re
@@ -81,8 +82,7 @@ def pin_kernels(environ=None, flags: frozenset[str] | None = None, machine: str 
 def blas_core() -> str:
     """The kernel set OpenBLAS runs in this process (e.g. "Haswell"), "unknown" if no
     OpenBLAS is loaded or it does not say. Loads numpy."""
-    import numpy  # noqa: F401  (loads its OpenBLAS)
-
+    importlib.import_module("numpy")  # loads its OpenBLAS
     try:
         with open("/proc/self/maps", encoding="ascii", errors="replace") as maps:
             libraries = sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps.read())))

@@ -9,7 +9,6 @@ import sys
 import numpy as np
 import pytest
 
-import biped5
 from biped5.cli import main
 from biped5.log import WalkLog
 from biped5.numerics import BLAS_CORE, X86_V3_FLAGS, cpu_flags, numeric_platform, pin_kernels
