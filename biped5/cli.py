@@ -189,7 +189,7 @@ def _warn_versions(args, config) -> None:
     numeric kernels (``biped5.numerics``) that made the log: say so when one differs."""
     from .log import WalkLog
     from .model import default_urdf_path
-    from .numerics import numeric_platform
+    from .numerics import KERNEL_KEYS, numeric_platform
     from .versions import file_sha256, software_versions
 
     meta = WalkLog.read_meta(args.config_from)
@@ -205,10 +205,12 @@ def _warn_versions(args, config) -> None:
         print(f"biped5: note: the log was made with {logged}, this run uses {now}: the walk may differ",
               file=sys.stderr)
     made_on, here = meta.get("platform"), numeric_platform()
-    if made_on is not None and made_on != here:  # (logs before it recorded none: no note)
-        differs = ", ".join(f"{key} {made_on.get(key)!r} -> {here[key]!r}" for key in here if made_on.get(key) != here[key])
-        print(f"biped5: note: the log was made on other numeric kernels ({differs}; biped5.numerics): "
-              "the walk may differ in its last bits, and then in its gait", file=sys.stderr)
+    if isinstance(made_on, dict):  # (logs before session 9 record none: no note)
+        differs = [f"{key} {made_on.get(key)!r} there, {here[key]!r} here" for key in KERNEL_KEYS
+                   if made_on.get(key) != here[key]]
+        if differs:
+            print(f"biped5: note: the log was made with other numeric kernels ({'; '.join(differs)}): the rerun "
+                  "may differ in its last bits, and then in its gait (docs/model_choices.md C35)", file=sys.stderr)
 
 
 def cmd_walk(args) -> int:

@@ -11,13 +11,15 @@ at 1.24 s on an AVX2-only AMD EPYC; here, OpenBLAS's Sandybridge kernels instead
 Haswell ones change the 3 s walk's steps in the sixth decimal).
 
 ``pin_kernels`` (called by ``import biped5``, before biped5 imports numpy) asks both for
-the x86-64-v3 level (AVX2 + FMA) that every such CPU of the last decade has:
-``OPENBLAS_CORETYPE=Haswell`` and numpy's AVX-512 loops off
+the x86-64-v3 level (AVX2, FMA and the rest of that level) that every such CPU of the last
+decade has: ``OPENBLAS_CORETYPE=Haswell`` and numpy's AVX-512 loops off
 (``NPY_DISABLE_CPU_FEATURES``). It changes nothing where numpy is already imported (import
 biped5 first in a notebook, or set the two variables before Python starts), where the user
-set a variable already (theirs is kept), or on a CPU without AVX2 and FMA. On an AVX2
-machine these are the kernels numpy and OpenBLAS choose anyway. ``numeric_platform`` says
-what a run used; logs record it, and a rerun from a log says when it differs.
+set a variable already (theirs is kept: an empty value turns that pin off), where
+``BIPED5_PIN_KERNELS=0``, or on a CPU whose flags (Linux's /proc/cpuinfo) do not show the
+whole level; elsewhere than Linux x86-64 it never applies. On an AVX2 machine these are
+the kernels numpy and OpenBLAS choose anyway. ``numeric_platform`` says what a run used;
+logs record it, and a rerun from a log says when it differs.
 """
 
 from __future__ import annotations
@@ -30,8 +32,12 @@ import re
 import sys
 from importlib import metadata
 
-#: The x86-64-v3 CPU flags the pinned kernels need (/proc/cpuinfo names).
-X86_V3_FLAGS = frozenset({"avx2", "fma"})
+#: The x86-64-v3 level's CPU flags (/proc/cpuinfo names; numpy's X86_V3 target needs them all).
+X86_V3_FLAGS = frozenset({"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"})
+#: Set to 0 to leave numpy's and OpenBLAS's own kernel choice alone.
+OPT_OUT = "BIPED5_PIN_KERNELS"
+#: The two parts of the numeric platform that decide the last bits (``numeric_platform``).
+KERNEL_KEYS = ("machine", "blas_core", "numpy_simd")
 #: OpenBLAS's x86-64-v3 kernels (AMD Zen CPUs run the same ones under this name).
 BLAS_CORE = "Haswell"
 #: numpy's AVX-512 dispatch targets: x86-64-v4 levels from numpy 2.4, single features before.
@@ -71,7 +77,8 @@ def pin_kernels(environ=None, flags: frozenset[str] | None = None, machine: str 
     machine = (platform.machine() if machine is None else machine).lower()
     flags = cpu_flags() if flags is None else flags
     numpy_loaded = "numpy" in sys.modules if numpy_loaded is None else numpy_loaded
-    if numpy_loaded or machine not in ("x86_64", "amd64") or not X86_V3_FLAGS <= flags:
+    if (numpy_loaded or environ.get(OPT_OUT) == "0" or machine not in ("x86_64", "amd64")
+            or not X86_V3_FLAGS <= flags):
         return {}
     wanted = {"OPENBLAS_CORETYPE": BLAS_CORE, "NPY_DISABLE_CPU_FEATURES": NUMPY_AVX512[_numpy_has_x86_levels()]}
     chosen = {name: value for name, value in wanted.items() if name not in environ}
@@ -80,22 +87,25 @@ def pin_kernels(environ=None, flags: frozenset[str] | None = None, machine: str 
 
 
 def blas_core() -> str:
-    """The kernel set OpenBLAS runs in this process (e.g. "Haswell"), "unknown" if no
-    OpenBLAS is loaded or it does not say. Loads numpy."""
+    """The kernel set OpenBLAS runs in this process (e.g. "Haswell"); "unknown" where no
+    OpenBLAS is loaded, it does not say, or /proc cannot be read. Loads numpy."""
     importlib.import_module("numpy")  # loads its OpenBLAS
     try:
-        with open("/proc/self/maps", encoding="ascii", errors="replace") as maps:
-            libraries = sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps.read())))
-    except OSError:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            fields = (line.split(maxsplit=5) for line in maps)
+            paths = sorted({f[5].rstrip("\n").removesuffix(" (deleted)") for f in fields
+                            if len(f) == 6 and "openblas" in f[5].rsplit("/", 1)[-1]})
+        for path in paths:
+            library = ctypes.CDLL(path)
+            for name in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename",
+                         "openblas_get_corename64_", "openblas_get_corename"):
+                function = getattr(library, name, None)
+                if function is not None:
+                    function.restype = ctypes.c_char_p
+                    core = function()
+                    return core.decode("ascii", "replace").strip() if core else "unknown"
+    except Exception:  # (an odd /proc, a library that will not load: the record says so)
         return "unknown"
-    for path in libraries:
-        library = ctypes.CDLL(path)
-        for name in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename", "openblas_get_corename64_",
-                     "openblas_get_corename"):
-            function = getattr(library, name, None)
-            if function is not None:
-                function.restype = ctypes.c_char_p
-                return function().decode("ascii", "replace").strip()
     return "unknown"
 
 
@@ -104,10 +114,12 @@ def numpy_simd() -> list[str]:
     disabled). Loads numpy."""
     import numpy
 
-    umath = getattr(numpy, "_core", None) or numpy.core
-    native = umath._multiarray_umath
-    features = getattr(native, "__cpu_features__", {})
-    return [name for name in getattr(native, "__cpu_dispatch__", []) if features.get(name)]
+    try:
+        native = (getattr(numpy, "_core", None) or numpy.core)._multiarray_umath
+        features = getattr(native, "__cpu_features__", {})
+        return [name for name in getattr(native, "__cpu_dispatch__", []) if features.get(name)]
+    except Exception:  # a numpy without these introspection names
+        return ["unknown"]
 
 
 def cpu_model() -> str:

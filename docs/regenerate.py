@@ -34,6 +34,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+#: The environment before anything here imported biped5 (whose import sets the kernel pins).
+_ENVIRONMENT_AT_START = dict(os.environ)
 RESULTS = ROOT / "docs" / "results.json"
 FIGURES = Path("docs") / "figures"
 WORK = Path("out") / "regenerate"
@@ -150,12 +152,18 @@ def run_job(job: Job, work: Path) -> dict:
 
 
 def _cpu() -> str:
-    """The machine the job ran on: its CPU model and, for the last bits, the numeric
-    kernels the ``biped5`` command pins there (``biped5.numerics``)."""
-    from biped5.numerics import X86_V3_FLAGS, cpu_flags, cpu_model
+    """The machine the job ran on: its CPU model, and whether the ``biped5`` command pins
+    the numeric kernels there (``biped5.numerics``; a user's own OPENBLAS_CORETYPE or
+    NPY_DISABLE_CPU_FEATURES in this environment is what its children then run)."""
+    own = [name for name in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "BIPED5_PIN_KERNELS")
+           if name in _ENVIRONMENT_AT_START]
+    from biped5.numerics import X86_V3_FLAGS, cpu_flags, cpu_model  # (its import pins this process)
 
-    pinned = "x86-64-v3 kernels" if X86_V3_FLAGS <= cpu_flags() else "its own kernels"
-    return f"{cpu_model()} ({pinned})"
+    if own:
+        kernels = "kernels set by " + ", ".join(own)
+    else:
+        kernels = "x86-64-v3 kernels" if X86_V3_FLAGS <= cpu_flags() else "its own kernels"
+    return f"{cpu_model()} ({kernels})"
 
 
 def _code_version() -> dict:
