@@ -75,8 +75,8 @@ def measure(duration: float, speed: float | None = None, base: WalkConfig = Walk
             continue
         phase = int(log.nmpc_phase[k])
         swing, stance = log.points[i, 5], log.points[i, 0]
-        lands = (phase == Phase.SSP and predictor.rollout(phase, log.q[i], log.v[i], reports[k].U,
-                                                          derivatives=False).impact is not None)
+        lands = (phase == Phase.SSP and predictor.rollout(phase, log.q[i], log.v[i], reports[k].U, derivatives=False,
+                                                          stance_ankle_x=float(log.stance_ankle_x[i])).impact is not None)
         rows.append((solve_class(phase, float(swing[1]), float(swing[0] - stance[0]), cap),
                      reports[k].wall_ms, reports[k].iterations, reports[k].violation, lands))
     total = sum(r[1] for r in rows)

@@ -51,15 +51,29 @@ IMPACT_TO_DSP = "dsp"  # rule (a): both feet on the ground after the impact
 IMPACT_TO_SSP = "ssp"  # rule (b): the old stance foot leaves the ground at impact
 
 
-def ground_height(x: float) -> float:
-    """Height of the ground at world x [m] (flat: 0). Every ground height is read here."""
-    return 0.0
+def ground_height(x):
+    """Height of the ground at world x [m] (a float, or an array of them) (flat: 0). Every
+    ground height is read here, and its slope from ``ground_slope``."""
+    return np.zeros(np.shape(x)) if np.ndim(x) else 0.0
+
+
+def ground_slope(x):
+    """d ground_height / dx at world x [-] (a float, or an array of them) (flat: 0)."""
+    return np.zeros(np.shape(x)) if np.ndim(x) else 0.0
 
 
 def height_above_ground(stance_ankle_x: float, point: np.ndarray) -> float:
     """Clearance [m] of a point given relative to the stance ankle (which rests on the
     ground at world x = ``stance_ankle_x`` [m]) above the ground under it."""
     return ground_height(stance_ankle_x) + point[1] - ground_height(stance_ankle_x + point[0])
+
+
+def clearance(stance_ankle_x: float, x, height):
+    """``height_above_ground`` of points (x, height) given relative to the stance ankle
+    (floats or arrays) [m], and its derivative with respect to x [-] (that w.r.t. height
+    is 1): the prediction's swing heights (on flat ground, the heights themselves, bit for bit)."""
+    world_x = stance_ankle_x + x
+    return ground_height(stance_ankle_x) + height - ground_height(world_x), -ground_slope(world_x)
 
 
 # ----------------------------------------------------------------------- wrench cone

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from . import dynamics
+from .contact import clearance
 from .errors import is_finite_number, is_integer, require
 from .log import Phase
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
@@ -316,13 +317,17 @@ class HorizonProblem:
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
-        v (N, 10, 5) each (closed-form chain kinematics, vectorised over the states)."""
+        v (N, 10, 5) each (closed-form chain kinematics, vectorised over the states). tip_z
+        is the swing ankle's height above the ground (``contact.clearance``, the stance ankle
+        at the measured state's world x; used at the single-support samples only)."""
         chain = self.predictor.chain
         points = chain.evaluate(q, v, None, derivatives)
         com, hip, tip = chain.index("com"), chain.index("hip"), chain.index("swing_ankle")
         theta = q @ THETA_FROM_Q.T
+        stance_x = self.state.stance_ankle_x if self.state is not None else 0.0
+        tip_z, tip_z_dx = clearance(stance_x, points.position[:, tip, 0], points.position[:, tip, 1])
         Y = np.column_stack((points.position[:, com, 0], points.velocity[:, com, 0], points.position[:, hip, 1],
-                             points.position[:, tip, 0], points.position[:, tip, 1],
+                             points.position[:, tip, 0], tip_z,
                              points.velocity[:, tip, 0], points.velocity[:, tip, 1],
                              theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3]))
         if not derivatives:
@@ -332,7 +337,8 @@ class HorizonProblem:
         dq[:, 0] = points.position_dq[:, com, 0]
         dq[:, 1], dv[:, 1] = points.velocity_dq[:, com, 0], points.velocity_dv[:, com, 0]
         dq[:, 2] = points.position_dq[:, hip, 1]
-        dq[:, 3:5] = points.position_dq[:, tip]
+        dq[:, 3] = points.position_dq[:, tip, 0]
+        dq[:, 4] = points.position_dq[:, tip, 1] + tip_z_dx[:, None] * points.position_dq[:, tip, 0]
         dq[:, 5:7], dv[:, 5:7] = points.velocity_dq[:, tip], points.velocity_dv[:, tip]
         dq[:, 7] = THETA_FROM_Q[2]
         dq[:, 8] = THETA_FROM_Q[0] - THETA_FROM_Q[1]
@@ -348,7 +354,7 @@ class HorizonProblem:
         cfg, state = self.config, self.state
         U = np.asarray(U, float)
         rollout = self.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives,
-                                         cfg.predict_touchdown, self.disturbance)
+                                         cfg.predict_touchdown, self.disturbance, state.stance_ankle_x)
         Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)

@@ -29,7 +29,7 @@ import dataclasses
 
 import numpy as np
 
-from . import dynamics
+from . import contact, dynamics
 from .chain import PlanarChain
 from .log import Phase
 from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
@@ -176,7 +176,7 @@ class Predictor:
         return da, np.concatenate((total - d_rear, d_rear))
 
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True,
-                through_impact: bool = True, disturbance=None) -> Rollout:
+                through_impact: bool = True, disturbance=None, stance_ankle_x: float = 0.0) -> Rollout:
         """Predict from (q0, v0) under U (n_u,) [N m] (see the class).
 
         The loop over substeps holds only what must be sequential (one Pinocchio call and
@@ -186,7 +186,9 @@ class Predictor:
         a predicted touchdown unless ``through_impact`` is False. ``disturbance`` (5,) [N m]:
         an external generalized torque acting in the measured phase (held to a predicted
         impact, none after it); it moves the accelerations and reactions, not the ankle
-        torque T1 of the CoP.
+        torque T1 of the CoP. ``stance_ankle_x``: the stance ankle's world x [m], where the
+        swing ankle's heights above the ground are read (``contact.clearance``; the touchdown
+        is where that height crosses zero).
         """
         U = np.asarray(U, float)
         if U.shape != (self.n_u,):
@@ -201,7 +203,7 @@ class Predictor:
         impact, baumgarte = None, None
         external = np.zeros(5) if disturbance is None else np.asarray(disturbance, float)
         watch_touchdown = through_impact and phase == Phase.SSP
-        height_a = self._swing_ankle(q, v)[0][1] if watch_touchdown else None  # at the substep's start
+        height_a = self._swing_ankle(q, v, stance_ankle_x)[1] if watch_touchdown else None  # at the substep's start
         # (d tau / dU, tau) of each move before and after an impact, once per rollout
         moves = [[(selection, selection @ U) for selection in selections]
                  for selections in (self._selection, self._selection_after)]
@@ -219,19 +221,20 @@ class Predictor:
                 else:
                     dq_b = dv_b = None
                 if watch_touchdown and impact is None:
-                    (x_b, height_b), vz_b = self._swing_ankle(q_b, v_b)
+                    x_b, height_b, vz_b = self._swing_ankle(q_b, v_b, stance_ankle_x)
                     # from on or above the ground to below it, ahead of the stance ankle, descending
                     if height_a >= 0 > height_b and x_b > 0 and vz_b < 0:
                         after, tau_after = moves[True][j]
                         impact, anchor, (q_b, v_b, dq_b, dv_b) = self._impact(
-                            i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, tau_after, after)
+                            i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, tau_after, after,
+                            stance_ankle_x)
                         phase, baumgarte = Phase.DSP, dynamics.Baumgarte(0.0, 0.0)
                     height_a = height_b
                 q, v, dq, dv = q_b, v_b, dq_b, dv_b
             qs[i], vs[i], phases[i] = q, v, phase
             if derivatives:
                 dqs[i], dvs[i] = dq, dv
-        forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity)
+        forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity, stance_ankle_x)
         ankle, ankle_dU = samples.ankle_torque()
         return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, samples.phase[:samples.count], ankle, ankle_dU,
                        impact, height, height_dU)
@@ -252,13 +255,13 @@ class Predictor:
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
 
-    def _swing_ankle(self, q, v):
-        """The swing ankle's position (x, height) [m] and vertical velocity [m/s] at (q, v):
-        ((x, z), zd)."""
+    def _swing_ankle(self, q, v, stance_ankle_x: float):
+        """The swing ankle at (q, v): x from the stance ankle [m], height above the ground
+        [m] and vertical velocity [m/s]."""
         position, velocity = self.chain.point(self._tip, q, v)
-        return position, velocity[1]
+        return position[0], contact.clearance(stance_ankle_x, position[0], position[1])[0], velocity[1]
 
-    def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU):
+    def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU, stance_ankle_x):
         """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the
         crossing, apply eq. (5) and the relabelling, integrate the rest of the substep in
         DSP. Returns (PredictedImpact, the new rear-foot anchor (x, z) [m], post-substep
@@ -266,8 +269,8 @@ class Predictor:
         derivatives = dq_a is not None
         tip = self.chain.index("swing_ankle")
         ends = self.chain.evaluate(np.array([q_a, q_b]), np.array([v_a, v_b]), derivatives=derivatives)
-        g_a, g_b = ends.position[:, tip, 1]
-        sigma = g_a / (g_a - g_b)  # g_a >= 0 > g_b
+        (g_a, g_b), slope = contact.clearance(stance_ankle_x, ends.position[:, tip, 0], ends.position[:, tip, 1])
+        sigma = g_a / (g_a - g_b)  # g_a >= 0 > g_b, the heights above the ground
         q_e, v_e = q_a + sigma * (q_b - q_a), v_a + sigma * (v_b - v_a)
         crossing = self.chain.evaluate(q_e[None], v_e[None], derivatives=derivatives)
         landing, landing_velocity = crossing.position[0, tip], crossing.velocity[0, tip]
@@ -280,8 +283,8 @@ class Predictor:
         rest = (1.0 - sigma) * h
         d = {}
         if derivatives:
-            dg_a = ends.position_dq[0, tip, 1] @ dq_a
-            dg_b = ends.position_dq[1, tip, 1] @ dq_b
+            dg_a = (ends.position_dq[0, tip, 1] + slope[0] * ends.position_dq[0, tip, 0]) @ dq_a
+            dg_b = (ends.position_dq[1, tip, 1] + slope[1] * ends.position_dq[1, tip, 0]) @ dq_b
             d_sigma = (g_a * dg_b - g_b * dg_a) / (g_a - g_b) ** 2
             dq_e = dq_a + sigma * (dq_b - dq_a) + np.outer(q_b - q_a, d_sigma)
             dv_e = dv_a + sigma * (dv_b - dv_a) + np.outer(v_b - v_a, d_sigma)
@@ -335,15 +338,19 @@ class _ForceSamples:
         """(n_f,) stance-ankle torque T1 [N m] at each sample and its (n_f, n_u) derivative."""
         return self.ankle[:self.count], self.ankle_dU[:self.count]
 
-    def forces(self, chain: PlanarChain, gravity: np.ndarray):
-        """(n_f, 4) reactions [N] (CONTACT_COLUMNS), the swing ankle's height (n_f,) [m], and
-        their derivatives (n_f, 4, n_u), (n_f, n_u) (None without derivatives)."""
+    def forces(self, chain: PlanarChain, gravity: np.ndarray, stance_ankle_x: float = 0.0):
+        """(n_f, 4) reactions [N] (CONTACT_COLUMNS), the swing ankle's height (n_f,) [m] (in
+        SSP above the ground, the stance ankle at world x ``stance_ankle_x``; in DSP the rear
+        ankle's, from the stance ankle), and their derivatives (n_f, 4, n_u), (n_f, n_u)
+        (None without derivatives)."""
         n = self.count
         points = chain.evaluate(self.q[:n], self.v[:n], self.a[:n], self.derivatives)
         com, tip, mass = chain.index("com"), chain.index("swing_ankle"), chain.total_mass
         rear = self.rear[:n]
         forces = np.hstack((mass * (points.acceleration[:, com] + gravity) - rear, rear))
-        height = points.position[:, tip, 1]
+        ssp = self.phase[:n] == Phase.SSP
+        height = points.position[:, tip, 1].copy()
+        height[ssp], slope = contact.clearance(stance_ankle_x, points.position[ssp, tip, 0], height[ssp])
         if not self.derivatives:
             return forces, None, height, None
         dQ, dV, dA, d_rear = self.dq[:n], self.dv[:n], self.da[:n], self.d_rear[:n]
@@ -351,4 +358,5 @@ class _ForceSamples:
                            + np.einsum("ncj,nju->ncu", points.acceleration_dv[:, com], dV)
                            + np.einsum("ncj,nju->ncu", points.acceleration_da[:, com], dA))
         height_dU = np.einsum("nj,nju->nu", points.position_dq[:, tip, 1], dQ)
+        height_dU[ssp] += slope[:, None] * np.einsum("nj,nju->nu", points.position_dq[ssp, tip, 0], dQ[ssp])
         return forces, np.concatenate((total_dU - d_rear, d_rear), axis=1), height, height_dU

@@ -154,6 +154,75 @@ def test_problem_jacobians_match_finite_differences(biped, states, name):
     assert plain.cost() == pytest.approx(ev.cost(), rel=1e-12)
 
 
+# ------------------------------------------------- ground height (uneven-ground groundwork)
+def hilly_ground(monkeypatch, rise=0.05, ripple=0.005):
+    """Replace the flat ground (every height and slope is read through ``contact``) by one
+    rising ``rise`` [-] (negative: falling) with a ``ripple`` [m] of 0.31 m wavelength."""
+    from biped5 import contact
+
+    monkeypatch.setattr(contact, "ground_height", lambda x: rise * np.asarray(x) + ripple * np.sin(20 * np.asarray(x)))
+    monkeypatch.setattr(contact, "ground_slope", lambda x: rise + 20 * ripple * np.cos(20 * np.asarray(x)))
+
+
+@pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed", "ssp_landing"))
+def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivatives(biped, states, monkeypatch,
+                                                                                        name):
+    from biped5.contact import height_above_ground
+
+    hilly_ground(monkeypatch)
+    state = states[name]
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
+    U = perturbed_guess(biped, state)
+
+    def run(U, derivatives=False):
+        return predictor.rollout(state.phase, state.q, state.v, U, None, derivatives, True, None, state.stance_ankle_x)
+
+    rollout = run(U, True)
+    n_sub = CONFIG.substeps
+    checked = 0
+    for i in range(CONFIG.n_p):  # the sample starting interval i + 1 is the predicted state i
+        k = (i + 1) * n_sub
+        if k < rollout.force_phase.size and rollout.phase[i] == Phase.SSP and rollout.force_phase[k] == Phase.SSP:
+            tip = biped.kinematics(rollout.q[i], rollout.v[i]).swing_ankle
+            assert rollout.swing_height[k] == pytest.approx(height_above_ground(state.stance_ankle_x, tip), abs=1e-12)
+            checked += 1
+    assert checked >= 1
+    ssp = rollout.force_phase == Phase.SSP
+    numeric = central_difference(lambda x: run(x).swing_height[:ssp.size][ssp], U, 1e-3)
+    assert_jacobian_close(rollout.swing_height_dU[ssp], numeric)
+    # the problem's rows and costs (tip_z) too
+    problem = problem_at(biped, state)
+    ev = problem.evaluate(U, derivatives=True)
+    values = central_difference(lambda x: np.concatenate((problem.evaluate(x, False).constraint,
+                                                          [problem.evaluate(x, False).linear])), U, 1e-3)
+    assert_jacobian_close(ev.constraint_jac, values[:-1])
+    assert_jacobian_close(ev.linear_grad, values[-1])
+
+
+def test_the_predicted_touchdown_is_where_the_foot_meets_the_ground_it_lands_on(biped, states, monkeypatch):
+    """On a ground falling away ahead the predicted impact comes later than on flat ground
+    (the foot 0.1 mm above the flat ground, descending), with the landing ankle on the lower
+    ground (to the substep's linear interpolation)."""
+    from biped5.contact import height_above_ground
+
+    state = states["ssp_landing"]
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
+    U = perturbed_guess(biped, state)  # (lands inside the horizon: test_rollout_sensitivities...)
+
+    def impact():
+        found = predictor.rollout(state.phase, state.q, state.v, U, None, False, True, None,
+                                  state.stance_ankle_x).impact
+        assert found is not None
+        return found, found.substep + found.fraction
+
+    flat, flat_time = impact()
+    assert abs(flat.landing[1]) < 1e-3
+    hilly_ground(monkeypatch, rise=-0.02, ripple=0.0)
+    lower, lower_time = impact()
+    assert abs(height_above_ground(state.stance_ankle_x, lower.landing)) < 1e-4
+    assert lower.landing[1] < -0.004 and lower_time > flat_time
+
+
 # -------------------------------------------------------------- SQP against SLSQP
 def check_report(report: SolveReport, problem: HorizonProblem) -> None:
     assert isinstance(report, SolveReport)
