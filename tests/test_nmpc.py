@@ -164,13 +164,17 @@ def hilly_ground(monkeypatch, rise=0.05, ripple=0.005):
     monkeypatch.setattr(contact, "ground_slope", lambda x: rise + 20 * ripple * np.cos(20 * np.asarray(x)))
 
 
+#: The stance ankle moved to world x = 0.37 m, where the test grounds are neither at 0 nor level.
+MOVED = 0.37
+
+
 @pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed", "ssp_landing"))
 def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivatives(biped, states, monkeypatch,
                                                                                         name):
     from biped5.contact import height_above_ground
 
     hilly_ground(monkeypatch)
-    state = states[name]
+    state = dataclasses.replace(states[name], stance_ankle_x=MOVED)
     predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
     U = perturbed_guess(biped, state)
 
@@ -179,48 +183,92 @@ def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivat
 
     rollout = run(U, True)
     n_sub = CONFIG.substeps
-    checked = 0
+    ground_under = []  # the ground's height under the swing ankle, from the stance ankle's
     for i in range(CONFIG.n_p):  # the sample starting interval i + 1 is the predicted state i
         k = (i + 1) * n_sub
         if k < rollout.force_phase.size and rollout.phase[i] == Phase.SSP and rollout.force_phase[k] == Phase.SSP:
             tip = biped.kinematics(rollout.q[i], rollout.v[i]).swing_ankle
-            assert rollout.swing_height[k] == pytest.approx(height_above_ground(state.stance_ankle_x, tip), abs=1e-12)
-            checked += 1
-    assert checked >= 1
+            assert rollout.swing_height[k] == pytest.approx(height_above_ground(MOVED, tip), abs=1e-12)
+            ground_under.append(tip[1] - rollout.swing_height[k])
+    assert ground_under and np.abs(ground_under).max() > 1e-3  # (not the flat ground's heights)
     ssp = rollout.force_phase == Phase.SSP
     numeric = central_difference(lambda x: run(x).swing_height[:ssp.size][ssp], U, 1e-3)
     assert_jacobian_close(rollout.swing_height_dU[ssp], numeric)
-    # the problem's rows and costs (tip_z) too
+    assert_problem_jacobians_close(biped, state, U)
+
+
+def assert_problem_jacobians_close(biped, state, U):
+    """The problem's constraint rows and linear cost (eq. 7's y_e) against central differences."""
     problem = problem_at(biped, state)
     ev = problem.evaluate(U, derivatives=True)
-    values = central_difference(lambda x: np.concatenate((problem.evaluate(x, False).constraint,
-                                                          [problem.evaluate(x, False).linear])), U, 1e-3)
-    assert_jacobian_close(ev.constraint_jac, values[:-1])
-    assert_jacobian_close(ev.linear_grad, values[-1])
+
+    def values(x):
+        other = problem.evaluate(x, False)
+        return np.concatenate((other.abs_residual, other.constraint, [other.linear]))
+
+    numeric = central_difference(values, U, 1e-3)
+    n_a = ev.abs_residual.size
+    assert_jacobian_close(ev.abs_jac, numeric[:n_a])
+    assert_jacobian_close(ev.constraint_jac, numeric[n_a:-1])
+    assert_jacobian_close(ev.linear_grad, numeric[-1])
+
+
+def _landing(predictor, state, U, derivatives=False):
+    return predictor.rollout(state.phase, state.q, state.v, U, None, derivatives, True, None, state.stance_ankle_x)
 
 
 def test_the_predicted_touchdown_is_where_the_foot_meets_the_ground_it_lands_on(biped, states, monkeypatch):
     """On a ground falling away ahead the predicted impact comes later than on flat ground
     (the foot 0.1 mm above the flat ground, descending), with the landing ankle on the lower
-    ground (to the substep's linear interpolation)."""
+    ground (to the substep's linear interpolation); and the plant, under the same torques,
+    lands then too (the prediction's 10 ms Euler steps against its 1 ms RK4)."""
     from biped5.contact import height_above_ground
+    from biped5.log import LogRecorder
 
     state = states["ssp_landing"]
     predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
     U = perturbed_guess(biped, state)  # (lands inside the horizon: test_rollout_sensitivities...)
+    h = CONFIG.dt / CONFIG.substeps
 
-    def impact():
-        found = predictor.rollout(state.phase, state.q, state.v, U, None, False, True, None,
-                                  state.stance_ankle_x).impact
-        assert found is not None
-        return found, found.substep + found.fraction
+    def touchdown():
+        impact = _landing(predictor, state, U).impact
+        assert impact is not None
+        recorder = LogRecorder()
+        run = Plant(biped, PlantConfig(contact="ideal")).simulate(
+            lambda t, s: U[5 * min(int((t - state.t) / CONFIG.dt + 1e-9), CONFIG.n_c - 1):][:5], state, 0.1,
+            CONFIG.dt, recorder=recorder)
+        assert not run.fell
+        plant_time = recorder.finish().events("impact")[0] - state.t
+        return impact, (impact.substep + impact.fraction) * h, plant_time
 
-    flat, flat_time = impact()
-    assert abs(flat.landing[1]) < 1e-3
+    flat, flat_time, flat_plant = touchdown()
+    assert abs(flat.landing[1]) < 1e-3 and abs(flat_time - flat_plant) < 0.003
     hilly_ground(monkeypatch, rise=-0.02, ripple=0.0)
-    lower, lower_time = impact()
+    lower, lower_time, lower_plant = touchdown()
     assert abs(height_above_ground(state.stance_ankle_x, lower.landing)) < 1e-4
-    assert lower.landing[1] < -0.004 and lower_time > flat_time
+    assert lower.landing[1] < -0.004 and lower_time > flat_time + 0.01
+    assert abs(lower_time - lower_plant) < 0.003
+
+
+def test_the_touchdown_sensitivities_hold_on_uneven_ground(biped, states, monkeypatch):
+    """Through a predicted impact on a falling, rippled ground, the stance ankle away from
+    x = 0: the event-time sensitivity carries the ground's slope."""
+    hilly_ground(monkeypatch, rise=-0.02, ripple=0.005)
+    state = dataclasses.replace(states["ssp_landing"], stance_ankle_x=MOVED)
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
+    U = perturbed_guess(biped, state)
+    rollout = _landing(predictor, state, U, True)
+    assert rollout.impact is not None
+    eps = 1e-3
+    assert_jacobian_close(rollout.dq_dU, central_difference(lambda x: _landing(predictor, state, x).q, U, eps))
+    for field in ("landing", "landing_velocity", "landing_impulse"):
+        assert_jacobian_close(getattr(rollout.impact, field + "_dU"),
+                              central_difference(lambda x: getattr(_landing(predictor, state, x).impact, field), U, eps))
+    assert_problem_jacobians_close(biped, state, U)
+    # the problem predicts this touchdown (its rollout reads the ground under the measured stance ankle)
+    problem = problem_at(biped, state)
+    np.testing.assert_allclose(problem.evaluate(U, False).outputs, problem.outputs(rollout.q, rollout.v, False)[0],
+                               rtol=0, atol=1e-9)
 
 
 # -------------------------------------------------------------- SQP against SLSQP
