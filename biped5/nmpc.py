@@ -317,17 +317,14 @@ class HorizonProblem:
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
-        v (N, 10, 5) each (closed-form chain kinematics, vectorised over the states). tip_z
-        is the swing ankle's height above the ground (``contact.clearance``, the stance ankle
-        at the measured state's world x; used at the single-support samples only)."""
+        v (N, 10, 5) each (closed-form chain kinematics, vectorised over the states), tip_z
+        from the stance ankle (``evaluate`` makes it the height above the ground in SSP)."""
         chain = self.predictor.chain
         points = chain.evaluate(q, v, None, derivatives)
         com, hip, tip = chain.index("com"), chain.index("hip"), chain.index("swing_ankle")
         theta = q @ THETA_FROM_Q.T
-        stance_x = self.state.stance_ankle_x if self.state is not None else 0.0
-        tip_z, tip_z_dx = clearance(stance_x, points.position[:, tip, 0], points.position[:, tip, 1])
         Y = np.column_stack((points.position[:, com, 0], points.velocity[:, com, 0], points.position[:, hip, 1],
-                             points.position[:, tip, 0], tip_z,
+                             points.position[:, tip, 0], points.position[:, tip, 1],
                              points.velocity[:, tip, 0], points.velocity[:, tip, 1],
                              theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3]))
         if not derivatives:
@@ -337,8 +334,7 @@ class HorizonProblem:
         dq[:, 0] = points.position_dq[:, com, 0]
         dq[:, 1], dv[:, 1] = points.velocity_dq[:, com, 0], points.velocity_dv[:, com, 0]
         dq[:, 2] = points.position_dq[:, hip, 1]
-        dq[:, 3] = points.position_dq[:, tip, 0]
-        dq[:, 4] = points.position_dq[:, tip, 1] + tip_z_dx[:, None] * points.position_dq[:, tip, 0]
+        dq[:, 3:5] = points.position_dq[:, tip]
         dq[:, 5:7], dv[:, 5:7] = points.velocity_dq[:, tip], points.velocity_dv[:, tip]
         dq[:, 7] = THETA_FROM_Q[2]
         dq[:, 8] = THETA_FROM_Q[0] - THETA_FROM_Q[1]
@@ -356,9 +352,14 @@ class HorizonProblem:
         rollout = self.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives,
                                          cfg.predict_touchdown, self.disturbance, state.stance_ankle_x)
         Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
+        ssp = rollout.phase == Phase.SSP
+        # y_e: the swing ankle's height above the ground under it (the SSP samples are all
+        # before a predicted touchdown, on the measured stance ankle)
+        Y[ssp, O["tip_z"]], slope = clearance(state.stance_ankle_x, Y[ssp, O["tip_x"]], Y[ssp, O["tip_z"]])
+        if derivatives:
+            dq[ssp, O["tip_z"]] += slope[:, None] * dq[ssp, O["tip_x"]]
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
-        ssp = rollout.phase == Phase.SSP
         rows = []
         for phase, mask in ((Phase.SSP, ssp), (Phase.DSP, ~ssp)):
             if mask.any():

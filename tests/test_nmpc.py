@@ -265,10 +265,21 @@ def test_the_touchdown_sensitivities_hold_on_uneven_ground(biped, states, monkey
         assert_jacobian_close(getattr(rollout.impact, field + "_dU"),
                               central_difference(lambda x: getattr(_landing(predictor, state, x).impact, field), U, eps))
     assert_problem_jacobians_close(biped, state, U)
-    # the problem predicts this touchdown (its rollout reads the ground under the measured stance ankle)
+    # the problem predicts this touchdown (its rollout reads the ground under the measured stance
+    # ankle), and its y_e is the height above that ground
+    from biped5.contact import height_above_ground
+    from biped5.nmpc import O
+
     problem = problem_at(biped, state)
-    np.testing.assert_allclose(problem.evaluate(U, False).outputs, problem.outputs(rollout.q, rollout.v, False)[0],
-                               rtol=0, atol=1e-9)
+    outputs = problem.evaluate(U, False).outputs
+    kinematic = problem.outputs(rollout.q, rollout.v, False)[0]
+    moves = [O[name] for name in ("com_x", "com_vx", "tip_x", "tip_vx", "tip_vz", "hip_z")]
+    np.testing.assert_allclose(outputs[:, moves], kinematic[:, moves], rtol=0, atol=1e-9)
+    ssp = rollout.phase == Phase.SSP
+    assert ssp.any() and not ssp.all()
+    for i in np.flatnonzero(ssp):
+        tip = (kinematic[i, O["tip_x"]], kinematic[i, O["tip_z"]])
+        assert outputs[i, O["tip_z"]] == pytest.approx(height_above_ground(MOVED, tip), abs=1e-9)
 
 
 # -------------------------------------------------------------- SQP against SLSQP
