@@ -331,12 +331,32 @@ def _add_walk_options(parser: argparse.ArgumentParser) -> None:
                             help=f"{option.help} (default: {shown}, or the config file's)")
 
 
+class _VersionAction(argparse.Action):
+    """--version: the versions, and on a second line the numeric kernels this process runs
+    (``biped5.numerics``; read only when asked, since it loads numpy), for bug reports and
+    for comparing machines."""
+
+    def __init__(self, option_strings, version: str, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="show the versions and the numeric kernels, then exit"):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+        self.version = version
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .numerics import numeric_platform
+
+        kernels = numeric_platform()
+        simd = ", ".join(kernels["numpy_simd"]) or "baseline"
+        print(f"{self.version}\nnumeric kernels: {kernels['machine']}, {kernels['cpu']}, "
+              f"OpenBLAS {kernels['blas_core']}, numpy SIMD {simd}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .versions import software_versions
 
     parser = argparse.ArgumentParser(prog="biped5", description=__doc__, formatter_class=HelpFormatter)
     libraries = ", ".join(f"{k} {v}" for k, v in software_versions().items() if k != "biped5")
-    parser.add_argument("--version", action="version", version=f"biped5 {__version__} ({libraries})")
+    parser.add_argument("--version", action=_VersionAction, version=f"biped5 {__version__} ({libraries})")
     sub = parser.add_subparsers(dest="command", required=True)
     walk = sub.add_parser("walk", help="run the closed-loop NMPC walk", formatter_class=HelpFormatter)
     _add_walk_options(walk)

@@ -111,6 +111,10 @@ def test_version_and_python_dash_m():
     out = subprocess.run([sys.executable, "-m", "biped5", "--version"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0
     assert out.stdout.startswith(f"biped5 {biped5.__version__} (pin ") and "proxsuite" in out.stdout
+    from biped5.numerics import numeric_platform
+
+    kernels = out.stdout.splitlines()[1]  # the kernels that process ran, as a walk's log records them
+    assert kernels.startswith("numeric kernels: ") and f"OpenBLAS {numeric_platform()['blas_core']}" in kernels
     bad = subprocess.run([sys.executable, "-m", "biped5", "walk", "--horizon", "0"], capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.strip() == "biped5: error: --horizon must be an integer in [1, 200], got 0"
