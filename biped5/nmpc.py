@@ -350,7 +350,7 @@ class HorizonProblem:
         cfg, state = self.config, self.state
         U = np.asarray(U, float)
         rollout = self.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives,
-                                         cfg.predict_touchdown, self.disturbance, state.stance_ankle_x)
+                                         cfg.predict_touchdown, self.disturbance, stance_ankle_x=state.stance_ankle_x)
         Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
         ssp = rollout.phase == Phase.SSP
         # y_e: the swing ankle's height above the ground under it (the SSP samples are all

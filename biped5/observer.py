@@ -84,6 +84,7 @@ class PushObserver:
         ``response``: d qdd / d tau_1 at the state (``Predictor.push_response``)."""
         first_move = np.append(np.asarray(plan, float)[:5], 0.0)  # one interval, no impact
         rollout = self.predictor.rollout(state.phase, state.q, state.v, first_move, state.rear_anchor,
-                                         derivatives=False, through_impact=False, disturbance=self.disturbance())
+                                         derivatives=False, through_impact=False, disturbance=self.disturbance(),
+                                         stance_ankle_x=state.stance_ankle_x)
         self._expected = _Expectation(state.t + self.dt, state.phase, state.stance_leg, state.stance_ankle_x,
                                       rollout.v[0], response)

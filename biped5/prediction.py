@@ -176,7 +176,7 @@ class Predictor:
         return da, np.concatenate((total - d_rear, d_rear))
 
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True,
-                through_impact: bool = True, disturbance=None, stance_ankle_x: float = 0.0) -> Rollout:
+                through_impact: bool = True, disturbance=None, *, stance_ankle_x: float) -> Rollout:
         """Predict from (q0, v0) under U (n_u,) [N m] (see the class).
 
         The loop over substeps holds only what must be sequential (one Pinocchio call and
@@ -188,7 +188,8 @@ class Predictor:
         impact, none after it); it moves the accelerations and reactions, not the ankle
         torque T1 of the CoP. ``stance_ankle_x``: the stance ankle's world x [m], where the
         swing ankle's heights above the ground are read (``contact.clearance``; the touchdown
-        is where that height crosses zero).
+        is where that height crosses zero); required, since a default would be right on flat
+        ground only.
         """
         U = np.asarray(U, float)
         if U.shape != (self.n_u,):
@@ -338,7 +339,7 @@ class _ForceSamples:
         """(n_f,) stance-ankle torque T1 [N m] at each sample and its (n_f, n_u) derivative."""
         return self.ankle[:self.count], self.ankle_dU[:self.count]
 
-    def forces(self, chain: PlanarChain, gravity: np.ndarray, stance_ankle_x: float = 0.0):
+    def forces(self, chain: PlanarChain, gravity: np.ndarray, stance_ankle_x: float):
         """(n_f, 4) reactions [N] (CONTACT_COLUMNS), the swing ankle's height (n_f,) [m] (in
         SSP above the ground, the stance ankle at world x ``stance_ankle_x``; in DSP the rear
         ankle's, from the stance ankle), and their derivatives (n_f, 4, n_u), (n_f, n_u)

@@ -98,7 +98,8 @@ def test_rollout_sensitivities_match_finite_differences(biped, states, name):
     U = perturbed_guess(biped, state)
 
     def run(U, derivatives=False):
-        return predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives)
+        return predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives,
+                                 stance_ankle_x=state.stance_ankle_x)
 
     rollout = run(U, True)
     assert rollout.dq_dU.shape == (CONFIG.n_p, 5, U.size) == rollout.dv_dU.shape
@@ -179,7 +180,8 @@ def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivat
     U = perturbed_guess(biped, state)
 
     def run(U, derivatives=False):
-        return predictor.rollout(state.phase, state.q, state.v, U, None, derivatives, True, None, state.stance_ankle_x)
+        return predictor.rollout(state.phase, state.q, state.v, U, None, derivatives,
+                                 stance_ankle_x=state.stance_ankle_x)
 
     rollout = run(U, True)
     n_sub = CONFIG.substeps
@@ -214,7 +216,8 @@ def assert_problem_jacobians_close(biped, state, U):
 
 
 def _landing(predictor, state, U, derivatives=False):
-    return predictor.rollout(state.phase, state.q, state.v, U, None, derivatives, True, None, state.stance_ankle_x)
+    return predictor.rollout(state.phase, state.q, state.v, U, None, derivatives,
+                             stance_ankle_x=state.stance_ankle_x)
 
 
 def test_the_predicted_touchdown_is_where_the_foot_meets_the_ground_it_lands_on(biped, states, monkeypatch):
@@ -479,7 +482,8 @@ def test_stance_foot_floor_is_its_own(biped, states):
         problem = HorizonProblem(biped, NmpcConfig(stance_force_min=floor))
         problem.set_state(state)
         U = gravity_guess(biped, state)
-        rollout = problem.predictor.rollout(state.phase, state.q, state.v, U, None, False)
+        rollout = problem.predictor.rollout(state.phase, state.q, state.v, U, None, False,
+                                            stance_ankle_x=state.stance_ankle_x)
         rows = problem._contact_rows(U, rollout)
         np.testing.assert_allclose(rows[0][0], (floor - rollout.contact_force[:, 1]) / problem.weight)
 
