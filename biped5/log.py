@@ -151,6 +151,42 @@ class WalkLog:
         matched = (latest >= 0) & (candidate >= before)
         return np.where(matched, candidate, after)
 
+    def single_supports(self) -> list[dict]:
+        """Every single support of the run, split at the pass (the swing ankle reaching the
+        stance ankle's x: eq. 7's V turns from 1 to 2), as the samples show it.
+
+        Each entry: ``start`` (first SSP sample), ``passed`` (first sample at or past the
+        stance ankle, or None) and ``end`` (first sample after it, the touchdown, or None if
+        the run ended in it) [s]; ``com`` at each of them, from the stance ankle [m] (None
+        where the instant is); ``swing_behind`` the swing ankle's x from the stance ankle at
+        the start [m] (negative: behind); ``swing_height_at_pass`` and ``swing_height_max``
+        [m] (world heights of the swing ankle). What sets the step length is read off
+        these (docs/gait_traces.md).
+        """
+        t, ssp = self.t, self.phase == Phase.SSP
+        stance_x = self.points[:, POINT_NAMES.index("stance_ankle"), 0]
+        swing = self.points[:, POINT_NAMES.index("swing_ankle")]
+        com = self.com[:, 0] - stance_x
+        edges = np.diff(np.concatenate(([0], ssp.astype(int), [0])))
+        supports = []
+        for first, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):  # SSP samples [first, stop)
+            ahead = np.flatnonzero(swing[first:stop, 0] >= stance_x[first:stop])
+            passed = first + int(ahead[0]) if ahead.size else None
+            end = stop if stop < self.n_samples else None
+
+            def at(i, values):
+                return None if i is None else float(values[i])
+
+            supports.append({
+                "start": float(t[first]), "passed": at(passed, t), "end": at(end, t),
+                "com": {"start": float(com[first]), "passed": at(passed, com),
+                        "end": at(stop - 1, com) if end is not None else None},
+                "swing_behind": float(swing[first, 0] - stance_x[first]),
+                "swing_height_at_pass": at(passed, swing[:, 1]),
+                "swing_height_max": float(swing[first:stop, 1].max()),
+            })
+        return supports
+
     def leg_points(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """(ankle, knee) world positions of each physical leg at every sample.
 

@@ -188,6 +188,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "duration": float(duration),
         "step_lengths": [float(x) for x in log.step_lengths()],
         "step_times": [float(x) for x in log.step_times()],
+        "single_supports": log.single_supports(),
         "mean_speed": float((a["com"][-1, 0] - a["com"][0, 0]) / duration) if duration > 0 else 0.0,
         "max_abs_torque": float(np.abs(a["torque"]).max()),
         "hip_height_min": float(a["points"][:, 2, 1].min()),

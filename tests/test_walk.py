@@ -122,3 +122,18 @@ def test_toml_config_rejects_unknown_and_malformed(tmp_path):
     broken.write_text("duration = = 3\n")
     with pytest.raises(ConfigError, match="malformed TOML"):
         load_config(broken)
+
+
+def test_the_single_support_splits_at_the_pass(one_step):
+    """WalkLog.single_supports: the first step's single support from its lift-off (CoM at
+    x_b + dx) through the pass to the touchdown (the step's time), the swing foot starting
+    at the initial rear ankle."""
+    log = one_step.log
+    (support,) = [s for s in log.single_supports() if s["end"] is not None]
+    assert support["start"] < support["passed"] < support["end"]
+    assert support["end"] == pytest.approx(log.step_times()[0], abs=1.5e-3)  # first sample after the impact
+    assert support["com"]["start"] == pytest.approx(NmpcConfig().liftoff_offset, abs=1e-4)
+    assert support["com"]["start"] < support["com"]["passed"] < support["com"]["end"] <= FOOT_LENGTH
+    assert support["swing_behind"] == pytest.approx(-0.30, abs=1e-9)  # C14's rear ankle
+    assert 0 < support["swing_height_at_pass"] <= support["swing_height_max"]
+    assert one_step.summary["single_supports"][0] == support
