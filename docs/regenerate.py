@@ -291,6 +291,22 @@ def provenance(jobs: dict) -> str:
     return "; ".join(f"commit {label}: {', '.join(names)}" for label, names in by_commit.items())
 
 
+def _single_supports(summary: dict) -> str:
+    """Ranges over the run's complete single supports (``WalkLog.single_supports``)."""
+    done = [s for s in summary.get("single_supports") or [] if s["end"] is not None and s["passed"] is not None]
+    if not done:
+        return "-"
+
+    def span(values, unit, digits):
+        low, high = min(values), max(values)
+        return f"{low:.{digits}f}-{high:.{digits}f} {unit}" if f"{low:.{digits}f}" != f"{high:.{digits}f}" \
+            else f"{low:.{digits}f} {unit}"
+
+    return (f"{len(done)} supports: V = 1 {span([s['passed'] - s['start'] for s in done], 's', 3)}, "
+            f"V = 2 {span([s['end'] - s['passed'] for s in done], 's', 3)}; CoM "
+            + ", ".join(span([s["com"][k] for s in done], "m", 3) for k in ("start", "passed", "end")))
+
+
 def render_results(jobs: dict) -> str:
     r = {name: job["result"] for name, job in jobs.items()}
     c = {name: job["command"] for name, job in jobs.items()}
@@ -305,6 +321,8 @@ def render_results(jobs: dict) -> str:
         ("undisturbed walk", "2 steps shown", f"20 s: {_outcome(walk)}", f"10 s: {_outcome(ideal)}",
          f"`{c['walk']}` (`{c['walk_ideal']}`)"),
         ("step length", "0.43 m", _steps(walk), _steps(ideal), "same"),
+        ("single support: behind (V = 1), passed (V = 2); CoM from the stance ankle at lift-off, pass, touchdown",
+         "-", _single_supports(walk), _single_supports(ideal), "same (`single_supports` of the summary)"),
         ("forward speed (command 0.3 m/s)", "~0.3 m/s", f"{walk['mean_speed']:.3f} m/s", f"{ideal['mean_speed']:.3f} m/s",
          "same"),
         ("contact cone, every 1 ms sample", "(pinned ankles)", _cone(walk), _cone(ideal), "same"),
