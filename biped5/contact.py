@@ -62,18 +62,18 @@ def ground_slope(x):
     return np.zeros(np.shape(x)) if np.ndim(x) else 0.0
 
 
-def height_above_ground(stance_ankle_x: float, point: np.ndarray) -> float:
-    """Clearance [m] of a point given relative to the stance ankle (which rests on the
-    ground at world x = ``stance_ankle_x`` [m]) above the ground under it."""
-    return ground_height(stance_ankle_x) + point[1] - ground_height(stance_ankle_x + point[0])
-
-
 def clearance(stance_ankle_x: float, x, height):
-    """``height_above_ground`` of points (x, height) given relative to the stance ankle
-    (floats or arrays) [m], and its derivative with respect to x [-] (that w.r.t. height
-    is 1): the prediction's swing heights (on flat ground, the heights themselves, bit for bit)."""
+    """Clearance above the ground under them [m] of points (x, height) given relative to
+    the stance ankle (which rests on the ground at world x = ``stance_ankle_x`` [m]), floats
+    or arrays, and its derivative with respect to x [-] (that w.r.t. height is 1). On flat
+    ground the heights themselves, bit for bit."""
     world_x = stance_ankle_x + x
     return ground_height(stance_ankle_x) + height - ground_height(world_x), -ground_slope(world_x)
+
+
+def height_above_ground(stance_ankle_x: float, point: np.ndarray) -> float:
+    """``clearance`` of one point (x, height) [m] given relative to the stance ankle."""
+    return clearance(stance_ankle_x, point[0], point[1])[0]
 
 
 # ----------------------------------------------------------------------- wrench cone

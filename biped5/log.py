@@ -168,15 +168,15 @@ class WalkLog:
         swing = self.points[:, POINT_NAMES.index("swing_ankle")]
         com = self.com[:, 0] - stance_x
         edges = np.diff(np.concatenate(([0], ssp.astype(int), [0])))
+
+        def at(i, values):
+            return None if i is None else float(values[i])
+
         supports = []
         for first, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):  # SSP samples [first, stop)
             ahead = np.flatnonzero(swing[first:stop, 0] >= stance_x[first:stop])
             passed = first + int(ahead[0]) if ahead.size else None
             end = stop if stop < self.n_samples else None
-
-            def at(i, values):
-                return None if i is None else float(values[i])
-
             supports.append({
                 "start": float(t[first]), "passed": at(passed, t), "end": at(end, t),
                 "com": {"start": float(com[first]), "passed": at(passed, com),

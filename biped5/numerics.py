@@ -34,6 +34,8 @@ from importlib import metadata
 
 #: The x86-64-v3 level's CPU flags (/proc/cpuinfo names; numpy's X86_V3 target needs them all).
 X86_V3_FLAGS = frozenset({"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"})
+#: The environment variables ``pin_kernels`` sets (each only where the user has not).
+PINNED_VARIABLES = ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")
 #: Set to 0 to leave numpy's and OpenBLAS's own kernel choice alone.
 OPT_OUT = "BIPED5_PIN_KERNELS"
 #: The two parts of the numeric platform that decide the last bits (``numeric_platform``).
@@ -46,16 +48,22 @@ NUMPY_AVX512 = {True: "X86_V4 AVX512_ICL AVX512_SPR",
                        "AVX512_SPR"}
 
 
-def cpu_flags() -> frozenset[str]:
-    """The CPU's feature flags from /proc/cpuinfo (empty where it cannot be read)."""
+def _cpuinfo(field: str) -> str | None:
+    """The first CPU's ``field`` line of /proc/cpuinfo ("flags", "model name"), or None
+    where it cannot be read."""
     try:
         with open("/proc/cpuinfo", encoding="ascii", errors="replace") as info:
             for line in info:
-                if line.startswith("flags"):
-                    return frozenset(line.split(":", 1)[1].split())
+                if line.startswith(field):
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return frozenset()
+    return None
+
+
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags from /proc/cpuinfo (empty where it cannot be read)."""
+    return frozenset((_cpuinfo("flags") or "").split())
 
 
 def _numpy_has_x86_levels() -> bool:
@@ -69,8 +77,8 @@ def _numpy_has_x86_levels() -> bool:
 
 def pin_kernels(environ=None, flags: frozenset[str] | None = None, machine: str | None = None,
                 numpy_loaded: bool | None = None) -> dict[str, str]:
-    """Set OPENBLAS_CORETYPE and NPY_DISABLE_CPU_FEATURES (see the module) unless numpy is
-    imported, the CPU is not x86-64 with AVX2 and FMA, or the variable is set already.
+    """Set PINNED_VARIABLES (see the module) unless numpy is imported, OPT_OUT is 0, the
+    CPU is not x86-64 with the whole x86-64-v3 level, or the variable is set already.
     The arguments default to this process's (``os.environ``, the CPU's flags, the machine,
     numpy in ``sys.modules``). Returns the variables this call set (name -> value)."""
     environ = os.environ if environ is None else environ
@@ -80,7 +88,7 @@ def pin_kernels(environ=None, flags: frozenset[str] | None = None, machine: str 
     if (numpy_loaded or environ.get(OPT_OUT) == "0" or machine not in ("x86_64", "amd64")
             or not X86_V3_FLAGS <= flags):
         return {}
-    wanted = {"OPENBLAS_CORETYPE": BLAS_CORE, "NPY_DISABLE_CPU_FEATURES": NUMPY_AVX512[_numpy_has_x86_levels()]}
+    wanted = dict(zip(PINNED_VARIABLES, (BLAS_CORE, NUMPY_AVX512[_numpy_has_x86_levels()])))
     chosen = {name: value for name, value in wanted.items() if name not in environ}
     environ.update(chosen)
     return chosen
@@ -124,14 +132,7 @@ def numpy_simd() -> list[str]:
 
 def cpu_model() -> str:
     """The CPU's model name (/proc/cpuinfo, else the platform module's)."""
-    try:
-        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as info:
-            for line in info:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+    return _cpuinfo("model name") or platform.processor() or "unknown"
 
 
 def numeric_platform() -> dict[str, object]:

@@ -155,10 +155,9 @@ def _cpu() -> str:
     """The machine the job ran on: its CPU model, and whether the ``biped5`` command pins
     the numeric kernels there (``biped5.numerics``; a user's own OPENBLAS_CORETYPE or
     NPY_DISABLE_CPU_FEATURES in this environment is what its children then run)."""
-    own = [name for name in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "BIPED5_PIN_KERNELS")
-           if name in _ENVIRONMENT_AT_START]
-    from biped5.numerics import X86_V3_FLAGS, cpu_flags, cpu_model  # (its import pins this process)
+    from biped5.numerics import OPT_OUT, PINNED_VARIABLES, X86_V3_FLAGS, cpu_flags, cpu_model
 
+    own = [name for name in (*PINNED_VARIABLES, OPT_OUT) if name in _ENVIRONMENT_AT_START]
     if own:
         kernels = "kernels set by " + ", ".join(own)
     else:

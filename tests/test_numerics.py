@@ -12,11 +12,11 @@ import pytest
 from biped5.cli import main
 from biped5.log import WalkLog
 import biped5.numerics as numerics
-from biped5.numerics import BLAS_CORE, OPT_OUT, X86_V3_FLAGS, cpu_flags, numeric_platform, pin_kernels
+from biped5.numerics import (BLAS_CORE, OPT_OUT, PINNED_VARIABLES, X86_V3_FLAGS, cpu_flags, numeric_platform,
+                             pin_kernels)
 
 V3 = frozenset({"sse2", *X86_V3_FLAGS})
 ON_X86_V3 = platform.machine().lower() in ("x86_64", "amd64") and X86_V3_FLAGS <= cpu_flags()
-PINNED = ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")
 
 
 def test_an_avx2_cpu_gets_both_variables_before_numpy():
@@ -41,7 +41,7 @@ def test_nothing_is_pinned_where_it_would_not_hold_or_is_not_ours(case):
 def _platform_of_fresh_process(extra_env: dict[str, str]) -> dict:
     """numeric_platform() of a new interpreter that imports biped5 first, with numpy's
     ImportWarnings as errors (a disabled target the installed numpy does not know warns)."""
-    env = {k: v for k, v in os.environ.items() if k not in (*PINNED, OPT_OUT)}
+    env = {k: v for k, v in os.environ.items() if k not in (*PINNED_VARIABLES, OPT_OUT)}
     env.update(extra_env)
     code = ("import biped5, json, numpy; from biped5.numerics import numeric_platform; "
             "blas = numpy.__config__.CONFIG['Build Dependencies']['blas'].get('openblas configuration', ''); "
