@@ -92,14 +92,16 @@ class PlanarChain:
         return self.names.index(name)
 
     def point(self, index: int, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """Position and velocity (x, z) [m], [m/s] of point ``index`` at one state q, v (nv,):
-        ``evaluate``'s sums for a single point and state, without its vectorisation (the
-        rollout's touchdown detection asks for the swing ankle at every substep)."""
-        theta, omega = np.add.accumulate(q), np.add.accumulate(v)  # q @ S.T as cumulative sums
+        """Position and velocity (..., 2) [m], [m/s] (x, z) of point ``index`` at one state
+        q, v (nv,) or a stack of them (..., nv): ``evaluate``'s sums for a single point,
+        without its derivatives (the rollout's touchdown search asks for the swing ankle at
+        every substep)."""
+        theta, omega = np.add.accumulate(q, axis=-1), np.add.accumulate(v, axis=-1)  # q @ S.T as cumulative sums
         a, b = self._point_rows[index]
-        Rr = a * np.cos(theta) + b * np.sin(theta)  # rows x, z of R(theta_k) r_k; R' r_k = (z, -x)
+        Rr = a * np.cos(theta)[..., None, :] + b * np.sin(theta)[..., None, :]  # rows x, z of R(theta_k) r_k
         sum_links = np.add.reduce  # ndarray.sum's Python wrapper is a sizeable part of this call
-        return sum_links(Rr, 1) + self.root, sum_links(Rr[::-1] * omega, 1) * _FLIP
+        # R' r_k = (z, -x)
+        return sum_links(Rr, -1) + self.root, sum_links(Rr[..., ::-1, :] * omega[..., None, :], -1) * _FLIP
 
     def evaluate(self, q, v, qdd=None, derivatives: bool = False) -> ChainPoints:
         """Points at N states: q, v (N, nv) [rad], [rad/s]; qdd (N, nv) [rad/s^2] or None."""

@@ -134,16 +134,31 @@ def constrained_acceleration(biped: Biped, q, v, tau, anchor, baumgarte=Baumgart
     w.r.t. q, v, tau). ``constrained_acceleration_kkt`` is the numpy reference.
     """
     model, data = biped.model, biped.data
+    qdd, partials, lam, lam_partials = rear_foot_dynamics(biped, anchor, baumgarte)(q, v, tau, derivatives)
+    return ConstrainedAcceleration(qdd, lam, partials, lam_partials)
+
+
+def rear_foot_dynamics(biped: Biped, anchor, baumgarte=Baumgarte()):
+    """``constrained_acceleration`` at one anchor (x, z) [m] as a function
+    (q, v, tau, derivatives) -> (qdd, its partials (dq, dv, dtau) or None, lambda, lambda's
+    partials or None), without the per-call set-up (the rollout calls it every substep).
+    Valid until the next call for another anchor or Baumgarte setting on this Biped."""
+    model, data = biped.model, biped.data
     contact = _rear_foot_constraint(biped, baumgarte)
     contact.set_anchor(anchor)
-    qdd = pin.constraintDynamics(model, data, q, v, tau, contact.models, contact.datas, contact.settings).copy()
-    lam = data.lambda_c[_XZ].copy()
-    if not derivatives:
-        return ConstrainedAcceleration(qdd, lam)
-    a_dq, a_dv, a_dtau, l_dq, l_dv, l_dtau = pin.computeConstraintDynamicsDerivatives(
-        model, data, contact.models, contact.datas, contact.settings)
-    return ConstrainedAcceleration(qdd, lam, (a_dq.copy(), a_dv.copy(), a_dtau.copy()),
-                                   (l_dq[_XZ].copy(), l_dv[_XZ].copy(), l_dtau[_XZ].copy()))
+    models, datas, settings = contact.models, contact.datas, contact.settings
+
+    def solve(q, v, tau, derivatives: bool = False):
+        qdd = pin.constraintDynamics(model, data, q, v, tau, models, datas, settings).copy()
+        lam = data.lambda_c[_XZ].copy()
+        if not derivatives:
+            return qdd, None, lam, None
+        a_dq, a_dv, a_dtau, l_dq, l_dv, l_dtau = pin.computeConstraintDynamicsDerivatives(model, data, models, datas,
+                                                                                           settings)
+        return (qdd, (a_dq.copy(), a_dv.copy(), a_dtau.copy()), lam,
+                (l_dq[_XZ].copy(), l_dv[_XZ].copy(), l_dtau[_XZ].copy()))
+
+    return solve
 
 
 def constrained_acceleration_kkt(biped: Biped, q, v, tau, anchor, baumgarte=Baumgarte(),

@@ -34,6 +34,10 @@ from .chain import PlanarChain
 from .log import Phase
 from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
 
+#: The rear-foot reaction in SSP [N] (read-only: every SSP sample shares it).
+_NO_REAR_FORCE = np.zeros(2)
+_NO_REAR_FORCE.flags.writeable = False
+
 #: Columns of ``Rollout.contact_force``: stance (front) foot (x, normal), rear foot (x, normal).
 CONTACT_COLUMNS = ("stance_fx", "stance_fn", "rear_fx", "rear_fn")
 
@@ -149,18 +153,21 @@ class Predictor:
             self._selection_after.append(after)
         self._gravity = np.array([0.0, -biped.model.gravity.linear[2]])  # m (a - g) = m a + (0, m g)
 
-    def _acceleration(self, phase, q, v, tau, anchor, derivatives, baumgarte=None):
-        """(qdd, its partials (dq, dv, dtau), rear force (x, z), its partials); None unless
-        derivatives; the rear force is zero in SSP."""
+    def _dynamics(self, phase, anchor, baumgarte=None):
+        """The accelerations of ``phase`` (at the rear-foot ``anchor`` in DSP) as a function
+        (q, v, tau, derivatives) -> (qdd, its partials (dq, dv, dtau), rear force (x, z),
+        its partials), partials None unless derivatives; the rear force is zero in SSP."""
+        if phase != Phase.SSP:
+            return dynamics.rear_foot_dynamics(self.biped, anchor, baumgarte or self.baumgarte)
         model, data = self.biped.model, self.biped.data
-        if phase == Phase.SSP:
+
+        def free(q, v, tau, derivatives):
             if not derivatives:
-                return dynamics.free_acceleration(model, data, q, v, tau), None, np.zeros(2), None
+                return dynamics.free_acceleration(model, data, q, v, tau), None, _NO_REAR_FORCE, None
             a, da_dq, da_dv, da_dtau = dynamics.free_acceleration_derivatives(model, data, q, v, tau)
-            return a, (da_dq, da_dv, da_dtau), np.zeros(2), None
-        solution = dynamics.constrained_acceleration(self.biped, q, v, tau, anchor, baumgarte or self.baumgarte,
-                                                     derivatives)
-        return solution.qdd, solution.derivatives, solution.rear_force, solution.rear_force_derivatives
+            return a, (da_dq, da_dv, da_dtau), _NO_REAR_FORCE, None
+
+        return free
 
     def push_response(self, phase: int, q, v, anchor=None) -> tuple[np.ndarray, np.ndarray]:
         """How the state's accelerations and ground reactions move under an extra
@@ -168,7 +175,7 @@ class Predictor:
         (d qdd / d tau_1 (5,) [rad/s^2 per N m], d contact_force / d tau_1 (4,) [N per N m],
         columns CONTACT_COLUMNS). Both are affine in tau, so this holds whatever torque acts.
         """
-        _, partials, _, rear_partials = self._acceleration(phase, q, v, np.zeros(5), anchor, True)
+        _, partials, _, rear_partials = self._dynamics(phase, anchor)(q, v, np.zeros(5), True)
         da = partials[2][:, 0]
         d_rear = np.zeros(2) if rear_partials is None else rear_partials[2][:, 0]
         points = self.chain.evaluate(np.asarray(q, float)[None], np.asarray(v, float)[None], np.zeros((1, 5)), True)
@@ -194,58 +201,82 @@ class Predictor:
         U = np.asarray(U, float)
         if U.shape != (self.n_u,):
             raise ValueError(f"U must have shape ({self.n_u},) (5 n_c moves + 1), got {U.shape}")
-        n_u, n_p, n_sub = self.n_u, self.n_p, self.substeps
-        h = self.dt / n_sub
+        n_u, n_p = self.n_u, self.n_p
         q, v = np.array(q0, float), np.array(v0, float)
         dq, dv = (np.zeros((5, n_u)), np.zeros((5, n_u))) if derivatives else (None, None)
-        qs, vs, phases = np.zeros((n_p, 5)), np.zeros((n_p, 5)), np.zeros(n_p, dtype=int)
-        dqs, dvs = (np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))) if derivatives else (None, None)
-        samples = _ForceSamples(n_p * n_sub + 1, n_u, derivatives)  # + 1 right after an impact
-        impact, baumgarte = None, None
-        external = np.zeros(5) if disturbance is None else np.asarray(disturbance, float)
-        watch_touchdown = through_impact and phase == Phase.SSP
-        height_a = self._swing_ankle(q, v, stance_ankle_x)[1] if watch_touchdown else None  # at the substep's start
-        # (d tau / dU, tau) of each move before and after an impact, once per rollout
+        out = _Intervals(n_p, n_u, derivatives)
+        samples = _ForceSamples(n_p * self.substeps + 1, n_u, derivatives)  # + 1 right after an impact
+        external = None if disturbance is None else np.asarray(disturbance, float)
+        # (d tau / dU, tau) of each move before and after an impact, once per rollout; before
+        # it, the disturbance acts with the moves' torques
         moves = [[(selection, selection @ U) for selection in selections]
                  for selections in (self._selection, self._selection_after)]
-        for i in range(n_p):
-            j = torque_index(i, self.n_c)
-            for k in range(n_sub):
-                selection, tau = moves[impact is not None][j]
-                a, da_dU = self._sample(samples, phase, q, v, dq, dv, tau, selection, anchor, baumgarte,
-                                        external if impact is None else None)
-                v_b = v + h * a
-                q_b = q + h * v_b
-                if derivatives:
-                    dv_b = dv + h * da_dU
-                    dq_b = dq + h * dv_b
-                else:
-                    dq_b = dv_b = None
-                if watch_touchdown and impact is None:
-                    x_b, height_b, vz_b = self._swing_ankle(q_b, v_b, stance_ankle_x)
-                    # from on or above the ground to below it, ahead of the stance ankle, descending
-                    if height_a >= 0 > height_b and x_b > 0 and vz_b < 0:
-                        after, tau_after = moves[True][j]
-                        impact, anchor, (q_b, v_b, dq_b, dv_b) = self._impact(
-                            i * n_sub + k, q, v, q_b, v_b, dq, dv, dq_b, dv_b, h, samples, tau_after, after,
-                            stance_ankle_x)
-                        phase, baumgarte = Phase.DSP, dynamics.Baumgarte(0.0, 0.0)
-                    height_a = height_b
-                q, v, dq, dv = q_b, v_b, dq_b, dv_b
-            qs[i], vs[i], phases[i] = q, v, phase
-            if derivatives:
-                dqs[i], dvs[i] = dq, dv
+        end = self._integrate(phase, 0, (q, v, dq, dv), moves[False], samples, out, anchor, None, external)
+        impact = None
+        if through_impact and phase == Phase.SSP:
+            # the horizon ran on in SSP; the first substep whose end crosses the ground (from
+            # on or above it to below it, ahead of the stance ankle, descending) holds the
+            # touchdown: the samples after it are dropped, and the impact and the next DSP
+            # replace them
+            s = self._touchdown(samples, end[:2], stance_ankle_x)
+            if s is not None:
+                j = torque_index(s // self.substeps, self.n_c)
+                after, tau_after = moves[True][j]
+                q_a, v_a, dq_a, dv_a = samples.state(s)  # the substep's start and end (copies:
+                q_b, v_b, dq_b, dv_b = end if s + 1 == samples.count else samples.state(s + 1)  # the
+                samples.count = s + 1  # impact's sample takes the place of the next substep's)
+                impact, anchor, state = self._impact(s, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b,
+                                                     self.dt / self.substeps, samples, tau_after, after,
+                                                     stance_ankle_x)
+                if (s + 1) % self.substeps == 0:
+                    out.record(s // self.substeps, state, Phase.DSP)
+                self._integrate(Phase.DSP, s + 1, state, moves[True], samples, out, anchor,
+                                dynamics.Baumgarte(0.0, 0.0), None)
         forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity, stance_ankle_x)
         ankle, ankle_dU = samples.ankle_torque()
-        return Rollout(qs, vs, dqs, dvs, forces, forces_dU, phases, samples.phase[:samples.count], ankle, ankle_dU,
-                       impact, height, height_dU)
+        return Rollout(out.q, out.v, out.dq, out.dv, forces, forces_dU, out.phase, samples.phase[:samples.count],
+                       ankle, ankle_dU, impact, height, height_dU)
 
-    def _sample(self, samples, phase, q, v, dq, dv, tau, tau_dU, anchor, baumgarte, external=None):
+    def _integrate(self, phase, first, state, moves, samples, out, anchor, baumgarte, external):
+        """Semi-implicit Euler substeps ``first``.. to the horizon's end in one phase from
+        state = (q, v, dq, dv) (dq, dv None without derivatives), each move held over its
+        intervals; records every substep's start in ``samples`` and every interval's end
+        in ``out``. Returns the final state."""
+        q, v, dq, dv = state
+        n_sub, h = self.substeps, self.dt / self.substeps
+        accelerate = self._dynamics(phase, anchor, baumgarte)
+        for s in range(first, self.n_p * n_sub):
+            i = s // n_sub
+            selection, tau = moves[torque_index(i, self.n_c)]
+            a, da_dU = self._sample(samples, phase, accelerate, q, v, dq, dv, tau, selection, external)
+            v = v + h * a
+            q = q + h * v
+            if dq is not None:
+                dv = dv + h * da_dU
+                dq = dq + h * dv
+            if (s + 1) % n_sub == 0:
+                out.record(i, (q, v, dq, dv), phase)
+        return q, v, dq, dv
+
+    def _touchdown(self, samples, end, stance_ankle_x: float) -> int | None:
+        """The first SSP substep whose end is a touchdown (g >= 0 at its start, g < 0 at its
+        end, with the swing ankle ahead of the stance ankle and descending), or None; the
+        samples hold every substep's start, ``end`` = (q, v) after the last."""
+        n = samples.count
+        q = np.vstack((samples.q[:n], end[0][None]))
+        v = np.vstack((samples.v[:n], end[1][None]))
+        position, velocity = self.chain.point(self._tip, q, v)
+        height = contact.clearance(stance_ankle_x, position[:, 0], position[:, 1])[0]
+        crossing = (height[:-1] >= 0) & (height[1:] < 0) & (position[1:, 0] > 0) & (velocity[1:, 1] < 0)
+        hits = np.flatnonzero(crossing)
+        return int(hits[0]) if hits.size else None
+
+    def _sample(self, samples, phase, accelerate, q, v, dq, dv, tau, tau_dU, external=None):
         """Acceleration at (q, v) under tau (tau_dU: its (5, n_u) derivative) and the external
-        generalized torque, recorded as a force sample."""
+        generalized torque, by ``accelerate`` (``_dynamics``), recorded as a force sample."""
         derivatives = dq is not None
         acting = tau if external is None else tau + external
-        a, partials, rear, rear_partials = self._acceleration(phase, q, v, acting, anchor, derivatives, baumgarte)
+        a, partials, rear, rear_partials = accelerate(q, v, acting, derivatives)
         da_dU = d_rear = None
         if derivatives:
             da_dq, da_dv, da_dtau = partials
@@ -255,12 +286,6 @@ class Predictor:
                 d_rear = l_dq @ dq + l_dv @ dv + l_dtau @ tau_dU
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
-
-    def _swing_ankle(self, q, v, stance_ankle_x: float):
-        """The swing ankle at (q, v): x from the stance ankle [m], height above the ground
-        [m] and vertical velocity [m/s]."""
-        position, velocity = self.chain.point(self._tip, q, v)
-        return position[0], contact.clearance(stance_ankle_x, position[0], position[1])[0], velocity[1]
 
     def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU, stance_ankle_x):
         """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the
@@ -300,8 +325,8 @@ class Predictor:
         else:
             dq_n = dv_n = None
         anchor = self.chain.evaluate(q_n[None], v_n[None]).position[0, tip]
-        a, da_dU = self._sample(samples, Phase.DSP, q_n, v_n, dq_n, dv_n, tau, tau_dU, anchor,
-                                dynamics.Baumgarte(0.0, 0.0))
+        a, da_dU = self._sample(samples, Phase.DSP, self._dynamics(Phase.DSP, anchor, dynamics.Baumgarte(0.0, 0.0)),
+                                q_n, v_n, dq_n, dv_n, tau, tau_dU)
         v_c = v_n + rest * a
         q_c = q_n + rest * v_c
         dq_c = dv_c = None
@@ -311,6 +336,20 @@ class Predictor:
         impact = PredictedImpact(substep, float(sigma), landing.copy(), landing_velocity.copy(), jump.impulse,
                                  rear_impulse, **d)
         return impact, anchor, (q_c, v_c, dq_c, dv_c)
+
+
+class _Intervals:
+    """The predicted states at the ends of the n_p intervals, filled by ``record``."""
+
+    def __init__(self, n_p: int, n_u: int, derivatives: bool) -> None:
+        self.q, self.v, self.phase = np.zeros((n_p, 5)), np.zeros((n_p, 5)), np.zeros(n_p, dtype=int)
+        self.dq, self.dv = (np.zeros((n_p, 5, n_u)), np.zeros((n_p, 5, n_u))) if derivatives else (None, None)
+
+    def record(self, i: int, state, phase) -> None:
+        q, v, dq, dv = state
+        self.q[i], self.v[i], self.phase[i] = q, v, phase
+        if dq is not None:
+            self.dq[i], self.dv[i] = dq, dv
 
 
 class _ForceSamples:
@@ -334,6 +373,12 @@ class _ForceSamples:
             if d_rear is not None:  # else zero (SSP)
                 self.d_rear[n] = d_rear
         self.count = n + 1
+
+    def state(self, n: int):
+        """Copies of sample n's (q, v, dq, dv) (dq, dv None without derivatives)."""
+        if not self.derivatives:
+            return self.q[n].copy(), self.v[n].copy(), None, None
+        return self.q[n].copy(), self.v[n].copy(), self.dq[n].copy(), self.dv[n].copy()
 
     def ankle_torque(self):
         """(n_f,) stance-ankle torque T1 [N m] at each sample and its (n_f, n_u) derivative."""

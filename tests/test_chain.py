@@ -60,6 +60,9 @@ def test_one_point_at_one_state_equals_evaluate(chain):
             position, velocity = chain.point(k, q[n], v[n])
             np.testing.assert_array_equal(position, out.position[n, k])  # bit for bit: the walks rely on it
             np.testing.assert_array_equal(velocity, out.velocity[n, k])
+        stacked = chain.point(k, q, v)  # the rollout's touchdown search: every substep at once
+        np.testing.assert_array_equal(stacked[0], out.position[:, k])
+        np.testing.assert_array_equal(stacked[1], out.velocity[:, k])
 
 
 def test_derivatives_match_finite_differences(chain):
