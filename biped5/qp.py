@@ -122,6 +122,17 @@ def complementarity(C, x, l, u, z, l_box, u_box, z_box, infinity: float = 1e19) 
     return worst
 
 
+def _check_finite(**arrays) -> None:
+    """Raise a SolverError naming the first array with NaN/inf entries (NaN only for the
+    bounds l, u, l_box, u_box, which may be +-inf)."""
+    for name, value in arrays.items():
+        bound = name in ("l", "u", "l_box", "u_box")
+        bad = np.isnan(value) if bound else ~np.isfinite(value)
+        if bad.any():
+            raise SolverError(f"non-finite QP data: {name} has {np.count_nonzero(bad)} "
+                              f"{'NaN' if bound else 'NaN/inf'} entries")
+
+
 @dataclasses.dataclass(frozen=True)
 class QpProblem:
     """min 1/2 x'Hx + g'x  s.t.  l <= C x <= u,  l_box <= x <= u_box (+-1e20: no bound)."""
@@ -200,11 +211,11 @@ class QpWorkspace:
         H, g, C, l, u, l_box, u_box = (np.asarray(x, dtype=float) for x in (H, g, C, l, u, l_box, u_box))
         # ProxQP does not check: on a NaN it runs to max_iter x max_iter_in (1.5 million
         # inner iterations, over a minute) and returns NaN. Bounds may be +-inf, not NaN.
-        for name, value, bound in (("H", H, False), ("g", g, False), ("C", C, False), ("l", l, True),
-                                   ("u", u, True), ("l_box", l_box, True), ("u_box", u_box, True)):
-            if not (np.all(~np.isnan(value)) if bound else np.all(np.isfinite(value))):
-                raise SolverError(f"non-finite QP data: {name} has {np.count_nonzero(~np.isfinite(value))} "
-                                  f"{'NaN' if bound else 'NaN/inf'} entries")
+        # (one sum per kind first: finite data sum to a finite number, bounds without NaN to
+        # a number; only otherwise the arrays are searched, for the message)
+        if not (np.isfinite(H.sum() + g.sum() + C.sum())
+                and not np.isnan(l.sum() + u.sum() + l_box.sum() + u_box.sum())):
+            _check_finite(H=H, g=g, C=C, l=l, u=u, l_box=l_box, u_box=u_box)
         guess = proxsuite.proxqp.InitialGuess
         with _one_openmp_thread():
             try:  # never leak the engine's exception types

@@ -139,7 +139,9 @@ def _finite(ev: Evaluation) -> bool:
     """Every value and derivative of ev is finite (else neither a QP nor the merit is meaningful)."""
     parts = (ev.quad_weight, ev.linear_grad, ev.abs_residual, ev.abs_jac, ev.abs_weight, ev.constraint,
              ev.constraint_jac)
-    return bool(np.isfinite(ev.linear)) and all(p is None or np.all(np.isfinite(p)) for p in parts)
+    # finite values sum to a finite number; a sum that overflows is searched element-wise
+    return bool(np.isfinite(ev.linear)) and all(
+        p is None or np.isfinite(p.sum()) or bool(np.isfinite(p).all()) for p in parts)
 
 
 def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: float,
@@ -184,13 +186,16 @@ def over_priced(solution: QpSolution, soft: np.ndarray, n_rows: int) -> np.ndarr
     >= 0). So a solution of the QP with fewer slacks is that QP's solution iff no hard
     row's multiplier exceeds the price (tolerance 1e-6 relative).
     """
-    hard = np.setdiff1d(np.arange(n_rows), soft)
-    return hard[solution.z[hard] > SLACK_PRICE * (1 + 1e-6)]
+    hard = np.ones(n_rows, dtype=bool)
+    hard[soft] = False
+    return np.flatnonzero(hard & (solution.z[:n_rows] > SLACK_PRICE * (1 + 1e-6)))
 
 
 def _violated_outside(ev: Evaluation, dU: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """The rows not in ``rows`` that the linearised step dU would violate (c + A dU > 1e-9)."""
-    return np.setdiff1d(np.flatnonzero(ev.constraint + ev.constraint_jac @ dU > 1e-9), rows)
+    violated = ev.constraint + ev.constraint_jac @ dU > 1e-9
+    violated[rows] = False
+    return np.flatnonzero(violated)
 
 
 class SqpSolver:
