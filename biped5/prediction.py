@@ -12,8 +12,10 @@ total reaction is the whole-body momentum balance F = m (a_CoM - g) (closed form
 foot carries lambda and the front (stance) foot the rest.
 
 Prediction through touchdown (issue 11): from single support the horizon may cross the
-impact. After each substep the swing ankle's height g = y_e is checked; when it turns
-negative with the ankle ahead and descending, the impact is placed where the linear
+impact. The horizon is integrated in SSP first; then the swing ankle's height g = y_e at
+every substep's end is read at once (``chain.point`` on the stack of states), and in the
+first substep where it turns negative with the ankle ahead and descending (the substeps
+after it are dropped), the impact is placed where the linear
 interpolation of g over the substep crosses zero (fraction sigma = g_a / (g_a - g_b)),
 the state is interpolated there, eq. (5) is applied (Pinocchio's impulse dynamics) with
 the relabelling, and the rest (1 - sigma) h of the substep and the remaining horizon are
