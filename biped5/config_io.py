@@ -89,7 +89,11 @@ def config_from_log(path: str | Path) -> WalkConfig:
     meta = WalkLog.read_meta(path)
     if "config" not in meta:
         raise ConfigError(f"{path} records no config (a log from before biped5 stored it?)")
-    return config_from_dict(meta["config"], f"the config of {path}")
+    config = dict(meta["config"])
+    nmpc = config.get("nmpc")
+    if isinstance(nmpc, dict) and "kernel" not in nmpc:  # logged before the compiled kernel: the
+        config["nmpc"] = {**nmpc, "kernel": "python"}   # Python one made it (bit for bit again)
+    return config_from_dict(config, f"the config of {path}")
 
 
 def _toml_value(value: Any, default: Any, where: str) -> str:

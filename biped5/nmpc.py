@@ -16,6 +16,7 @@ import numpy as np
 from . import dynamics
 from .contact import clearance
 from .errors import is_finite_number, is_integer, require
+from .kernel import KERNELS
 from .log import Phase
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
@@ -106,6 +107,8 @@ class NmpcConfig:
             P_rear + F_pre tau pushes.
         position_smoothing [m], speed_smoothing [m/s]: eps of the smoothed |r| of the cost
             (choice C20).
+        kernel: "python" (the reference) or "compiled" (the prediction's substep loop in
+            C++, ``biped5.kernel``; the same predictions to ~1e-13, not bit for bit).
     """
 
     dt: float = 0.02
@@ -156,6 +159,7 @@ class NmpcConfig:
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
     torso_backoff: float = math.radians(0.3)
+    kernel: str = "python"
 
     def __post_init__(self) -> None:
         for name in ("dt", "desired_speed", "weight_h", "weight_s", "swing_height_max",
@@ -171,6 +175,7 @@ class NmpcConfig:
                  f"{name} must be an integer in [1, 200], got {value!r}")
         require(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
         require(self.mode in MODES, f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
+        require(self.kernel in KERNELS, f"kernel must be one of {', '.join(KERNELS)}, got {self.kernel!r}")
         for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32", "liftoff_offset"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be finite, got {value!r}")
@@ -279,7 +284,8 @@ class HorizonProblem:
 
     def __init__(self, biped: Biped, config: NmpcConfig, predictor: Predictor | None = None) -> None:
         self.biped, self.config = biped, config
-        self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps)
+        self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps,
+                                                kernel=config.kernel)
         self.state: PlantState | None = None
         self.n_u = self.predictor.n_u  # 5 n_c moves + the new stance ankle's torque after an impact
         # [N], the unit of the contact rows: 1 % of the weight, so that in the elastic QP a

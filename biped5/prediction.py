@@ -33,12 +33,19 @@ import numpy as np
 
 from . import contact, dynamics
 from .chain import PlanarChain
+from .errors import ConfigError
+from .kernel import KERNELS, compiled_kernel
 from .log import Phase
 from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
 
 #: The rear-foot reaction in SSP [N] (read-only: every SSP sample shares it).
 _NO_REAR_FORCE = np.zeros(2)
 _NO_REAR_FORCE.flags.writeable = False
+
+#: Placeholders of the compiled kernel's arguments (no derivatives, no disturbance, SSP).
+_EMPTY = np.zeros((0, 0))
+_NO_EXTERNAL = np.zeros(5)
+_NO_ANCHOR = np.zeros(2)
 
 #: Columns of ``Rollout.contact_force``: stance (front) foot (x, normal), rear foot (x, normal).
 CONTACT_COLUMNS = ("stance_fx", "stance_fn", "rear_fx", "rear_fn")
@@ -138,9 +145,13 @@ class Predictor:
     """
 
     def __init__(self, biped: Biped, dt: float, n_p: int, n_c: int, substeps: int,
-                 baumgarte: dynamics.Baumgarte = dynamics.Baumgarte()) -> None:
+                 baumgarte: dynamics.Baumgarte = dynamics.Baumgarte(), kernel: str = "python") -> None:
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte = substeps, baumgarte
+        if kernel not in KERNELS:
+            raise ConfigError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
+        self.kernel = kernel
+        self._compiled = compiled_kernel(biped.model) if kernel == "compiled" else None
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
         self._tip = self.chain.index("swing_ankle")
         self.n_u = 5 * n_c + 1
@@ -243,7 +254,10 @@ class Predictor:
         """Semi-implicit Euler substeps ``first``.. to the horizon's end in one phase from
         state = (q, v, dq, dv) (dq, dv None without derivatives), each move held over its
         intervals; records every substep's start in ``samples`` and every interval's end
-        in ``out``. Returns the final state."""
+        in ``out``. Returns the final state. This loop is the reference of the compiled
+        kernel (``kernel = "compiled"``: ``_integrate_compiled``)."""
+        if self._compiled is not None:
+            return self._integrate_compiled(phase, first, state, moves, samples, out, anchor, baumgarte, external)
         q, v, dq, dv = state
         n_sub, h = self.substeps, self.dt / self.substeps
         accelerate = self._dynamics(phase, anchor, baumgarte)
@@ -259,6 +273,28 @@ class Predictor:
             if (s + 1) % n_sub == 0:
                 out.record(i, (q, v, dq, dv), phase)
         return q, v, dq, dv
+
+    def _integrate_compiled(self, phase, first, state, moves, samples, out, anchor, baumgarte, external):
+        """``_integrate`` by the compiled kernel (``biped5.kernel``), in the same arrays."""
+        derivatives = state[2] is not None
+        q, v, dq, dv = (np.array(x, float) if x is not None else _EMPTY for x in state)
+        n_sub, n_total, n_u = self.substeps, self.n_p * self.substeps, self.n_u
+        gains = baumgarte or self.baumgarte
+        rows = (lambda x: x.reshape(-1, n_u)) if derivatives else (lambda x: _EMPTY)
+        offset = samples.count - first
+        self._compiled.integrate(
+            phase != Phase.SSP, first, offset, n_total, n_sub, self.n_c, self.dt / n_sub, derivatives, q, v, dq, dv,
+            np.array([tau for _, tau in moves]), np.vstack([selection for selection, _ in moves]),
+            _NO_EXTERNAL if external is None else external, _NO_ANCHOR if anchor is None else np.asarray(anchor, float),
+            gains.beta**2, 2.0 * gains.alpha, samples.q, samples.v, samples.a, samples.rear,
+            rows(samples.dq) if derivatives else _EMPTY, rows(samples.dv) if derivatives else _EMPTY,
+            rows(samples.da) if derivatives else _EMPTY, rows(samples.d_rear) if derivatives else _EMPTY,
+            samples.ankle, samples.ankle_dU, out.q, out.v, rows(out.dq) if derivatives else _EMPTY,
+            rows(out.dv) if derivatives else _EMPTY)
+        samples.phase[samples.count:n_total + offset] = phase
+        samples.count = n_total + offset
+        out.phase[first // n_sub:] = phase
+        return q, v, (dq if derivatives else None), (dv if derivatives else None)
 
     def _touchdown(self, samples, end, stance_ankle_x: float) -> int | None:
         """The first SSP substep whose end is a touchdown (g >= 0 at its start, g < 0 at its

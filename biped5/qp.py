@@ -213,8 +213,10 @@ class QpWorkspace:
         # inner iterations, over a minute) and returns NaN. Bounds may be +-inf, not NaN.
         # (one sum per kind first: finite data sum to a finite number, bounds without NaN to
         # a number; only otherwise the arrays are searched, for the message)
-        if not (np.isfinite(H.sum() + g.sum() + C.sum())
-                and not np.isnan(l.sum() + u.sum() + l_box.sum() + u_box.sum())):
+        with np.errstate(invalid="ignore", over="ignore"):  # (inf - inf: searched below)
+            plausible = np.isfinite(H.sum() + g.sum() + C.sum()) and not np.isnan(l.sum() + u.sum() + l_box.sum()
+                                                                                 + u_box.sum())
+        if not plausible:
             _check_finite(H=H, g=g, C=C, l=l, u=u, l_box=l_box, u_box=u_box)
         guess = proxsuite.proxqp.InitialGuess
         with _one_openmp_thread():

@@ -140,8 +140,9 @@ def _finite(ev: Evaluation) -> bool:
     parts = (ev.quad_weight, ev.linear_grad, ev.abs_residual, ev.abs_jac, ev.abs_weight, ev.constraint,
              ev.constraint_jac)
     # finite values sum to a finite number; a sum that overflows is searched element-wise
-    return bool(np.isfinite(ev.linear)) and all(
-        p is None or np.isfinite(p.sum()) or bool(np.isfinite(p).all()) for p in parts)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return bool(np.isfinite(ev.linear)) and all(
+            p is None or np.isfinite(p.sum()) or bool(np.isfinite(p).all()) for p in parts)
 
 
 def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: float,

@@ -1,0 +1,232 @@
+// The prediction's substep loop in C++ (biped5.kernel; Predictor._integrate is its Python
+// reference, and the tests hold the two together).
+//
+// One phase of the rollout: semi-implicit Euler substeps v+ = v + h a(q, v, tau),
+// q+ = q + h v+ with the sensitivities dv+ = dv + h da/dU, dq+ = dq + h dv+, where
+// da/dU = da/dq dq + da/dv dv + da/dtau dtau/dU (Pinocchio's analytical derivatives: ABA in
+// single support, constraintDynamics with the rear foot's point contact in double support).
+// Every substep's start is written to the force-sample arrays and every interval's end to
+// the interval arrays, in place (numpy arrays from Python, row-major).
+//
+// The model is rebuilt here from the numbers of the Python one (joints revolute about +y,
+// placements, inertias, the swing ankle's placement): header-only Pinocchio, nothing linked.
+
+#include <pinocchio/algorithm/aba-derivatives.hpp>
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/constrained-dynamics-derivatives.hpp>
+#include <pinocchio/algorithm/constrained-dynamics.hpp>
+#include <pinocchio/multibody.hpp>
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+
+#include <stdexcept>
+#include <string>
+
+namespace py = pybind11;
+using namespace pinocchio;
+
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using RowMatrixRef = Eigen::Ref<RowMatrix>;
+using ConstRowMatrixRef = const Eigen::Ref<const RowMatrix> &;
+using VectorRef = Eigen::Ref<Eigen::VectorXd>;
+using ConstVectorRef = const Eigen::Ref<const Eigen::VectorXd> &;
+using ConstraintModels = PINOCCHIO_STD_VECTOR_WITH_EIGEN_ALLOCATOR(RigidConstraintModel);
+using ConstraintDatas = PINOCCHIO_STD_VECTOR_WITH_EIGEN_ALLOCATOR(RigidConstraintData);
+
+class Kernel
+{
+public:
+  // parents (nj,), translations (nj, 3), rotations (nj, 9), inertias (nj, 10): mass, lever
+  // (3), the rotational inertia about the lever (xx, xy, yy, xz, yz, zz); the swing ankle
+  // on joint ``ankle_joint`` at (translation, rotation); gravity (3,) [m/s^2].
+  Kernel(
+    const Eigen::VectorXi & parents,
+    ConstRowMatrixRef translations,
+    ConstRowMatrixRef rotations,
+    ConstRowMatrixRef inertias,
+    int ankle_joint,
+    const Eigen::Vector3d & ankle_translation,
+    ConstRowMatrixRef ankle_rotation,
+    const Eigen::Vector3d & gravity)
+  {
+    const Eigen::Index nj = parents.size();
+    if (translations.rows() != nj || rotations.rows() != nj || inertias.rows() != nj
+        || translations.cols() != 3 || rotations.cols() != 9 || inertias.cols() != 10)
+      throw std::invalid_argument("Kernel: joint arrays of inconsistent shapes");
+    for (Eigen::Index j = 0; j < nj; ++j)
+    {
+      const Eigen::Matrix3d R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(
+        rotations.row(j).data());
+      const SE3 placement(R, translations.row(j).transpose());
+      const JointIndex id = model_.addJoint(
+        static_cast<JointIndex>(parents[j]), JointModelRY(), placement, "joint" + std::to_string(j + 1));
+      const auto & in = inertias.row(j);
+      const Symmetric3 rotational(in[4], in[5], in[6], in[7], in[8], in[9]);
+      model_.appendBodyToJoint(id, Inertia(in[0], in.segment<3>(1).transpose(), rotational), SE3::Identity());
+    }
+    model_.gravity.linear(gravity);
+    data_ = Data(model_);
+    const Eigen::Matrix3d Ra = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(ankle_rotation.data());
+    contact_.push_back(RigidConstraintModel(
+      CONTACT_3D, model_, static_cast<JointIndex>(ankle_joint), SE3(Ra, ankle_translation), 0, SE3::Identity(),
+      LOCAL_WORLD_ALIGNED));
+    contact_data_.push_back(RigidConstraintData(contact_[0]));
+    initConstraintDynamics(model_, data_, contact_, contact_data_);
+  }
+
+  int nv() const
+  {
+    return model_.nv;
+  }
+
+  // Substeps first..n_total-1 of one phase (dsp: double support on ``anchor`` (x, z) [m]
+  // with Baumgarte gains kp = beta^2, kd = 2 alpha). State q, v (nv,), dq, dv (nv, n_u),
+  // updated in place to the final state. Move j (held from interval j on, the last to the
+  // end): torque taus[j] (nv,), dtau/dU selections[j] (nv rows of (n_c nv, n_u)); the
+  // ``external`` generalized torque acts with it (not in the ankle torque). Substep s is
+  // sample row s + offset (after a predicted impact the impact's own sample comes first);
+  // intervals of n_sub substeps.
+  void integrate(
+    bool dsp,
+    int first,
+    int offset,
+    int n_total,
+    int n_sub,
+    int n_c,
+    double h,
+    bool derivatives,
+    VectorRef q,
+    VectorRef v,
+    RowMatrixRef dq,
+    RowMatrixRef dv,
+    ConstRowMatrixRef taus,
+    ConstRowMatrixRef selections,
+    ConstVectorRef external,
+    const Eigen::Vector2d & anchor,
+    double kp,
+    double kd,
+    RowMatrixRef s_q,
+    RowMatrixRef s_v,
+    RowMatrixRef s_a,
+    RowMatrixRef s_rear,
+    RowMatrixRef s_dq,
+    RowMatrixRef s_dv,
+    RowMatrixRef s_da,
+    RowMatrixRef s_drear,
+    VectorRef s_ankle,
+    RowMatrixRef s_ankle_dU,
+    RowMatrixRef i_q,
+    RowMatrixRef i_v,
+    RowMatrixRef i_dq,
+    RowMatrixRef i_dv)
+  {
+    const int nv = model_.nv;
+    const Eigen::Index n_u = dq.cols();
+    if (q.size() != nv || v.size() != nv || external.size() != nv || taus.cols() != nv
+        || selections.rows() != n_c * nv || (derivatives && (dq.rows() != nv || dv.rows() != nv
+                                                             || selections.cols() != n_u)))
+      throw std::invalid_argument("Kernel.integrate: state or move arrays of inconsistent shapes");
+    if (first < 0 || offset < 0 || n_total + offset > s_q.rows() || n_sub < 1 || n_c < 1 || n_total > n_sub * i_q.rows() + 0
+        || (derivatives && (s_dq.rows() < (n_total + offset) * nv || s_dq.cols() != n_u || i_dq.rows() < (n_total / n_sub) * nv)))
+      throw std::invalid_argument("Kernel.integrate: output arrays too small");
+    if (dsp)
+    {
+      RigidConstraintModel & c = contact_[0];
+      c.joint2_placement = SE3(Eigen::Matrix3d::Identity(), Eigen::Vector3d(anchor[0], 0.0, anchor[1]));
+      c.m_baumgarte_parameters.Kp = kp;
+      c.m_baumgarte_parameters.Kd = kd;
+    }
+    Eigen::VectorXd tau(nv);
+    Eigen::MatrixXd da_dU(nv, n_u), d_rear(2, n_u);
+    for (int s = first; s < n_total; ++s)
+    {
+      const int i = s / n_sub;
+      const int j = i < n_c - 1 ? i : n_c - 1;
+      const auto selection = selections.middleRows(j * nv, nv);
+      const int n = s + offset;
+      tau = taus.row(j).transpose() + external;
+      if (dsp)
+      {
+        constraintDynamics(model_, data_, q, v, tau, contact_, contact_data_, settings_);
+        if (derivatives)
+          computeConstraintDynamicsDerivatives(model_, data_, contact_, contact_data_, settings_);
+      }
+      else if (derivatives)
+        computeABADerivatives(model_, data_, q, v, tau);
+      else
+        aba(model_, data_, q, v, tau);
+      s_q.row(n) = q.transpose();
+      s_v.row(n) = v.transpose();
+      s_a.row(n) = data_.ddq.transpose();
+      s_ankle[n] = taus(j, 0);
+      s_ankle_dU.row(n) = selection.row(0);
+      if (dsp)
+        s_rear.row(n) << data_.lambda_c[0], data_.lambda_c[2];
+      else
+        s_rear.row(n).setZero();
+      if (derivatives)
+      {
+        if (dsp)
+        {
+          da_dU.noalias() = data_.ddq_dq * dq;
+          da_dU.noalias() += data_.ddq_dv * dv;
+          da_dU.noalias() += data_.ddq_dtau * selection;
+          for (int r = 0; r < 2; ++r)
+          {
+            const int row = 2 * r;  // lambda's x and z rows
+            d_rear.row(r).noalias() = data_.dlambda_dq.row(row) * dq;
+            d_rear.row(r).noalias() += data_.dlambda_dv.row(row) * dv;
+            d_rear.row(r).noalias() += data_.dlambda_dtau.row(row) * selection;
+          }
+        }
+        else
+        {
+          da_dU.noalias() = data_.ddq_dq * dq;
+          da_dU.noalias() += data_.ddq_dv * dv;
+          da_dU.noalias() += data_.Minv * selection;
+          d_rear.setZero();
+        }
+        s_dq.middleRows(n * nv, nv) = dq;
+        s_dv.middleRows(n * nv, nv) = dv;
+        s_da.middleRows(n * nv, nv) = da_dU;
+        s_drear.middleRows(n * 2, 2) = d_rear;
+      }
+      v += h * data_.ddq;
+      q += h * v;
+      if (derivatives)
+      {
+        dv += h * da_dU;
+        dq += h * dv;
+      }
+      if ((s + 1) % n_sub == 0)
+      {
+        i_q.row(i) = q.transpose();
+        i_v.row(i) = v.transpose();
+        if (derivatives)
+        {
+          i_dq.middleRows(i * nv, nv) = dq;
+          i_dv.middleRows(i * nv, nv) = dv;
+        }
+      }
+    }
+  }
+
+private:
+  Model model_;
+  Data data_;
+  ConstraintModels contact_;
+  ConstraintDatas contact_data_;
+  ProximalSettings settings_{1e-14, 1e-8, 10};  // as dynamics._RearFootConstraint's
+};
+
+PYBIND11_MODULE(_kernel, m)
+{
+  m.doc() = "The prediction's substep loop in C++ (see biped5.kernel).";
+  py::class_<Kernel>(m, "Kernel")
+    .def(
+      py::init<
+        const Eigen::VectorXi &, ConstRowMatrixRef, ConstRowMatrixRef, ConstRowMatrixRef, int,
+        const Eigen::Vector3d &, ConstRowMatrixRef, const Eigen::Vector3d &>())
+    .def_property_readonly("nv", &Kernel::nv)
+    .def("integrate", &Kernel::integrate);
+}
