@@ -18,8 +18,10 @@ from pathlib import Path
 from hatchling.builders.hooks.plugin.interface import BuildHookInterface
 
 SOURCE = Path("biped5") / "_kernel.cpp"
-# as Pinocchio's CMake package sets them for its users
-DEFINES = ("NDEBUG", "BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
+# the four BOOST_ ones as Pinocchio's CMake package sets them for its users; no Eigen SIMD:
+# its loops peel on the data's address, and results that depend on where malloc put an
+# array are what C19 removed from ProxSuite (2 doubles per SSE2 packet gain little here)
+DEFINES = ("NDEBUG", "EIGEN_DONT_VECTORIZE", "BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
            "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_FUSION_INVOKE_MAX_ARITY=12")
 
 

@@ -332,9 +332,9 @@ def _add_walk_options(parser: argparse.ArgumentParser) -> None:
 
 
 class _VersionAction(argparse.Action):
-    """--version: the versions, and on a second line the numeric kernels this process runs
+    """--version: the versions, on a second line the numeric kernels this process runs
     (``biped5.numerics``; read only when asked, since it loads numpy), for bug reports and
-    for comparing machines."""
+    for comparing machines, and on a third whether the compiled prediction kernel imports."""
 
     def __init__(self, option_strings, version: str, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
                  help="show the versions and the numeric kernels, then exit"):
@@ -344,10 +344,13 @@ class _VersionAction(argparse.Action):
     def __call__(self, parser, namespace, values, option_string=None):
         from .numerics import numeric_platform
 
+        from .kernel import available
+
         kernels = numeric_platform()
         simd = ", ".join(kernels["numpy_simd"]) or "baseline"
+        prediction = "compiled (biped5/_kernel)" if available() else "python only (the compiled kernel did not build)"
         print(f"{self.version}\nnumeric kernels: {kernels['machine']}, {kernels['cpu']}, "
-              f"OpenBLAS {kernels['blas_core']}, numpy SIMD {simd}")
+              f"OpenBLAS {kernels['blas_core']}, numpy SIMD {simd}\nprediction kernel: {prediction}")
         parser.exit()
 
 

@@ -107,8 +107,9 @@ class NmpcConfig:
             P_rear + F_pre tau pushes.
         position_smoothing [m], speed_smoothing [m/s]: eps of the smoothed |r| of the cost
             (choice C20).
-        kernel: "python" (the reference) or "compiled" (the prediction's substep loop in
-            C++, ``biped5.kernel``; the same predictions to ~1e-13, not bit for bit).
+        kernel: "compiled" (the prediction's substep loop in C++, ``biped5.kernel``,
+            choice C36) or "python" (its reference: the same predictions to ~1e-13, not
+            bit for bit, and about 1.4x slower solves).
     """
 
     dt: float = 0.02
@@ -159,7 +160,7 @@ class NmpcConfig:
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
     torso_backoff: float = math.radians(0.3)
-    kernel: str = "python"
+    kernel: str = "compiled"
 
     def __post_init__(self) -> None:
         for name in ("dt", "desired_speed", "weight_h", "weight_s", "swing_height_max",

@@ -41,7 +41,7 @@ FIGURES = Path("docs") / "figures"
 WORK = Path("out") / "regenerate"
 DOCUMENTS = {"README.md": ("results", "benchmarks"), "docs/robustness.md": ("robustness",),
              "docs/model_choices.md": ("ablations",)}
-CODE_PATHS = ("biped5", "benchmarks", "models", "pyproject.toml")  # what decides a run's numbers
+CODE_PATHS = ("biped5", "benchmarks", "models", "pyproject.toml", "hatch_build.py")  # what decides a run's numbers
 
 
 @dataclasses.dataclass(frozen=True)
@@ -399,7 +399,11 @@ def render_benchmarks(jobs: dict) -> str:
              "derivatives; every QP of those solves replayed on ProxQP cold and warm and on the optional "
              "backends installed; the closed loop; horizon scaling; a profile.", "",
              "| solver | median | p95 | p99 | max [ms] | vs SLSQP |", "|---|---|---|---|---|---|"]
-    for key, label in (("sqp_ms", "SQP (ProxQP, to convergence)"), ("rti_ms", "RTI (one QP)"), ("slsqp_ms", "SciPy SLSQP")):
+    solvers = [("sqp_ms", f"SQP (ProxQP, to convergence; {b.get('kernel', 'python')} kernel)"),
+               ("rti_ms", "RTI (one QP)"), ("slsqp_ms", "SciPy SLSQP")]
+    if "sqp_python_kernel_ms" in b:  # the compiled kernel's reference, on the same states
+        solvers.insert(1, ("sqp_python_kernel_ms", "SQP on the Python kernel (its reference)"))
+    for key, label in solvers:
         t = b[key]
         lines.append(f"| {label} | {t['median']:.1f} | {t['p95']:.1f} | {t['p99']:.1f} | {t['max']:.1f} | "
                      f"{b['slsqp_ms']['median'] / t['median']:.1f}x |")
@@ -414,7 +418,12 @@ def render_benchmarks(jobs: dict) -> str:
     for key, g in b["goals"].items():
         lines.append(f"| {key} | {_f(g['value'], '.4g')} {g['unit']} | {g['sense']} {g['bound']:g} | {goal[key]} |")
     cold = q["cold_reference_error"]
-    lines += ["", f"The torque difference's resolution: ProxQP cold at eps_abs against itself at eps_abs / 100 "
+    kernel = ""
+    if "kernel_speedup" in b:
+        kernel = (f"The compiled kernel's SQP is {b['kernel_speedup']:.2f}x the Python reference's (median over "
+                  f"median, same states, same process); their plans differ by at most "
+                  f"{b['kernel_plan_diff_max']:.1e} N m. ")
+    lines += ["", kernel + f"The torque difference's resolution: ProxQP cold at eps_abs against itself at eps_abs / 100 "
               f"differs by up to {_f(cold and cold['max'], '.4f')} N m. SQP and SLSQP reach the same optimum "
               f"where both meet every constraint (relative merit difference median {b['optimum_rel_diff']:.1e}, "
               f"max {b['optimum_rel_diff_max']:.1e}; SQP lower or equal on "

@@ -115,6 +115,7 @@ def test_version_and_python_dash_m():
 
     kernels = out.stdout.splitlines()[1]  # the kernels that process ran, as a walk's log records them
     assert kernels.startswith("numeric kernels: ") and f"OpenBLAS {numeric_platform()['blas_core']}" in kernels
+    assert out.stdout.splitlines()[2] == "prediction kernel: compiled (biped5/_kernel)"  # the install built it
     bad = subprocess.run([sys.executable, "-m", "biped5", "walk", "--horizon", "0"], capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.strip() == "biped5: error: --horizon must be an integer in [1, 200], got 0"

@@ -121,3 +121,18 @@ def test_the_compiled_kernel_refuses_inconsistent_arrays(biped):
 def test_an_unknown_kernel_is_refused_by_name():
     with pytest.raises(ConfigError, match="kernel must be one of python, compiled"):
         NmpcConfig(kernel="fortran")
+
+
+def test_a_log_from_before_the_kernel_reruns_on_the_python_kernel(tmp_path):
+    """Logs that record no kernel were made by the Python loop: --config-from reruns them
+    on it (bit for bit, as before); a log that records one keeps it."""
+    from biped5.config_io import config_from_log
+    from biped5.scenario import WalkConfig, run_walk
+
+    log = run_walk(WalkConfig(duration=0.04)).log
+    assert log.meta["config"]["nmpc"]["kernel"] == "compiled"  # the default, recorded
+    log.save(tmp_path / "new.npz")
+    assert config_from_log(tmp_path / "new.npz").nmpc.kernel == "compiled"
+    del log.meta["config"]["nmpc"]["kernel"]
+    log.save(tmp_path / "old.npz")
+    assert config_from_log(tmp_path / "old.npz").nmpc.kernel == "python"

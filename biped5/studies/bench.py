@@ -339,19 +339,32 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
     problem = HorizonProblem(biped, nmpc)
     sqp = SqpSolver(problem, SqpSettings())
     rti = SqpSolver(problem, SqpSettings(max_iterations=1, rti=True))
+    # the same SQP on the Python kernel, the compiled one's reference (when it is compiled)
+    reference = None
+    if nmpc.kernel != "python":
+        reference = SqpSolver(HorizonProblem(biped, dataclasses.replace(nmpc, kernel="python")), SqpSettings())
     limit = nmpc.torque_limit
     # Warm-up (not timed): creates the ProxQP workspaces and touches every code path once.
     warm = states[0]
-    problem.set_state(warm.state)
-    sqp.solve(warm.guess)
-    rti.solve(warm.guess)
+    for solver in (sqp, rti, reference):
+        if solver is not None:
+            solver.problem.set_state(warm.state)
+            solver.solve(warm.guess)
     rows = []
     for rec in _bar(states, progress, "solvers (SQP, RTI, SLSQP)"):
+        kernel_row = {}
+        if reference is not None:
+            reference.problem.set_state(rec.state)
+            t0 = time.perf_counter()
+            plan = reference.solve(rec.guess).U
+            kernel_row = {"sqp_python_kernel_ms": 1e3 * (time.perf_counter() - t0), "kernel_plan": plan}
         problem.set_state(rec.state)
         phi0 = sqp.merit(problem.evaluate(np.clip(rec.guess, -limit, limit)))
         t0 = time.perf_counter()
         a = sqp.solve(rec.guess)
         t1 = time.perf_counter()
+        if reference is not None:  # the two kernels' plans [N m]
+            kernel_row["kernel_plan_diff"] = float(np.max(np.abs(kernel_row.pop("kernel_plan") - a.U)))
         b = rti.solve(rec.guess)
         t2 = time.perf_counter()
         merit_sqp = sqp.merit(problem.evaluate(a.U, derivatives=False))
@@ -370,10 +383,15 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
             "merit_rti": merit_rti, "merit_start": phi0,
             "rel_diff": abs(merit_sqp - merit_slsqp) / max(1.0, abs(merit_slsqp)),
             "feasible": bool(a.violation <= 1e-6 and c.violation <= 1e-6),
-            "closed_loop_ms": rec.closed_loop_ms,
+            "closed_loop_ms": rec.closed_loop_ms, **kernel_row,
         })
     col = {key: np.array([r[key] for r in rows]) for key in rows[0]}
     out: dict[str, Any] = {name: stats_ms(col[name]) for name in ("sqp_ms", "rti_ms", "slsqp_ms")}
+    out["kernel"] = nmpc.kernel
+    if reference is not None:
+        out["sqp_python_kernel_ms"] = stats_ms(col["sqp_python_kernel_ms"])
+        out["kernel_speedup"] = out["sqp_python_kernel_ms"]["median"] / out["sqp_ms"]["median"]
+        out["kernel_plan_diff_max"] = float(col["kernel_plan_diff"].max())
     out["speedup_vs_slsqp"] = out["slsqp_ms"]["median"] / out["sqp_ms"]["median"]
     out["rti_speedup_vs_slsqp"] = out["slsqp_ms"]["median"] / out["rti_ms"]["median"]
     # The optima are compared where both solvers meet every constraint: there the SQP's l1
@@ -792,6 +810,12 @@ def format_table(r: dict[str, Any]) -> str:
         s = r[key]
         ratio = r["slsqp_ms"]["median"] / s["median"]
         lines.append(f"{label:<22s} {s['median']:9.3f} {s['p95']:9.3f} {s['p99']:9.3f} {s['max']:9.3f}  {ratio:11.1f}x")
+    if "sqp_python_kernel_ms" in r:
+        s = r["sqp_python_kernel_ms"]
+        lines.append(f"{'SQP, Python kernel':<22s} {s['median']:9.3f} {s['p95']:9.3f} {s['p99']:9.3f} {s['max']:9.3f}  "
+                     f"{r['slsqp_ms']['median'] / s['median']:11.1f}x")
+        lines.append(f"  the {r['kernel']} kernel's SQP is {r['kernel_speedup']:.2f}x the Python reference's "
+                     f"(median/median); their plans differ by at most {r['kernel_plan_diff_max']:.1e} N m")
     for name, p in r["by_phase"].items():
         lines.append(f"  {name} ({p['states']} states): SQP {p['sqp_ms']:.3f} ms ({p['sqp_iterations']:.0f} it), "
                      f"RTI {p['rti_ms']:.3f} ms, SLSQP {p['slsqp_ms']:.2f} ms")
