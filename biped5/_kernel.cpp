@@ -53,8 +53,12 @@ public:
     if (translations.rows() != nj || rotations.rows() != nj || inertias.rows() != nj
         || translations.cols() != 3 || rotations.cols() != 9 || inertias.cols() != 10)
       throw std::invalid_argument("Kernel: joint arrays of inconsistent shapes");
+    if (ankle_joint < 1 || ankle_joint > nj)
+      throw std::invalid_argument("Kernel: the swing ankle's joint is not one of the joints");
     for (Eigen::Index j = 0; j < nj; ++j)
     {
+      if (parents[j] < 0 || parents[j] > j)  // joint j + 1 hangs from the universe or a joint before it
+        throw std::invalid_argument("Kernel: a joint's parent comes after it");
       const Eigen::Matrix3d R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(
         rotations.row(j).data());
       const SE3 placement(R, translations.row(j).transpose());
@@ -121,14 +125,25 @@ public:
     RowMatrixRef i_dv)
   {
     const int nv = model_.nv;
-    const Eigen::Index n_u = dq.cols();
-    if (q.size() != nv || v.size() != nv || external.size() != nv || taus.cols() != nv
-        || selections.rows() != n_c * nv || (derivatives && (dq.rows() != nv || dv.rows() != nv
-                                                             || selections.cols() != n_u)))
+    const Eigen::Index n_u = selections.cols();
+    if (q.size() != nv || v.size() != nv || external.size() != nv || taus.rows() != n_c || taus.cols() != nv
+        || selections.rows() != n_c * nv)
       throw std::invalid_argument("Kernel.integrate: state or move arrays of inconsistent shapes");
-    if (first < 0 || offset < 0 || n_total + offset > s_q.rows() || n_sub < 1 || n_c < 1 || n_total > n_sub * i_q.rows() + 0
-        || (derivatives && (s_dq.rows() < (n_total + offset) * nv || s_dq.cols() != n_u || i_dq.rows() < (n_total / n_sub) * nv)))
-      throw std::invalid_argument("Kernel.integrate: output arrays too small");
+    // Eigen does not check indices here (NDEBUG): every array is checked before a write
+    const Eigen::Index rows = n_total + offset, intervals = n_sub > 0 ? n_total / n_sub : 0;
+    bool fits = first >= 0 && offset >= 0 && n_sub >= 1 && n_c >= 1 && first <= n_total
+                && s_q.rows() >= rows && s_v.rows() >= rows && s_a.rows() >= rows && s_rear.rows() >= rows
+                && s_ankle.size() >= rows && s_ankle_dU.rows() >= rows && s_q.cols() == nv && s_v.cols() == nv
+                && s_a.cols() == nv && s_rear.cols() == 2 && s_ankle_dU.cols() == n_u && i_q.rows() >= intervals
+                && i_v.rows() >= intervals && i_q.cols() == nv && i_v.cols() == nv;
+    if (derivatives)
+      fits = fits && dq.rows() == nv && dv.rows() == nv && dq.cols() == n_u && dv.cols() == n_u
+             && s_dq.rows() >= rows * nv && s_dv.rows() >= rows * nv && s_da.rows() >= rows * nv
+             && s_drear.rows() >= rows * 2 && s_dq.cols() == n_u && s_dv.cols() == n_u && s_da.cols() == n_u
+             && s_drear.cols() == n_u && i_dq.rows() >= intervals * nv && i_dv.rows() >= intervals * nv
+             && i_dq.cols() == n_u && i_dv.cols() == n_u;
+    if (!fits)
+      throw std::invalid_argument("Kernel.integrate: output arrays too small or of the wrong widths");
     if (dsp)
     {
       RigidConstraintModel & c = contact_[0];

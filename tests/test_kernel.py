@@ -111,6 +111,11 @@ def test_the_compiled_kernel_refuses_inconsistent_arrays(biped):
                          np.zeros((3, 4)), np.zeros((15, 16)), np.zeros(5), np.zeros(2), 400.0, 40.0,
                          samples, samples, samples, np.zeros((21, 2)), *(np.zeros((0, 0)),) * 4, np.zeros(21),
                          np.zeros((21, 16)), np.zeros((10, 5)), np.zeros((10, 5)), *(np.zeros((0, 0)),) * 2)
+    with pytest.raises(ValueError, match="wrong widths"):  # a rear-force array of 3 columns
+        kernel.integrate(False, 0, 0, 20, 2, 3, 0.01, False, q, v, np.zeros((0, 0)), np.zeros((0, 0)),
+                         np.zeros((3, 5)), np.zeros((15, 16)), np.zeros(5), np.zeros(2), 400.0, 40.0,
+                         samples, samples, samples, np.zeros((21, 3)), *(np.zeros((0, 0)),) * 4, np.zeros(21),
+                         np.zeros((21, 16)), np.zeros((10, 5)), np.zeros((10, 5)), *(np.zeros((0, 0)),) * 2)
     with pytest.raises(ValueError, match="too small"):  # 30 substeps into 21 sample rows
         kernel.integrate(False, 0, 0, 30, 2, 3, 0.01, False, q, v, np.zeros((0, 0)), np.zeros((0, 0)),
                          np.zeros((3, 5)), np.zeros((15, 16)), np.zeros(5), np.zeros(2), 400.0, 40.0,
