@@ -11,11 +11,8 @@
 // The model is rebuilt here from the numbers of the Python one (joints revolute about +y,
 // placements, inertias, the swing ankle's placement): header-only Pinocchio, nothing linked.
 
-#include <pinocchio/algorithm/aba-derivatives.hpp>
-#include <pinocchio/algorithm/aba.hpp>
-#include <pinocchio/algorithm/constrained-dynamics-derivatives.hpp>
-#include <pinocchio/algorithm/constrained-dynamics.hpp>
-#include <pinocchio/multibody.hpp>
+#include "_kernel.hpp"
+
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
 
@@ -30,8 +27,8 @@ using RowMatrixRef = Eigen::Ref<RowMatrix>;
 using ConstRowMatrixRef = const Eigen::Ref<const RowMatrix> &;
 using VectorRef = Eigen::Ref<Eigen::VectorXd>;
 using ConstVectorRef = const Eigen::Ref<const Eigen::VectorXd> &;
-using ConstraintModels = PINOCCHIO_STD_VECTOR_WITH_EIGEN_ALLOCATOR(RigidConstraintModel);
-using ConstraintDatas = PINOCCHIO_STD_VECTOR_WITH_EIGEN_ALLOCATOR(RigidConstraintData);
+using biped5::ConstraintDatas;
+using biped5::ConstraintModels;
 
 class Kernel
 {
@@ -75,7 +72,7 @@ public:
       CONTACT_3D, model_, static_cast<JointIndex>(ankle_joint), SE3(Ra, ankle_translation), 0, SE3::Identity(),
       LOCAL_WORLD_ALIGNED));
     contact_data_.push_back(RigidConstraintData(contact_[0]));
-    initConstraintDynamics(model_, data_, contact_, contact_data_);
+    biped5::init_contact_dynamics(model_, data_, contact_, contact_data_);
   }
 
   int nv() const
@@ -161,15 +158,9 @@ public:
       const int n = s + offset;
       tau = taus.row(j).transpose() + external;
       if (dsp)
-      {
-        constraintDynamics(model_, data_, q, v, tau, contact_, contact_data_, settings_);
-        if (derivatives)
-          computeConstraintDynamicsDerivatives(model_, data_, contact_, contact_data_, settings_);
-      }
-      else if (derivatives)
-        computeABADerivatives(model_, data_, q, v, tau);
+        biped5::contact_dynamics(model_, data_, contact_, contact_data_, settings_, q, v, tau, derivatives);
       else
-        aba(model_, data_, q, v, tau);
+        biped5::free_dynamics(model_, data_, q, v, tau, derivatives);
       s_q.row(n) = q.transpose();
       s_v.row(n) = v.transpose();
       s_a.row(n) = data_.ddq.transpose();

@@ -1,7 +1,7 @@
 """The compiled substep loop of the prediction (``[nmpc] kernel = "compiled"``).
 
-``_kernel`` (``_kernel.cpp``, built at install against the Pinocchio headers the ``pin``
-wheel ships) runs one phase of ``Predictor._integrate`` in C++: the Pinocchio call, the
+``_kernel`` (``_kernel.cpp``, ``_kernel_ssp.cpp``, ``_kernel_dsp.cpp``; built at install
+against the Pinocchio headers the ``pin`` wheel ships) runs one phase of ``Predictor._integrate`` in C++: the Pinocchio call, the
 sensitivity recursion and the semi-implicit Euler update of every substep, writing into
 the rollout's arrays. ``Predictor._integrate``'s Python loop is its reference (the tests
 hold the two together to 1e-9). The C++ model is rebuilt from the Python one's numbers,

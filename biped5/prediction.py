@@ -280,17 +280,18 @@ class Predictor:
         q, v, dq, dv = (np.array(x, float) if x is not None else _EMPTY for x in state)
         n_sub, n_total, n_u = self.substeps, self.n_p * self.substeps, self.n_u
         gains = baumgarte or self.baumgarte
-        rows = (lambda x: x.reshape(-1, n_u)) if derivatives else (lambda x: _EMPTY)
+
+        def flat(x):  # (n, k, n_u) -> (n k, n_u) rows, as the kernel takes them
+            return _EMPTY if x is None else x.reshape(-1, n_u)
+
         offset = samples.count - first
         self._compiled.integrate(
             phase != Phase.SSP, first, offset, n_total, n_sub, self.n_c, self.dt / n_sub, derivatives, q, v, dq, dv,
             np.array([tau for _, tau in moves]), np.vstack([selection for selection, _ in moves]),
             _NO_EXTERNAL if external is None else external, _NO_ANCHOR if anchor is None else np.asarray(anchor, float),
-            gains.beta**2, 2.0 * gains.alpha, samples.q, samples.v, samples.a, samples.rear,
-            rows(samples.dq) if derivatives else _EMPTY, rows(samples.dv) if derivatives else _EMPTY,
-            rows(samples.da) if derivatives else _EMPTY, rows(samples.d_rear) if derivatives else _EMPTY,
-            samples.ankle, samples.ankle_dU, out.q, out.v, rows(out.dq) if derivatives else _EMPTY,
-            rows(out.dv) if derivatives else _EMPTY)
+            gains.beta**2, 2.0 * gains.alpha, samples.q, samples.v, samples.a, samples.rear, flat(samples.dq),
+            flat(samples.dv), flat(samples.da), flat(samples.d_rear), samples.ankle, samples.ankle_dU, out.q, out.v,
+            flat(out.dq), flat(out.dv))
         samples.phase[samples.count:n_total + offset] = phase
         samples.count = n_total + offset
         out.phase[first // n_sub:] = phase
@@ -399,6 +400,7 @@ class _ForceSamples:
         self.phase = np.zeros(n, dtype=int)
         self.ankle, self.ankle_dU = np.zeros(n), np.zeros((n, n_u))
         self.q, self.v, self.a, self.rear = (np.zeros((n, k)) for k in (5, 5, 5, 2))
+        self.dq = self.dv = self.da = self.d_rear = None
         if derivatives:
             self.dq, self.dv, self.da, self.d_rear = (np.zeros((n, k, n_u)) for k in (5, 5, 5, 2))
 
