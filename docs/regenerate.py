@@ -430,7 +430,10 @@ def render_benchmarks(jobs: dict) -> str:
               f"{100 * b['sqp_lower_merit_fraction']:.0f} % of the states). Closed loop: the 3 s paper scenario"
               + (f" (the push ends it at {s['fall_time']:.2f} s)" if s["fell"] else "")
               + f" runs at real-time factor {s['realtime_factor']:.2f} ({s['simulated_s']:.2f} s simulated in "
-              f"{s['wall_s']:.2f} s).", "",
+              f"{s['wall_s']:.2f} s, NMPC median {s['nmpc_ms']['median']:.1f} ms per control step)"
+              + (f"; on the Python kernel the same walk takes {b['scenario_python_kernel']['wall_s']:.2f} s (NMPC "
+                 f"median {b['scenario_python_kernel']['nmpc_ms']['median']:.1f} ms)" if "scenario_python_kernel" in b
+                 else "") + ".", "",
               f"**Where the time goes** (cProfile, {p['solves']} SQP solves): QP solve {100 * p['qp_solve']:.0f} %, "
               f"outputs/costs/constraint rows {100 * p['outputs_and_constraints']:.0f} %, rollout and sensitivity "
               f"chain {100 * p['rollout_and_sensitivities']:.0f} %, Pinocchio dynamics {100 * p['dynamics']:.0f} %, "

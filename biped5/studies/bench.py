@@ -425,13 +425,16 @@ def measure_solvers(biped, states: list[RecordedState], nmpc: NmpcConfig = NmpcC
 
 
 # ------------------------------------------------------------------ 3. scenario
-def measure_scenario(duration: float | None = None, progress: bool = False) -> dict[str, Any]:
-    """Wall time of ``run_walk(paper_scenario('adaptive'))`` (duration overridden if given)."""
+def measure_scenario(duration: float | None = None, progress: bool = False, kernel: str | None = None) -> dict[str, Any]:
+    """Wall time of ``run_walk(paper_scenario('adaptive'))`` (duration and the prediction
+    kernel overridden if given)."""
     from ..scenario import paper_scenario, run_walk
 
     config = paper_scenario("adaptive")
     if duration is not None:
         config = dataclasses.replace(config, duration=duration)
+    if kernel is not None:
+        config = dataclasses.replace(config, nmpc=dataclasses.replace(config.nmpc, kernel=kernel))
     start = time.perf_counter()
     result = run_walk(config, progress=progress)
     wall = time.perf_counter() - start
@@ -755,6 +758,8 @@ def run_benchmark(states: int = 30, quick: bool = False, progress: bool = False,
     result["qp_warm_cold_in_solver_max_torque_diff"] = in_solver["max"] if in_solver else None
     scenario = measure_scenario(0.3 if quick else None, progress)
     result["scenario"] = scenario
+    if NmpcConfig().kernel != "python":  # the same closed loop on the kernel's Python reference
+        result["scenario_python_kernel"] = measure_scenario(0.3 if quick else None, progress, kernel="python")
     result["scenario_wall_s"] = scenario["wall_s"]
     result["realtime_factor"] = scenario["realtime_factor"]
     result["horizon_scaling"] = measure_horizon(
@@ -840,6 +845,8 @@ def format_table(r: dict[str, Any]) -> str:
               f"{s['simulated_s']:.3f} s simulated in {s['wall_s']:.2f} s wall, real-time factor "
               f"{s['realtime_factor']:.2f} ({s['nmpc_solves']} solves, {s['nmpc_ms_total'] / 1e3:.2f} s in the NMPC"
               f"{nmpc_text})",
+              *([f"  the same on the Python kernel: {r['scenario_python_kernel']['wall_s']:.2f} s wall, NMPC per step "
+                 f"median {r['scenario_python_kernel']['nmpc_ms']['median']:.3f} ms"] if "scenario_python_kernel" in r else []),
               f"recording walk (no push): {rec['simulated_s']:.3f} s simulated in {rec['wall_s']:.2f} s wall, "
               f"real-time factor {rec['realtime_factor']:.2f}", ""]
     lines.append("horizon scaling (SQP, same states; fractions of solve time from a profiled pass: dyn = dynamics, "
