@@ -27,10 +27,15 @@ def test_notebooks_are_found_and_stored_without_outputs():
 
 @pytest.fixture
 def fast_env(monkeypatch):
-    """The kernel inherits os.environ: fast mode, and this source tree importable first."""
+    """The kernel inherits os.environ: fast mode, and the biped5 these tests import first
+    (an installed one carries the compiled kernel, which a source tree has only when it is
+    installed editable)."""
+    import biped5
+
     monkeypatch.setenv("BIPED5_FAST", "1")
     path = os.environ.get("PYTHONPATH")
-    monkeypatch.setenv("PYTHONPATH", str(ROOT) + (os.pathsep + path if path else ""))
+    package_root = Path(biped5.__file__).resolve().parent.parent
+    monkeypatch.setenv("PYTHONPATH", str(package_root) + (os.pathsep + path if path else ""))
 
 
 @pytest.mark.slow
