@@ -12,9 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ConfigError, ModelError
+from .errors import ConfigError, ModelError, require
 
 KERNELS = ("python", "compiled")
+
+
+def require_known(kernel) -> None:
+    """Raise a ConfigError unless ``kernel`` names one of KERNELS."""
+    require(kernel in KERNELS, f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
 
 
 def _extension():

@@ -16,7 +16,7 @@ import numpy as np
 from . import dynamics
 from .contact import clearance
 from .errors import is_finite_number, is_integer, require
-from .kernel import KERNELS
+from .kernel import require_known
 from .log import Phase
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
@@ -176,7 +176,7 @@ class NmpcConfig:
                  f"{name} must be an integer in [1, 200], got {value!r}")
         require(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
         require(self.mode in MODES, f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
-        require(self.kernel in KERNELS, f"kernel must be one of {', '.join(KERNELS)}, got {self.kernel!r}")
+        require_known(self.kernel)
         for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32", "liftoff_offset"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be finite, got {value!r}")

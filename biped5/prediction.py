@@ -33,8 +33,7 @@ import numpy as np
 
 from . import contact, dynamics
 from .chain import PlanarChain
-from .errors import ConfigError
-from .kernel import KERNELS, compiled_kernel
+from .kernel import compiled_kernel, require_known
 from .log import Phase
 from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
 
@@ -148,9 +147,7 @@ class Predictor:
                  baumgarte: dynamics.Baumgarte = dynamics.Baumgarte(), kernel: str = "python") -> None:
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte = substeps, baumgarte
-        if kernel not in KERNELS:
-            raise ConfigError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
-        self.kernel = kernel
+        require_known(kernel)
         self._compiled = compiled_kernel(biped.model) if kernel == "compiled" else None
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
         self._tip = self.chain.index("swing_ankle")

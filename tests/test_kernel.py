@@ -104,23 +104,23 @@ def test_the_compiled_kernel_needs_joints_about_y():
 
 def test_the_compiled_kernel_refuses_inconsistent_arrays(biped):
     kernel = compiled_kernel(biped.model)
-    q, v = np.zeros(5), np.zeros(5)
-    samples = np.zeros((21, 5))
+    empty = np.zeros((0, 0))
+
+    def integrate(n_total=20, taus=(3, 5), rear=(21, 2)):
+        """One SSP pass without derivatives into 21 sample rows, 10 intervals; a field changed."""
+        samples = np.zeros((21, 5))
+        kernel.integrate(False, 0, 0, n_total, 2, 3, 0.01, False, np.zeros(5), np.zeros(5), empty, empty,
+                         np.zeros(taus), np.zeros((15, 16)), np.zeros(5), np.zeros(2), 400.0, 40.0,
+                         samples, samples, samples, np.zeros(rear), empty, empty, empty, empty, np.zeros(21),
+                         np.zeros((21, 16)), np.zeros((10, 5)), np.zeros((10, 5)), empty, empty)
+
+    integrate()  # the consistent call runs
     with pytest.raises(ValueError, match="inconsistent shapes"):  # a 4-joint torque for 5 joints
-        kernel.integrate(False, 0, 0, 20, 2, 3, 0.01, False, q, v, np.zeros((0, 0)), np.zeros((0, 0)),
-                         np.zeros((3, 4)), np.zeros((15, 16)), np.zeros(5), np.zeros(2), 400.0, 40.0,
-                         samples, samples, samples, np.zeros((21, 2)), *(np.zeros((0, 0)),) * 4, np.zeros(21),
-                         np.zeros((21, 16)), np.zeros((10, 5)), np.zeros((10, 5)), *(np.zeros((0, 0)),) * 2)
+        integrate(taus=(3, 4))
     with pytest.raises(ValueError, match="wrong widths"):  # a rear-force array of 3 columns
-        kernel.integrate(False, 0, 0, 20, 2, 3, 0.01, False, q, v, np.zeros((0, 0)), np.zeros((0, 0)),
-                         np.zeros((3, 5)), np.zeros((15, 16)), np.zeros(5), np.zeros(2), 400.0, 40.0,
-                         samples, samples, samples, np.zeros((21, 3)), *(np.zeros((0, 0)),) * 4, np.zeros(21),
-                         np.zeros((21, 16)), np.zeros((10, 5)), np.zeros((10, 5)), *(np.zeros((0, 0)),) * 2)
+        integrate(rear=(21, 3))
     with pytest.raises(ValueError, match="too small"):  # 30 substeps into 21 sample rows
-        kernel.integrate(False, 0, 0, 30, 2, 3, 0.01, False, q, v, np.zeros((0, 0)), np.zeros((0, 0)),
-                         np.zeros((3, 5)), np.zeros((15, 16)), np.zeros(5), np.zeros(2), 400.0, 40.0,
-                         samples, samples, samples, np.zeros((21, 2)), *(np.zeros((0, 0)),) * 4, np.zeros(21),
-                         np.zeros((21, 16)), np.zeros((10, 5)), np.zeros((10, 5)), *(np.zeros((0, 0)),) * 2)
+        integrate(n_total=30)
 
 
 def test_an_unknown_kernel_is_refused_by_name():

@@ -810,15 +810,14 @@ def format_table(r: dict[str, Any]) -> str:
     lines = [f"NMPC solve time on {rec['states']} states recorded from a {rec['duration_s']:.1f} s walk "
              f"({phases}; warm start = the controller's shifted previous plan)", ""]
     lines.append(f"{'solver':<22s} {'median':>9s} {'p95':>9s} {'p99':>9s} {'max':>9s}  [ms]  vs SLSQP")
-    names = (("sqp_ms", "SQP (ProxQP, full)"), ("rti_ms", "RTI (1 QP)"), ("slsqp_ms", "SciPy SLSQP"))
+    names = [("sqp_ms", "SQP (ProxQP, full)"), ("rti_ms", "RTI (1 QP)"), ("slsqp_ms", "SciPy SLSQP")]
+    if "sqp_python_kernel_ms" in r:  # the compiled kernel's reference, on the same states
+        names.insert(1, ("sqp_python_kernel_ms", "SQP, Python kernel"))
     for key, label in names:
         s = r[key]
         ratio = r["slsqp_ms"]["median"] / s["median"]
         lines.append(f"{label:<22s} {s['median']:9.3f} {s['p95']:9.3f} {s['p99']:9.3f} {s['max']:9.3f}  {ratio:11.1f}x")
     if "sqp_python_kernel_ms" in r:
-        s = r["sqp_python_kernel_ms"]
-        lines.append(f"{'SQP, Python kernel':<22s} {s['median']:9.3f} {s['p95']:9.3f} {s['p99']:9.3f} {s['max']:9.3f}  "
-                     f"{r['slsqp_ms']['median'] / s['median']:11.1f}x")
         lines.append(f"  the {r['kernel']} kernel's SQP is {r['kernel_speedup']:.2f}x the Python reference's "
                      f"(median/median); their plans differ by at most {r['kernel_plan_diff_max']:.1e} N m")
     for name, p in r["by_phase"].items():
