@@ -91,8 +91,9 @@ def config_from_log(path: str | Path) -> WalkConfig:
         raise ConfigError(f"{path} records no config (a log from before biped5 stored it?)")
     config = dict(meta["config"])
     nmpc = config.get("nmpc")
-    if isinstance(nmpc, dict) and "kernel" not in nmpc:  # logged before the compiled kernel: the
-        config["nmpc"] = {**nmpc, "kernel": "python"}   # Python one made it (bit for bit again)
+    if isinstance(nmpc, dict):  # keys added since: the values that made such a log
+        legacy = {"kernel": "python", "post_touchdown_move": False}  # (bit for bit again)
+        config["nmpc"] = {**{k: v for k, v in legacy.items() if k not in nmpc}, **nmpc}
     return config_from_dict(config, f"the config of {path}")
 
 

@@ -110,6 +110,9 @@ class NmpcConfig:
         kernel: "compiled" (the prediction's substep loop in C++, ``biped5.kernel``,
             choice C36) or "python" (its reference: the same predictions to ~1e-13, not
             bit for bit, and about 1.4x slower solves).
+        post_touchdown_move: after a predicted touchdown the torques get a move of their
+            own, five more decision variables (choice C37, ``Predictor``); false: only the
+            new stance ankle's torque (the model of logs made before C37).
     """
 
     dt: float = 0.02
@@ -161,6 +164,7 @@ class NmpcConfig:
     swing_height_backoff: float = 0.012
     torso_backoff: float = math.radians(0.3)
     kernel: str = "compiled"
+    post_touchdown_move: bool = True
 
     def __post_init__(self) -> None:
         for name in ("dt", "desired_speed", "weight_h", "weight_s", "swing_height_max",
@@ -206,6 +210,8 @@ class NmpcConfig:
         require(isinstance(self.push_margin_every_move, bool),
                 f"push_margin_every_move must be true or false, got {self.push_margin_every_move!r}")
         require(isinstance(self.liftoff_warm_start, bool), f"liftoff_warm_start must be true or false, got {self.liftoff_warm_start!r}")
+        require(isinstance(self.post_touchdown_move, bool),
+                f"post_touchdown_move must be true or false, got {self.post_touchdown_move!r}")
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
@@ -215,6 +221,12 @@ class NmpcConfig:
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be a finite number, got {value!r}")
+
+    @property
+    def n_u(self) -> int:
+        """Decision variables: 5 n_c moves, then the post-touchdown move's 5 entries (C37;
+        1, the new stance ankle's torque, without it)."""
+        return 5 * self.n_c + (5 if self.post_touchdown_move else 1)
 
     @property
     def push_robust_moves(self) -> int:
@@ -237,7 +249,7 @@ O = {name: k for k, name in enumerate(OUTPUTS)}
 
 @dataclasses.dataclass(frozen=True)
 class Evaluation:
-    """Cost pieces and constraints at U (flattened, n_u = 5 n_c), with derivatives.
+    """Cost pieces and constraints at U (flattened, n_u entries), with derivatives.
 
     cost(U) = sum(quad_weight * U^2) + linear + sum(abs_weight * huber(abs_residual)), where
     huber(r) = sqrt(r^2 + eps^2) - eps (eps = ``abs_smoothing`` per row) is the smoothed
@@ -286,9 +298,9 @@ class HorizonProblem:
     def __init__(self, biped: Biped, config: NmpcConfig, predictor: Predictor | None = None) -> None:
         self.biped, self.config = biped, config
         self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps,
-                                                kernel=config.kernel)
+                                                kernel=config.kernel, post_touchdown_move=config.post_touchdown_move)
         self.state: PlantState | None = None
-        self.n_u = self.predictor.n_u  # 5 n_c moves + the new stance ankle's torque after an impact
+        self.n_u = self.predictor.n_u  # 5 n_c moves + the post-touchdown move (C37)
         # [N], the unit of the contact rows: 1 % of the weight, so that in the elastic QP a
         # violation of the contact cone (a fall in the plant) costs 100 times one of a state row
         self.weight = 0.01 * biped.total_mass * GRAVITY

@@ -82,7 +82,7 @@ class PushObserver:
     def expect(self, state: PlantState, plan: np.ndarray, response: np.ndarray) -> None:
         """Record what the torque about to be held (the plan's first move) should lead to;
         ``response``: d qdd / d tau_1 at the state (``Predictor.push_response``)."""
-        first_move = np.append(np.asarray(plan, float)[:5], 0.0)  # one interval, no impact
+        first_move = np.append(np.asarray(plan, float)[:5], np.zeros(self.predictor.n_u - 5))  # one interval, no impact
         rollout = self.predictor.rollout(state.phase, state.q, state.v, first_move, state.rear_anchor,
                                          derivatives=False, through_impact=False, disturbance=self.disturbance(),
                                          stance_ankle_x=state.stance_ankle_x)

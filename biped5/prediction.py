@@ -133,32 +133,43 @@ def torque_index(i: int, n_c: int) -> int:
 class Predictor:
     """Rolls the hybrid model forward over the horizon.
 
-    The decision vector U has n_u = 5 n_c + 1 entries [N m]: the moves T(t), ...,
+    The decision vector U has n_u = 5 n_c + 5 entries [N m]: the moves T(t), ...,
     T(t + (n_c - 1) dt), each held over its interval (the last to the horizon's end), then
-    the new stance ankle's torque after a predicted impact (no effect without one).
+    the post-touchdown move (choice C37; no effect without a predicted impact): from a
+    predicted touchdown on, the torque is the held move seen in the new labels
+    (``MOTORS_AFTER_IMPACT``: the knee and hip motors keep theirs) plus these five entries,
+    the first being the new stance ankle's torque. The plant asks the controller again
+    at once after an impact, so the torques of the DSP that follows are a DSP solve's,
+    not the SSP moves': a prediction that held those made landing look infeasible at long
+    horizons (docs/model_choices.md, C37).
 
     Args:
         biped: the controller's model. dt: control period [s]. n_p, n_c: horizons.
         substeps: Euler steps per control period.
         baumgarte: DSP drift control used in prediction.
+        kernel: "python" (``_integrate``, the reference) or "compiled" (``biped5.kernel``).
+        post_touchdown_move: False: only the new stance ankle's torque is free after a
+            predicted touchdown (n_u = 5 n_c + 1, the model before C37).
     """
 
     def __init__(self, biped: Biped, dt: float, n_p: int, n_c: int, substeps: int,
-                 baumgarte: dynamics.Baumgarte = dynamics.Baumgarte(), kernel: str = "python") -> None:
+                 baumgarte: dynamics.Baumgarte = dynamics.Baumgarte(), kernel: str = "python",
+                 post_touchdown_move: bool = True) -> None:
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte = substeps, baumgarte
         require_known(kernel)
         self._compiled = compiled_kernel(biped.model) if kernel == "compiled" else None
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
         self._tip = self.chain.index("swing_ankle")
-        self.n_u = 5 * n_c + 1
+        n_after = 5 if post_touchdown_move else 1  # (NmpcConfig.n_u)
+        self.n_u = 5 * n_c + n_after
         # d tau / dU of move j before and after an impact
         self._selection, self._selection_after = [], []
         for j in range(n_c):
             before = np.zeros((5, self.n_u))
             before[:, 5 * j:5 * j + 5] = np.eye(5)
             after = MOTORS_AFTER_IMPACT @ before
-            after[0, -1] = 1.0
+            after[:n_after, 5 * n_c:] += np.eye(n_after)
             self._selection.append(before)
             self._selection_after.append(after)
         self._gravity = np.array([0.0, -biped.model.gravity.linear[2]])  # m (a - g) = m a + (0, m g)
@@ -210,7 +221,8 @@ class Predictor:
         """
         U = np.asarray(U, float)
         if U.shape != (self.n_u,):
-            raise ValueError(f"U must have shape ({self.n_u},) (5 n_c moves + 1), got {U.shape}")
+            raise ValueError(f"U must have shape ({self.n_u},) (5 n_c moves, then the post-touchdown "
+                             f"entries), got {U.shape}")
         n_u, n_p = self.n_u, self.n_p
         q, v = np.array(q0, float), np.array(v0, float)
         dq, dv = (np.zeros((5, n_u)), np.zeros((5, n_u))) if derivatives else (None, None)

@@ -86,12 +86,16 @@ SPEED_JOBS = {  # the issue's range, its ends and inside; the ends also without 
     "speed_0.15": ("--speed", "0.15"), "speed_0.2": ("--speed", "0.2"), "speed_0.4": ("--speed", "0.4"),
     "speed_0.45": ("--speed", "0.45"), "speed_0.15_no_margin": ("--speed", "0.15", "--push-margin", "0"),
     "speed_0.45_no_margin": ("--speed", "0.45", "--push-margin", "0")}
+HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
+    "horizon_15": ("--horizon", "15"), "horizon_20": ("--horizon", "20"),
+    "control_2": ("--control-horizon", "2"), "control_5": ("--control-horizon", "5")}
 JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
     _walk("walk_ideal", "--duration", "10", "--contact", "ideal", alone=True),
     _walk("walk_fixed", "--duration", "10", "--mode", "fixed"),
     *(_walk(name, "--duration", "10", *options) for name, options in SPEED_JOBS.items()),
+    *(_walk(name, "--duration", "10", *options) for name, options in HORIZON_JOBS.items()),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -110,6 +114,7 @@ JOBS = (
         ("ablation_D5", ("--speed", "0.2", "--config", "docs/ablations/d5_paper_dsp_speed_weight.toml")),
         ("ablation_D6", ("--speed", "0.4", "--config", "docs/ablations/d6_no_stance_floor.toml")),
         ("ablation_C24", ("--config", "docs/ablations/c24_no_touchdown_prediction.toml")),
+        ("ablation_C37", ("--horizon", "15", "--config", "docs/ablations/c37_no_post_touchdown_move.toml")),
         ("ablation_C31", ("--speed", "0.2", "--config", "docs/ablations/c31_no_liftoff_warm_start.toml")),
         ("ablation_C32", ("--push-torque", "100", "--config", "docs/ablations/c32_no_push_margin.toml")),
         ("push_back_100", ("--push-torque", "-100", "--push-start", "1.294")),
@@ -331,6 +336,8 @@ def render_results(jobs: dict) -> str:
          f"{_outcome(r['walk_fixed'])}, {_steps(r['walk_fixed'])}, CoM margin >= "
          f"{r['walk_fixed']['com_support_margin_min']:.3f} m", "-", f"`{c['walk_fixed']}`"),
         ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in SPEED_JOBS), "-", "as shown"),
+        ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
+         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)), "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
          _after_push(r["push_adaptive"], 1.46), _after_push(r["push_adaptive_ideal"], 1.46),
          f"`{c['push_adaptive']}` (`... --contact ideal`)"),
@@ -492,6 +499,7 @@ ABLATIONS = (  # job, what is switched off, the run it is compared with
     ("ablation_D3", "D3 off: `max_step_length = 0.6`", "figures"),
     ("ablation_D4", "D4 off: the paper's `--horizon 5 --control-horizon 3`", "figures"),
     ("ablation_C24", "C24 off: `predict_touchdown = false`", "figures"),
+    ("ablation_C37", "C37 off at n_p = 15: `post_touchdown_move = false`", "horizon_15"),
     ("ablation_D5", "D5 off at 0.2 m/s: `w3_dsp = 100`", "speed_0.2"),
     ("ablation_C31", "C31 off at 0.2 m/s: `liftoff_warm_start = false`", "speed_0.2"),
     ("ablation_D6", "D6 off at 0.4 m/s: `stance_force_min = 20`", "speed_0.4"),

@@ -128,16 +128,18 @@ def test_an_unknown_kernel_is_refused_by_name():
         NmpcConfig(kernel="fortran")
 
 
-def test_a_log_from_before_the_kernel_reruns_on_the_python_kernel(tmp_path):
-    """Logs that record no kernel were made by the Python loop: --config-from reruns them
-    on it (bit for bit, as before); a log that records one keeps it."""
+@pytest.mark.parametrize("key, now, before", [("kernel", "compiled", "python"), ("post_touchdown_move", True, False)])
+def test_a_log_from_before_a_key_reruns_on_the_model_that_made_it(tmp_path, key, now, before):
+    """Logs that record no kernel were made by the Python loop, logs that record no
+    post_touchdown_move without C37's move: --config-from reruns them so (bit for bit, as
+    before); a log that records the key keeps it."""
     from biped5.config_io import config_from_log
     from biped5.scenario import WalkConfig, run_walk
 
     log = run_walk(WalkConfig(duration=0.04)).log
-    assert log.meta["config"]["nmpc"]["kernel"] == "compiled"  # the default, recorded
+    assert log.meta["config"]["nmpc"][key] == now  # the default, recorded
     log.save(tmp_path / "new.npz")
-    assert config_from_log(tmp_path / "new.npz").nmpc.kernel == "compiled"
-    del log.meta["config"]["nmpc"]["kernel"]
+    assert getattr(config_from_log(tmp_path / "new.npz").nmpc, key) == now
+    del log.meta["config"]["nmpc"][key]
     log.save(tmp_path / "old.npz")
-    assert config_from_log(tmp_path / "old.npz").nmpc.kernel == "python"
+    assert getattr(config_from_log(tmp_path / "old.npz").nmpc, key) == before

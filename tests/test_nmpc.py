@@ -68,11 +68,12 @@ def problem_at(biped, state) -> HorizonProblem:
 
 def gravity_guess(biped, state) -> np.ndarray:
     """Gravity-compensation torques, held over the control horizon [N m]."""
-    return np.append(np.tile(bias_forces(biped.model, biped.data, state.q, np.zeros(5)), CONFIG.n_c), 0.0)
+    gravity = np.tile(bias_forces(biped.model, biped.data, state.q, np.zeros(5)), CONFIG.n_c)
+    return np.append(gravity, np.zeros(CONFIG.n_u - gravity.size))
 
 
 def perturbed_guess(biped, state, seed=0) -> np.ndarray:
-    return gravity_guess(biped, state) + np.random.default_rng(seed).normal(0.0, 5.0, 5 * CONFIG.n_c + 1)
+    return gravity_guess(biped, state) + np.random.default_rng(seed).normal(0.0, 5.0, CONFIG.n_u)
 
 
 def central_difference(function, U, eps):
@@ -121,6 +122,34 @@ def test_rollout_sensitivities_match_finite_differences(biped, states, name):
         assert np.all(rollout.rear_normal_force > 0)  # at rest on both feet
     else:
         assert np.all(rollout.contact_force[rollout.force_phase == Phase.SSP, 2:] == 0)
+
+
+def test_the_post_touchdown_move_acts_from_the_predicted_touchdown_on(biped, states):
+    """C37: the five entries after the moves set the torques from a predicted touchdown on
+    (the first is the new stance ankle's): before it nothing moves, after it the DSP does;
+    with only the ankle entry non-zero it is the model before C37 (post_touchdown_move=False)."""
+    state = states["ssp_landing"]
+    n_c = CONFIG.n_c
+    new = Predictor(biped, CONFIG.dt, CONFIG.n_p, n_c, CONFIG.substeps)
+    old = Predictor(biped, CONFIG.dt, CONFIG.n_p, n_c, CONFIG.substeps, post_touchdown_move=False)
+    assert (new.n_u, old.n_u) == (CONFIG.n_u, 5 * n_c + 1) == (5 * n_c + 5, 5 * n_c + 1)
+    U = perturbed_guess(biped, state)
+
+    def run(predictor, U):
+        return predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, True,
+                                 stance_ankle_x=state.stance_ankle_x)
+
+    rollout = run(new, U)
+    assert rollout.impact is not None
+    after = rollout.phase == Phase.DSP  # the intervals that end after the touchdown
+    tail = slice(5 * n_c, None)
+    assert np.all(rollout.dq_dU[~after][:, :, tail] == 0) and np.all(rollout.dv_dU[~after][:, :, tail] == 0)
+    assert np.abs(rollout.dv_dU[after][:, :, tail]).max() > 1e-4  # the DSP after it follows them
+    legacy = U.copy()
+    legacy[5 * n_c + 1:] = 0.0
+    reference = run(old, legacy[:5 * n_c + 1])
+    for field in ("q", "v", "contact_force", "ankle_torque"):
+        np.testing.assert_allclose(getattr(run(new, legacy), field), getattr(reference, field), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ALL_STATES)
@@ -402,16 +431,17 @@ def test_adaptive_weight_eq8():
 def test_controller_falls_back_on_failed_status(biped, states, monkeypatch):
     controller = NmpcController(biped)
     plan = np.arange(15.0).reshape(3, 5)
-    controller.plan = np.append(plan.ravel(), 7.0)
+    tail = 7.0 + np.arange(CONFIG.n_u - 15)  # the post-touchdown entries, kept
+    controller.plan = np.append(plan.ravel(), tail)
 
     def failed(U0):
-        return SolveReport(np.full(16, np.nan), SolveStatus.FAILED, 1, math.inf, 0.0, 0.1, 0, "forced failure")
+        return SolveReport(np.full(CONFIG.n_u, np.nan), SolveStatus.FAILED, 1, math.inf, 0.0, 0.1, 0, "forced failure")
 
     monkeypatch.setattr(controller.solver, "solve", failed)
     torque = controller(0.0, states["dsp"])
     np.testing.assert_array_equal(torque, plan[1])
     assert controller.failures == 1
-    np.testing.assert_array_equal(controller.plan, np.append(np.vstack((plan[1:], plan[-1:])).ravel(), 7.0))
+    np.testing.assert_array_equal(controller.plan, np.append(np.vstack((plan[1:], plan[-1:])).ravel(), tail))
     torque = controller(0.02, states["dsp"])  # and again: the plan keeps shifting
     np.testing.assert_array_equal(torque, plan[2])
     assert controller.failures == 2
@@ -420,7 +450,7 @@ def test_controller_falls_back_on_failed_status(biped, states, monkeypatch):
 def test_controller_falls_back_when_qp_raises(biped, states, monkeypatch):
     controller = NmpcController(biped)
     plan = np.tile(gravity_guess(biped, states["ssp_behind"])[:5], (3, 1)) + np.arange(3.0)[:, None]
-    controller.plan = np.append(plan.ravel(), 0.0)
+    controller.plan = np.append(plan.ravel(), np.zeros(CONFIG.n_u - 15))
 
     def raises(self, *args, **kwargs):
         raise SolverError("forced QP failure")
