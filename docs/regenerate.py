@@ -416,11 +416,13 @@ def render_benchmarks(jobs: dict) -> str:
                      f"{b['slsqp_ms']['median'] / t['median']:.1f}x |")
     lines += ["", f"| QP replay ({q['qps']} QPs, {min(q['variables'])}-{max(q['variables'])} variables x "
               f"{q['rows'][0]}-{q['rows'][1]} rows, {q['elastic']} elastic) | median [ms] | p95 | "
-              "max torque diff to ProxQP cold [N m] |", "|---|---|---|---|"]
+              "iterations (median) | median ms / median iterations [us] | max torque diff to ProxQP cold [N m] |",
+              "|---|---|---|---|---|---|"]
     for name, backend in q["backends"].items():
-        diff = backend["torque_diff"]
+        diff, it = backend["torque_diff"], backend["iterations"]
+        per = it and it["median"] and 1e3 * backend["solve_ms"]["median"] / it["median"]
         lines.append(f"| {name} | {backend['solve_ms']['median']:.2f} | {backend['solve_ms']['p95']:.2f} | "
-                     f"{_f(diff and diff['max'], '.4f')} |")
+                     f"{_f(it and it['median'], '.0f')} | {_f(per, '.0f')} | {_f(diff and diff['max'], '.4f')} |")
     lines += ["", "| issue 10 goal | measured | bound | |", "|---|---|---|---|"]
     for key, g in b["goals"].items():
         lines.append(f"| {key} | {_f(g['value'], '.4g')} {g['unit']} | {g['sense']} {g['bound']:g} | {goal[key]} |")
