@@ -21,7 +21,7 @@ from .log import Phase
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
 from .plant import PlantState
-from .prediction import Predictor
+from .prediction import Predictor, decision_size
 
 #: Foot-placement modes of the controller (``NmpcConfig.mode``): "adaptive", eq. 8's
 #: weight on the step; "fixed", a prescribed step length.
@@ -224,9 +224,8 @@ class NmpcConfig:
 
     @property
     def n_u(self) -> int:
-        """Decision variables: 5 n_c moves, then the post-touchdown move's 5 entries (C37;
-        1, the new stance ankle's torque, without it)."""
-        return 5 * self.n_c + (5 if self.post_touchdown_move else 1)
+        """Decision variables (``prediction.decision_size``)."""
+        return decision_size(self.n_c, self.post_touchdown_move)
 
     @property
     def push_robust_moves(self) -> int:

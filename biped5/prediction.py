@@ -125,6 +125,12 @@ MOTORS_AFTER_IMPACT = np.linalg.inv(RELABEL).T @ np.diag([0.0, 1, 1, 1, 1])
 MOTORS_AFTER_IMPACT[0] = 0.0
 
 
+def decision_size(n_c: int, post_touchdown_move: bool = True) -> int:
+    """n_u: the 5 n_c moves, then the post-touchdown move's 5 entries (C37; without it 1,
+    the new stance ankle's torque)."""
+    return 5 * n_c + (5 if post_touchdown_move else 1)
+
+
 def torque_index(i: int, n_c: int) -> int:
     """Which control move acts on prediction interval i (the last one is held)."""
     return min(i, n_c - 1)
@@ -161,8 +167,8 @@ class Predictor:
         self._compiled = compiled_kernel(biped.model) if kernel == "compiled" else None
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
         self._tip = self.chain.index("swing_ankle")
-        n_after = 5 if post_touchdown_move else 1  # (NmpcConfig.n_u)
-        self.n_u = 5 * n_c + n_after
+        self.n_u = decision_size(n_c, post_touchdown_move)
+        n_after = self.n_u - 5 * n_c
         # d tau / dU of move j before and after an impact
         self._selection, self._selection_after = [], []
         for j in range(n_c):

@@ -251,17 +251,15 @@ def test_config_from_a_file_that_is_not_a_log_is_one_line(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_a_real_ctrl_c_exits_130_with_readable_partial_outputs(tmp_path):
+def test_a_real_ctrl_c_exits_130_with_readable_partial_outputs(tmp_path, terminal_sigint):
     """SIGINT to a running ``python -m biped5 walk``, as a terminal's Ctrl-C sends it."""
     import signal
 
     log_path, summary_path = tmp_path / "w.npz", tmp_path / "s.json"
-    # (SIGINT's default disposition, as under a terminal: a job started in the background of a
-    # non-interactive shell inherits it ignored, and a signal before biped5 sets its handler is lost)
     process = subprocess.Popen([sys.executable, "-m", "biped5", "walk", "--duration", "60", "--quiet",
                                 "--log", str(log_path), "--summary-json", str(summary_path)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                               preexec_fn=terminal_sigint)
     try:
         time.sleep(6.0)  # imports, then a second or so of walking
         process.send_signal(signal.SIGINT)

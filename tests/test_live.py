@@ -145,13 +145,11 @@ def _read_line(stream, timeout: float) -> str:
     return stream.readline()
 
 
-def test_view_command_serves_on_loopback_and_stops_on_ctrl_c(log_path):
+def test_view_command_serves_on_loopback_and_stops_on_ctrl_c(log_path, terminal_sigint):
     env = dict(os.environ, PYTHONPATH=str(Path(biped5.__file__).parents[1]))
     command = [sys.executable, "-m", "biped5.cli", "view", str(log_path), "--speed", "4"]
-    # SIGINT's default disposition, as under a terminal (a job started in the background of a
-    # non-interactive shell inherits it ignored, and Python then never raises KeyboardInterrupt)
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=terminal_sigint)
     try:
         line = _read_line(proc.stdout, timeout=30).rstrip("\n")
         match = URL_LINE.match(line)
