@@ -28,6 +28,11 @@ from .prediction import Predictor, decision_size
 MODES = ("adaptive", "fixed")
 
 
+#: Fastest speed command accepted [m/s]: over twice the fastest walked (0.45 m/s without the
+#: push margin, README); a faster command is a typo, not a gait this controller has.
+MAX_DESIRED_SPEED = 1.0
+
+
 @dataclasses.dataclass(frozen=True)
 class NmpcConfig:
     """NMPC parameters (paper section IV defaults; deviations flagged).
@@ -36,7 +41,9 @@ class NmpcConfig:
         dt: control period Delta t [s]. n_p, n_c: prediction / control horizons [steps]
             (n_p = 10 is deviation D4: the paper's 5 gives alternating long/short steps).
         substeps: Euler substeps per dt in the prediction model.
-        desired_speed: xd_CoM^d [m/s]. liftoff_offset: dx [m].
+        desired_speed: xd_CoM^d [m/s], in (0, 1] (``MAX_DESIRED_SPEED``; measured, README:
+            0.2-0.4 m/s are walked within 0.03 m/s, 0.15 and 0.45 only without the push
+            margin). liftoff_offset: dx [m].
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
         fixed_w22_com_x: fixed mode's constant w22 is eq. 8's value at this CoM position
             ahead of the stance ankle [m] (choice C16; default the toe, F_L: as urgent
@@ -167,13 +174,15 @@ class NmpcConfig:
     post_touchdown_move: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("dt", "desired_speed", "weight_h", "weight_s", "swing_height_max",
+        for name in ("dt", "weight_h", "weight_s", "swing_height_max",
                      "torque_limit", "constraint_penalty", "fixed_step_length", "torso_limit",
                      "max_step_length"):
             value = getattr(self, name)
             require(is_finite_number(value) and value > 0,
                  f"{name} must be a finite number > 0, got {value!r}")
         require(self.dt <= 0.1, f"dt must be in (0, 0.1] s, got {self.dt}")
+        require(is_finite_number(self.desired_speed) and 0 < self.desired_speed <= MAX_DESIRED_SPEED,
+                f"desired_speed must be in (0, {MAX_DESIRED_SPEED:g}] m/s, got {self.desired_speed!r}")
         for name in ("n_p", "n_c", "substeps"):
             value = getattr(self, name)
             require(is_integer(value) and 1 <= value <= 200,

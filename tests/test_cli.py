@@ -121,6 +121,12 @@ def test_version_and_python_dash_m():
     assert bad.returncode == 2 and bad.stderr.strip() == "biped5: error: --horizon must be an integer in [1, 200], got 0"
 
 
+@pytest.mark.parametrize("speed", ["0", "-0.1", "1.5", "nan"])
+def test_a_speed_command_outside_its_range_is_refused_naming_the_range(capsys, speed):
+    assert main(["walk", "--quiet", "--duration", SHORT, "--speed", speed]) == 2
+    assert "--speed must be in (0, 1] m/s, got" in capsys.readouterr().err
+
+
 def test_a_toml_error_keeps_the_toml_name(tmp_path, capsys):
     path = tmp_path / "c.toml"
     path.write_text("[nmpc]\nn_p = 0\n")
