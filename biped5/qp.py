@@ -113,13 +113,17 @@ def _one_openmp_thread():
 def complementarity(C, x, l, u, z, l_box, u_box, z_box, infinity: float = 1e19) -> float:
     """Largest |multiplier x slack| of the rows and the box (ProxQP's signs: z > 0 on an
     active upper bound, < 0 on a lower one; a multiplier on an infinite bound counts in full)."""
-    worst = 0.0
-    for value, lower, upper, multiplier in ((C @ x, l, u, z), (x, l_box, u_box, z_box)):
-        upper_gap = np.where(upper >= infinity, 1.0, upper - value)
-        lower_gap = np.where(lower <= -infinity, 1.0, value - lower)
-        worst = max(worst, float(np.max(np.abs(np.maximum(multiplier, 0) * upper_gap), initial=0.0)),
-                    float(np.max(np.abs(np.minimum(multiplier, 0) * lower_gap), initial=0.0)))
-    return worst
+    return _stacked_complementarity(np.concatenate((C @ x, x)), np.concatenate((l, l_box)),
+                                    np.concatenate((u, u_box)), np.concatenate((z, z_box)), infinity)
+
+
+def _stacked_complementarity(value, lower, upper, multiplier, infinity: float = 1e19) -> float:
+    """``complementarity`` on the rows and the box stacked: value = (C x, x), its bounds and
+    multipliers (ProxQP's ``results.z`` is stacked so)."""
+    upper_gap = np.where(upper >= infinity, 1.0, upper - value)
+    lower_gap = np.where(lower <= -infinity, 1.0, value - lower)
+    return max(float(np.abs(np.maximum(multiplier, 0) * upper_gap).max(initial=0.0)),
+               float(np.abs(np.minimum(multiplier, 0) * lower_gap).max(initial=0.0)))
 
 
 def _check_finite(**arrays) -> None:
@@ -235,10 +239,10 @@ class QpWorkspace:
                 # warm-started from a neighbouring QP's primal-dual point, ProxQP (0.8) can
                 # stop with stationarity met but complementarity at 1e-2 (measured on
                 # elastic QPs: 0.3 N m from the cold answer).
-                if warm and (
-                        qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED
-                        or complementarity(C, qp.results.x, l, u, qp.results.z[:self.n_in], l_box, u_box,
-                                           qp.results.z[self.n_in:]) > self.complementarity_tolerance):
+                results = qp.results
+                if warm and (results.info.status != proxsuite.proxqp.PROXQP_SOLVED or _stacked_complementarity(
+                        np.concatenate((C @ results.x, results.x)), np.concatenate((l, l_box)),
+                        np.concatenate((u, u_box)), results.z) > self.complementarity_tolerance):
                     # a fresh init: after a failed solve ProxQP's proximal parameters are spent
                     # (a plain cold solve() of the same workspace ran to 6000 iterations where
                     # a new one needs 60, measured)
@@ -247,11 +251,11 @@ class QpWorkspace:
                     qp.solve()
             except Exception as error:
                 raise SolverError(f"ProxQP raised: {error}") from None
-        info = qp.results.info
-        status = str(info.status).split(".")[-1]
-        solved = info.status == proxsuite.proxqp.PROXQP_SOLVED and np.all(np.isfinite(qp.results.x))
-        return QpSolution(qp.results.x.copy(), qp.results.z[: self.n_in].copy(),
-                          qp.results.z[self.n_in:].copy(), bool(solved), status, int(info.iter))
+        results = qp.results
+        info, x, z = results.info, results.x.copy(), results.z
+        solved = info.status == proxsuite.proxqp.PROXQP_SOLVED and np.isfinite(x.sum())
+        return QpSolution(x, z[: self.n_in].copy(), z[self.n_in:].copy(), bool(solved), info.status.name,
+                          int(info.iter))
 
 
 #: QP backends by name; ``biped5.qp_backends`` adds the optional ones it can import.
