@@ -90,11 +90,18 @@ def config_from_log(path: str | Path) -> WalkConfig:
     if "config" not in meta:
         raise ConfigError(f"{path} records no config (a log from before biped5 stored it?)")
     config = dict(meta["config"])
-    nmpc = config.get("nmpc")
-    if isinstance(nmpc, dict):  # keys added since: the values that made such a log
-        legacy = {"kernel": "python", "post_touchdown_move": False}  # (bit for bit again)
-        config["nmpc"] = {**{k: v for k, v in legacy.items() if k not in nmpc}, **nmpc}
+    for table, legacy in LEGACY_VALUES.items():
+        given = config.get(table)
+        if isinstance(given, dict):
+            config[table] = {**{k: v for k, v in legacy.items() if k not in given}, **given}
     return config_from_dict(config, f"the config of {path}")
+
+
+#: Keys added to a config table since logs recorded it, and the values that made a log
+#: lacking them (so it reruns bit for bit): the Python kernel (C36), no post-touchdown
+#: move (C37), every line-search trial without derivatives (``SqpSettings``).
+LEGACY_VALUES = {"nmpc": {"kernel": "python", "post_touchdown_move": False},
+                 "sqp": {"full_step_derivatives": False}}
 
 
 def _toml_value(value: Any, default: Any, where: str) -> str:

@@ -20,8 +20,10 @@ variables with the same optimum (choice C34): slacks first only on the rows viol
 the current iterate, the others hard (dU = 0 stays feasible); a hard row whose multiplier
 exceeds a slack's price would be violated in the full elastic QP, so it gets its slack
 and the QP is solved again. The step is globalised by a
-backtracking (Armijo) line search on the merit; trial points are evaluated without
-derivatives, and derivatives are computed only at the accepted point.
+backtracking (Armijo) line search on the merit. The full step is evaluated with
+derivatives while full steps are being accepted (then they are not computed again: most
+iterations take the full step), the shorter trials without; after a rejected full step
+the next one is tried without, and derivatives are computed at the accepted point.
 """
 
 from __future__ import annotations
@@ -81,6 +83,11 @@ class SqpSettings:
             time per iteration grows with the rows (15 us at 15 rows, 77 us at 190, measured);
             the rows left out are checked after the solve and the set is enlarged if the
             step would violate one (choice C18).
+        full_step_derivatives: evaluate the full step with derivatives unless the last
+            full step was rejected (an accepted one needs no second evaluation: on 30
+            recorded states 65 of 71 DSP and 109 of 191 SSP iterations took it); false
+            evaluates every trial without and the accepted point again (logs recorded
+            before the key existed rerun so).
     """
 
     max_iterations: int = 20
@@ -93,12 +100,14 @@ class SqpSettings:
     armijo: float = 1e-4
     qp_backend: str = "proxqp"
     working_rows: int | None = 30
+    full_step_derivatives: bool = True
 
     def __post_init__(self) -> None:
         if not (is_integer(self.max_iterations) and 1 <= self.max_iterations <= 1000):
             raise ConfigError(f"max_iterations must be an integer in [1, 1000], got {self.max_iterations!r}")
-        if not isinstance(self.rti, (bool, np.bool_)):
-            raise ConfigError(f"rti must be true or false, got {self.rti!r}")
+        for name in ("rti", "full_step_derivatives"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("tolerance", "step_tolerance", "proximal", "trust_radius", "qp_eps_abs"):
             value = getattr(self, name)
             if not (is_finite_number(value) and value > 0):
@@ -347,6 +356,7 @@ class SqpSolver:
         phi = self.merit(ev)
         status, message, qp_iterations = SolveStatus.ITERATION_CAP, "iteration cap", 0
         iterations = 0
+        full_steps_taken = s.full_step_derivatives
         for iterations in range(1, s.max_iterations + 1):
             try:
                 dU, decrease, solution = self.qp_step(ev)
@@ -372,7 +382,8 @@ class SqpSolver:
                 break
             alpha = 1.0
             while True:
-                trial = self.problem.evaluate(np.clip(U + alpha * dU, -limit, limit), derivatives=False)
+                with_derivatives = alpha == 1.0 and full_steps_taken
+                trial = self.problem.evaluate(np.clip(U + alpha * dU, -limit, limit), derivatives=with_derivatives)
                 evaluations += 1
                 trial_phi = self.merit(trial)
                 finite = _finite(trial)
@@ -387,10 +398,14 @@ class SqpSolver:
                                         "non-finite evaluation in the line search", evaluations)
                 alpha *= 0.5
             U, phi = trial.U, trial_phi
+            full_steps_taken = s.full_step_derivatives and alpha == 1.0
             if alpha * np.max(np.abs(dU)) < s.step_tolerance:
                 ev = trial
                 status, message = SolveStatus.CONVERGED, "step below tolerance"
                 break
+            if trial.constraint_jac is not None:  # the full step, evaluated with them
+                ev = trial
+                continue
             ev = self.problem.evaluate(U)  # derivatives only at the accepted point
             evaluations += 1
             if not _finite(ev):

@@ -128,18 +128,21 @@ def test_an_unknown_kernel_is_refused_by_name():
         NmpcConfig(kernel="fortran")
 
 
-@pytest.mark.parametrize("key, now, before", [("kernel", "compiled", "python"), ("post_touchdown_move", True, False)])
-def test_a_log_from_before_a_key_reruns_on_the_model_that_made_it(tmp_path, key, now, before):
+@pytest.mark.parametrize("table, key, now, before", [("nmpc", "kernel", "compiled", "python"),
+                                                     ("nmpc", "post_touchdown_move", True, False),
+                                                     ("sqp", "full_step_derivatives", True, False)])
+def test_a_log_from_before_a_key_reruns_on_the_model_that_made_it(tmp_path, table, key, now, before):
     """Logs that record no kernel were made by the Python loop, logs that record no
-    post_touchdown_move without C37's move: --config-from reruns them so (bit for bit, as
-    before); a log that records the key keeps it."""
+    post_touchdown_move without C37's move, logs without full_step_derivatives with every
+    line-search trial evaluated without derivatives: --config-from reruns them so (bit
+    for bit, as before); a log that records the key keeps it."""
     from biped5.config_io import config_from_log
     from biped5.scenario import WalkConfig, run_walk
 
     log = run_walk(WalkConfig(duration=0.04)).log
-    assert log.meta["config"]["nmpc"][key] == now  # the default, recorded
+    assert log.meta["config"][table][key] == now  # the default, recorded
     log.save(tmp_path / "new.npz")
-    assert getattr(config_from_log(tmp_path / "new.npz").nmpc, key) == now
-    del log.meta["config"]["nmpc"][key]
+    assert getattr(getattr(config_from_log(tmp_path / "new.npz"), table), key) == now
+    del log.meta["config"][table][key]
     log.save(tmp_path / "old.npz")
-    assert getattr(config_from_log(tmp_path / "old.npz").nmpc, key) == before
+    assert getattr(getattr(config_from_log(tmp_path / "old.npz"), table), key) == before

@@ -383,6 +383,23 @@ def test_on_qp_hook_sees_every_sqp_iteration_and_changes_nothing(biped, states):
     assert np.array_equal(hooked.U, plain.U) and hooked.status == plain.status
 
 
+@pytest.mark.parametrize("name", ["dsp", "ssp_behind"])
+def test_full_steps_evaluated_with_derivatives_take_the_same_iterates_in_fewer_evaluations(biped, states, name):
+    """An accepted full step evaluated with derivatives is not evaluated again: the same
+    SQP iterates (the values of both evaluations agree to rounding), fewer evaluations."""
+    guess = gravity_guess(biped, states[name])
+    reports, iterates = {}, {}
+    for flag in (False, True):
+        seen = iterates[flag] = []
+        solver = SqpSolver(problem_at(biped, states[name]), SqpSettings(full_step_derivatives=flag),
+                           on_qp=lambda qp, solution: seen.append(solution.x.copy()))
+        reports[flag] = solver.solve(guess)
+    assert reports[True].iterations == reports[False].iterations >= 2
+    assert all(np.allclose(a, b, rtol=0, atol=1e-9) for a, b in zip(iterates[True], iterates[False]))
+    assert np.allclose(reports[True].U, reports[False].U, rtol=0, atol=1e-9)
+    assert reports[True].evaluations < reports[False].evaluations
+
+
 def test_slsqp_respects_iteration_cap(biped, states):
     problem = problem_at(biped, states["ssp_behind"])
     report = solve_slsqp(problem, gravity_guess(biped, states["ssp_behind"]), max_iter=2)
