@@ -394,6 +394,7 @@ class HorizonProblem:
         rows += self._contact_rows(U, rollout)
         if rollout.impact is not None:
             rows += self._impact_rows(rollout)
+            rows += self._torque_rows_after_impact(U, rollout.impact, derivatives)
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
         return self._cost(U, Y, dY, ssp, constraint, constraint_jac)
@@ -428,6 +429,14 @@ class HorizonProblem:
                 rows.append(row((sign * impulse[0] - mu * impulse[1]) / unit,
                                 (sign * jac[0] - mu * jac[1]) / unit if d else None))
         return rows
+
+    def _torque_rows_after_impact(self, U, impact, derivatives: bool):
+        """|tau| <= torque_limit [N m] for the torques held after a predicted touchdown (the
+        moves seen in the new labels plus the post-touchdown move, C37: not bounded by U's
+        box); in N m, as hard as that box (far from the limit they never enter a working set)."""
+        maps = self.predictor.torque_maps_after(impact).reshape(-1, self.n_u)
+        tau, limit = maps @ U, self.config.torque_limit
+        return [(tau - limit, maps if derivatives else None), (-tau - limit, -maps if derivatives else None)]
 
     def _contact_rows(self, U, rollout):
         """The contact wrench cone at every substep (issue 9), in units of 1 % of the weight:

@@ -209,6 +209,11 @@ class Predictor:
         total = self.chain.total_mass * points.acceleration_da[0, self.chain.index("com")] @ da
         return da, np.concatenate((total - d_rear, d_rear))
 
+    def torque_maps_after(self, impact: PredictedImpact) -> np.ndarray:
+        """(k, 5, n_u) d tau / dU of the k moves that act after a predicted impact (the move
+        of its substep and the later ones; tau = map @ U, linear in U), new labels."""
+        return np.array(self._selection_after[torque_index(impact.substep // self.substeps, self.n_c):])
+
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True,
                 through_impact: bool = True, disturbance=None, *, stance_ankle_x: float) -> Rollout:
         """Predict from (q0, v0) under U (n_u,) [N m] (see the class).

@@ -16,7 +16,7 @@ from biped5.log import Phase
 from biped5.model import FOOT_LENGTH, double_support_posture, load_model
 from biped5.nmpc import HorizonProblem, NmpcConfig
 from biped5.plant import Plant, PlantConfig, PlantState, Push
-from biped5.prediction import Predictor
+from biped5.prediction import MOTORS_AFTER_IMPACT, Predictor, torque_index
 from biped5.slsqp import solve_slsqp
 from biped5.sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
 
@@ -150,6 +150,30 @@ def test_the_post_touchdown_move_acts_from_the_predicted_touchdown_on(biped, sta
     reference = run(old, legacy[:5 * n_c + 1])
     for field in ("q", "v", "contact_force", "ankle_torque"):
         np.testing.assert_allclose(getattr(run(new, legacy), field), getattr(reference, field), rtol=1e-12, atol=1e-12)
+
+
+def test_the_torques_after_a_predicted_touchdown_are_held_to_the_limit(biped, states):
+    """The prediction applies MOTORS_AFTER_IMPACT @ move + the post-touchdown move after a
+    touchdown; those torques are outside U's box, so rows hold them within the limit: a
+    torque 150 N m over it is a row violated by 150, and the solved plan keeps them in."""
+    state, n_c, limit = states["ssp_landing"], CONFIG.n_c, CONFIG.torque_limit
+    problem = problem_at(biped, state)
+
+    def torques_after(U):
+        rollout = problem.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, False,
+                                            stance_ankle_x=state.stance_ankle_x)
+        assert rollout.impact is not None
+        first = torque_index(rollout.impact.substep // CONFIG.substeps, n_c)
+        return np.array([MOTORS_AFTER_IMPACT @ U[5 * k:5 * k + 5] + U[5 * n_c:] for k in range(first, n_c)])
+
+    U = perturbed_guess(biped, state)
+    U[5 * n_c + 3] += limit + 150.0 - torques_after(U)[:, 3].max()  # one torque at limit + 150
+    assert np.abs(torques_after(U)).max() == pytest.approx(limit + 150.0)
+    assert np.any(np.abs(problem.evaluate(U, derivatives=False).constraint - 150.0) < 1e-9)  # its row, in N m
+    U[5 * n_c + 3] -= 130.0  # 20 N m over: the SQP brings it back within the limit
+    report = SqpSolver(problem).solve(U)
+    assert report.violation < 1e-6, report.message
+    assert np.abs(torques_after(report.U)).max() <= limit + 1e-6
 
 
 @pytest.mark.parametrize("name", ALL_STATES)
