@@ -131,6 +131,7 @@ JOBS = (
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
     Job("solve_classes", (("python", "benchmarks/solve_classes.py", "--duration", "4", "--json", "{json}"),),
         alone=True),
+    Job("bench_line_search", (("python", "benchmarks/bench_line_search.py", "--json", "{json}"),), alone=True),
 )
 
 
@@ -460,6 +461,14 @@ def render_benchmarks(jobs: dict) -> str:
                  f"KKT reference, SSP ABA {k['SSP free_acceleration (ABA)']:.1f} us "
                  f"({k['SSP free_acceleration_derivatives']:.1f} us with derivatives); 1 s of plant simulation "
                  f"{plant['DSP, PD + gravity compensation']:.2f} s wall in DSP, {plant['SSP, zero torque']:.2f} s in SSP.")
+    ls, base, new = (jobs["bench_line_search"]["result"], jobs["bench_line_search"]["result"]["baseline"],
+                     jobs["bench_line_search"]["result"]["full_step_derivatives"])
+    lines += ["", f"`{jobs['bench_line_search']['command']}` (C38, one process, {ls['states']} recorded states x "
+              f"{ls['repeat']}): SQP median {new['median_ms']:.1f} ms with the full step evaluated with derivatives "
+              f"against {base['median_ms']:.1f} ms without ({base['median_ms'] / new['median_ms']:.2f}x; DSP "
+              f"{base['median_ms_DSP']:.1f} -> {new['median_ms_DSP']:.1f} ms, SSP {base['median_ms_SSP']:.1f} -> "
+              f"{new['median_ms_SSP']:.1f} ms), evaluations per solve {base['evaluations_per_solve']:.1f} -> "
+              f"{new['evaluations_per_solve']:.1f}; the plans differ by at most {ls['plan_max_diff_Nm']:.1e} N m."]
     c, solve_classes = jobs["solve_classes"]["result"], _benchmark_script("solve_classes")
     lines += ["", f"The closed loop's solves by the state they start from (`{jobs['solve_classes']['command']}`; "
               "above h_m - backoff: the swing ankle higher than the backed-off bound, C17; "

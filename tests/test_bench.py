@@ -338,6 +338,21 @@ def test_bench_qp_script_runs(tmp_path, capsys):
         script.main(["--qp", "nope"])
 
 
+def test_line_search_script_compares_the_two_settings_on_the_same_states(tmp_path, capsys):
+    """benchmarks/bench_line_search.py: both settings solve the same states to the same plans
+    (C38 changes which evaluations carry derivatives, not the iterates), the default with
+    fewer evaluations."""
+    script = _benchmark_script("bench_line_search")
+    out = tmp_path / "line_search.json"
+    assert script.main(["--states", "4", "--repeat", "1", "--record-duration", "0.5", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["states"] == 4 and result["plan_max_diff_Nm"] < 1e-6
+    assert result["full_step_derivatives"]["evaluations_per_solve"] < result["baseline"]["evaluations_per_solve"]
+    assert "| baseline |" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        script.main(["--states", "0"])
+
+
 def test_solve_classes_script_sorts_every_solve_once(tmp_path, capsys):
     """benchmarks/solve_classes.py: each solve of a short walk falls in exactly one class by
     its measured state, and the classes' time shares add up to the NMPC time."""
