@@ -14,7 +14,7 @@ from pathlib import Path
 from . import __version__
 from .contact import CONTACT_MODES
 from .errors import EXIT_INTERRUPTED, EXIT_USAGE, Biped5Error, ConfigError
-from .nmpc import MODES
+from .nmpc import MAX_DESIRED_SPEED, MODES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,7 +34,7 @@ WALK_OPTIONS = (
     WalkOption("--duration", None, "duration", "simulated time [s]", "S"),
     WalkOption("--mode", "nmpc", "mode", "foot placement: adaptive (eq. 8) or a fixed step",
                type=str, choices=MODES),
-    WalkOption("--speed", "nmpc", "desired_speed", "desired CoM speed [m/s], in (0, 1]", "M_S"),
+    WalkOption("--speed", "nmpc", "desired_speed", f"desired CoM speed [m/s], in (0, {MAX_DESIRED_SPEED:g}]", "M_S"),
     WalkOption("--horizon", "nmpc", "n_p", "prediction horizon n_p [control steps of dt]", "N", int),
     WalkOption("--control-horizon", "nmpc", "n_c", "control horizon n_c [control steps]", "N", int),
     WalkOption("--push-torque", None, "push_torque", "push on joint 1, the stance ankle [N m] (0: none)", "NM"),

@@ -28,8 +28,8 @@ from .prediction import Predictor, decision_size
 MODES = ("adaptive", "fixed")
 
 
-#: Fastest speed command accepted [m/s]: over twice the fastest walked (0.45 m/s without the
-#: push margin, README); a faster command is a typo, not a gait this controller has.
+#: Fastest speed command accepted [m/s]: over twice the fastest this controller is measured to
+#: walk (README); a faster command is a typo, not a gait it has.
 MAX_DESIRED_SPEED = 1.0
 
 
@@ -41,9 +41,8 @@ class NmpcConfig:
         dt: control period Delta t [s]. n_p, n_c: prediction / control horizons [steps]
             (n_p = 10 is deviation D4: the paper's 5 gives alternating long/short steps).
         substeps: Euler substeps per dt in the prediction model.
-        desired_speed: xd_CoM^d [m/s], in (0, 1] (``MAX_DESIRED_SPEED``; measured, README:
-            0.2-0.4 m/s are walked within 0.03 m/s, 0.15 and 0.45 only without the push
-            margin). liftoff_offset: dx [m].
+        desired_speed: xd_CoM^d [m/s], in (0, ``MAX_DESIRED_SPEED``] (the speeds walked
+            are measured in the README). liftoff_offset: dx [m].
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
         fixed_w22_com_x: fixed mode's constant w22 is eq. 8's value at this CoM position
             ahead of the stance ankle [m] (choice C16; default the toe, F_L: as urgent
@@ -120,6 +119,9 @@ class NmpcConfig:
         post_touchdown_move: after a predicted touchdown the torques get a move of their
             own, five more decision variables (choice C37, ``Predictor``); false: only the
             new stance ankle's torque (the model of logs made before C37).
+        post_touchdown_torque_limit: with the post-touchdown move, rows hold the knee and hip
+            torques it sums (a relabelled move plus its entries, which U's box does not bound)
+            within ``torque_limit`` (C37); false: unbounded (logs made before the key).
     """
 
     dt: float = 0.02
@@ -172,6 +174,7 @@ class NmpcConfig:
     torso_backoff: float = math.radians(0.3)
     kernel: str = "compiled"
     post_touchdown_move: bool = True
+    post_touchdown_torque_limit: bool = True
 
     def __post_init__(self) -> None:
         for name in ("dt", "weight_h", "weight_s", "swing_height_max",
@@ -219,8 +222,8 @@ class NmpcConfig:
         require(isinstance(self.push_margin_every_move, bool),
                 f"push_margin_every_move must be true or false, got {self.push_margin_every_move!r}")
         require(isinstance(self.liftoff_warm_start, bool), f"liftoff_warm_start must be true or false, got {self.liftoff_warm_start!r}")
-        require(isinstance(self.post_touchdown_move, bool),
-                f"post_touchdown_move must be true or false, got {self.post_touchdown_move!r}")
+        for name in ("post_touchdown_move", "post_touchdown_torque_limit"):
+            require(isinstance(getattr(self, name), bool), f"{name} must be true or false, got {getattr(self, name)!r}")
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
@@ -394,7 +397,8 @@ class HorizonProblem:
         rows += self._contact_rows(U, rollout)
         if rollout.impact is not None:
             rows += self._impact_rows(rollout)
-            rows += self._torque_rows_after_impact(U, rollout.impact, derivatives)
+            if cfg.post_touchdown_move and cfg.post_touchdown_torque_limit:
+                rows += self._torque_rows_after_impact(U, rollout.impact, derivatives)
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
         return self._cost(U, Y, dY, ssp, constraint, constraint_jac)
@@ -431,10 +435,11 @@ class HorizonProblem:
         return rows
 
     def _torque_rows_after_impact(self, U, impact, derivatives: bool):
-        """|tau| <= torque_limit [N m] for the torques held after a predicted touchdown (the
-        moves seen in the new labels plus the post-touchdown move, C37: not bounded by U's
-        box); in N m, as hard as that box (far from the limit they never enter a working set)."""
-        maps = self.predictor.torque_maps_after(impact).reshape(-1, self.n_u)
+        """|tau_j| <= torque_limit for the knee and hip torques (j = 1..4; tau_0 is an entry of
+        U, in its box) of every move acting after a predicted touchdown: each sums a
+        relabelled move and the post-touchdown move's entry (C37), which U's box does not
+        bound. In N m: a violation of 1 N m costs as much as 1 m of a state row."""
+        maps = self.predictor.torque_maps_after(impact)[:, 1:].reshape(-1, self.n_u)
         tau, limit = maps @ U, self.config.torque_limit
         return [(tau - limit, maps if derivatives else None), (-tau - limit, -maps if derivatives else None)]
 

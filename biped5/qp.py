@@ -112,18 +112,14 @@ def _one_openmp_thread():
 
 def complementarity(C, x, l, u, z, l_box, u_box, z_box, infinity: float = 1e19) -> float:
     """Largest |multiplier x slack| of the rows and the box (ProxQP's signs: z > 0 on an
-    active upper bound, < 0 on a lower one; a multiplier on an infinite bound counts in full)."""
-    return _stacked_complementarity(np.concatenate((C @ x, x)), np.concatenate((l, l_box)),
-                                    np.concatenate((u, u_box)), np.concatenate((z, z_box)), infinity)
-
-
-def _stacked_complementarity(value, lower, upper, multiplier, infinity: float = 1e19) -> float:
-    """``complementarity`` on the rows and the box stacked: value = (C x, x), its bounds and
-    multipliers (ProxQP's ``results.z`` is stacked so)."""
+    active upper bound, < 0 on a lower one; a multiplier on an infinite bound counts in full;
+    NaN if any entry is NaN)."""
+    value, multiplier = np.concatenate((C @ x, x)), np.concatenate((z, z_box))
+    lower, upper = np.concatenate((l, l_box)), np.concatenate((u, u_box))
     upper_gap = np.where(upper >= infinity, 1.0, upper - value)
     lower_gap = np.where(lower <= -infinity, 1.0, value - lower)
-    return max(float(np.abs(np.maximum(multiplier, 0) * upper_gap).max(initial=0.0)),
-               float(np.abs(np.minimum(multiplier, 0) * lower_gap).max(initial=0.0)))
+    return float(np.max(np.abs(np.concatenate((np.maximum(multiplier, 0) * upper_gap,
+                                               np.minimum(multiplier, 0) * lower_gap)))))
 
 
 def _check_finite(**arrays) -> None:
@@ -240,9 +236,9 @@ class QpWorkspace:
                 # stop with stationarity met but complementarity at 1e-2 (measured on
                 # elastic QPs: 0.3 N m from the cold answer).
                 results = qp.results
-                if warm and (results.info.status != proxsuite.proxqp.PROXQP_SOLVED or _stacked_complementarity(
-                        np.concatenate((C @ results.x, results.x)), np.concatenate((l, l_box)),
-                        np.concatenate((u, u_box)), results.z) > self.complementarity_tolerance):
+                if warm and (results.info.status != proxsuite.proxqp.PROXQP_SOLVED or not complementarity(
+                        C, results.x, l, u, results.z[:self.n_in], l_box, u_box, results.z[self.n_in:])
+                        <= self.complementarity_tolerance):  # (a NaN retries too)
                     # a fresh init: after a failed solve ProxQP's proximal parameters are spent
                     # (a plain cold solve() of the same workspace ran to 6000 iterations where
                     # a new one needs 60, measured)
@@ -253,7 +249,7 @@ class QpWorkspace:
                 raise SolverError(f"ProxQP raised: {error}") from None
         results = qp.results
         info, x, z = results.info, results.x.copy(), results.z
-        solved = info.status == proxsuite.proxqp.PROXQP_SOLVED and np.isfinite(x.sum())
+        solved = info.status == proxsuite.proxqp.PROXQP_SOLVED and np.isfinite(x).all()
         return QpSolution(x, z[: self.n_in].copy(), z[self.n_in:].copy(), bool(solved), info.status.name,
                           int(info.iter))
 

@@ -30,10 +30,12 @@ from .sqp import TORQUE_SCALE, SolveReport, SolveStatus, objective_scale
 
 def max_rows(problem: HorizonProblem) -> int:
     """An upper bound on the constraint rows of the problem at any U: per output sample
-    (state rows), per force sample (contact rows), the impact rows, and the push-robust
-    rows of the held moves' intervals (2 signs x 7 rows per force sample)."""
+    (state rows), per force sample (contact rows), the impact rows, the push-robust rows
+    of the held moves' intervals (2 signs x 7 rows per force sample), and the torque rows
+    after a touchdown (2 signs x 4 torques per move)."""
     cfg = problem.config
-    return cfg.n_p * 20 + (cfg.n_p * cfg.substeps + 1) * 8 + 8 + 2 * 7 * cfg.substeps * cfg.push_robust_moves
+    return (cfg.n_p * 20 + (cfg.n_p * cfg.substeps + 1) * 8 + 8 + 2 * 7 * cfg.substeps * cfg.push_robust_moves
+            + 2 * 4 * cfg.n_c)
 
 
 def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: int = 500) -> SolveReport:

@@ -144,10 +144,12 @@ def objective_scale(mu: float) -> float:
     return SLACK_PRICE / mu
 
 
-def _finite(ev: Evaluation) -> bool:
-    """Every value and derivative of ev is finite (else neither a QP nor the merit is meaningful)."""
-    parts = (ev.quad_weight, ev.linear_grad, ev.abs_residual, ev.abs_jac, ev.abs_weight, ev.constraint,
-             ev.constraint_jac)
+def _finite(ev: Evaluation, derivatives: bool = True) -> bool:
+    """Every value (and, with ``derivatives``, every derivative) of ev is finite (else neither
+    a QP nor the merit is meaningful)."""
+    parts = (ev.quad_weight, ev.abs_residual, ev.abs_weight, ev.constraint)
+    if derivatives:
+        parts += (ev.linear_grad, ev.abs_jac, ev.constraint_jac)
     # finite values sum to a finite number; a sum that overflows is searched element-wise
     with np.errstate(invalid="ignore", over="ignore"):
         return bool(np.isfinite(ev.linear)) and all(
@@ -386,7 +388,7 @@ class SqpSolver:
                 trial = self.problem.evaluate(np.clip(U + alpha * dU, -limit, limit), derivatives=with_derivatives)
                 evaluations += 1
                 trial_phi = self.merit(trial)
-                finite = _finite(trial)
+                finite = _finite(trial, derivatives=False)  # (the derivatives: once accepted)
                 # below alpha = 1e-3 the step is taken even without a decrease: a predicted
                 # contact event can make the merit jump along every QP step; measured on 30
                 # recorded states, stopping there instead left 2 of them at a merit 8-3000x
@@ -403,11 +405,11 @@ class SqpSolver:
                 ev = trial
                 status, message = SolveStatus.CONVERGED, "step below tolerance"
                 break
-            if trial.constraint_jac is not None:  # the full step, evaluated with them
+            if with_derivatives:  # the full step, evaluated with them
                 ev = trial
-                continue
-            ev = self.problem.evaluate(U)  # derivatives only at the accepted point
-            evaluations += 1
+            else:
+                ev = self.problem.evaluate(U)  # derivatives only at the accepted point
+                evaluations += 1
             if not _finite(ev):
                 return self._report(trial, SolveStatus.FAILED, iterations, start, qp_iterations,
                                     "non-finite derivatives at the accepted point", evaluations)

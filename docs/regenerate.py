@@ -461,8 +461,8 @@ def render_benchmarks(jobs: dict) -> str:
                  f"KKT reference, SSP ABA {k['SSP free_acceleration (ABA)']:.1f} us "
                  f"({k['SSP free_acceleration_derivatives']:.1f} us with derivatives); 1 s of plant simulation "
                  f"{plant['DSP, PD + gravity compensation']:.2f} s wall in DSP, {plant['SSP, zero torque']:.2f} s in SSP.")
-    ls, base, new = (jobs["bench_line_search"]["result"], jobs["bench_line_search"]["result"]["baseline"],
-                     jobs["bench_line_search"]["result"]["full_step_derivatives"])
+    ls = jobs["bench_line_search"]["result"]
+    base, new = ls["baseline"], ls["full_step_derivatives"]
     lines += ["", f"`{jobs['bench_line_search']['command']}` (C38, one process, {ls['states']} recorded states x "
               f"{ls['repeat']}): SQP median {new['median_ms']:.1f} ms with the full step evaluated with derivatives "
               f"against {base['median_ms']:.1f} ms without ({base['median_ms'] / new['median_ms']:.2f}x; DSP "

@@ -130,10 +130,12 @@ def test_an_unknown_kernel_is_refused_by_name():
 
 @pytest.mark.parametrize("table, key, now, before", [("nmpc", "kernel", "compiled", "python"),
                                                      ("nmpc", "post_touchdown_move", True, False),
+                                                     ("nmpc", "post_touchdown_torque_limit", True, False),
                                                      ("sqp", "full_step_derivatives", True, False)])
 def test_a_log_from_before_a_key_reruns_on_the_model_that_made_it(tmp_path, table, key, now, before):
     """Logs that record no kernel were made by the Python loop, logs that record no
-    post_touchdown_move without C37's move, logs without full_step_derivatives with every
+    post_touchdown_move without C37's move, those without post_touchdown_torque_limit without
+    its torque rows, logs without full_step_derivatives with every
     line-search trial evaluated without derivatives: --config-from reruns them so (bit
     for bit, as before); a log that records the key keeps it."""
     from biped5.config_io import config_from_log

@@ -153,9 +153,10 @@ def test_the_post_touchdown_move_acts_from_the_predicted_touchdown_on(biped, sta
 
 
 def test_the_torques_after_a_predicted_touchdown_are_held_to_the_limit(biped, states):
-    """The prediction applies MOTORS_AFTER_IMPACT @ move + the post-touchdown move after a
-    touchdown; those torques are outside U's box, so rows hold them within the limit: a
-    torque 150 N m over it is a row violated by 150, and the solved plan keeps them in."""
+    """After a touchdown the prediction applies MOTORS_AFTER_IMPACT @ move + the post-touchdown
+    move (C37): a sum of entries each within U's box, so rows hold it within the limit. With
+    every entry in its box, a torque 150 N m over is a row violated by 150, and from one 20 N m
+    over the SQP brings it back; without the rows (the setting off) nothing bounds it."""
     state, n_c, limit = states["ssp_landing"], CONFIG.n_c, CONFIG.torque_limit
     problem = problem_at(biped, state)
 
@@ -164,16 +165,29 @@ def test_the_torques_after_a_predicted_touchdown_are_held_to_the_limit(biped, st
                                             stance_ankle_x=state.stance_ankle_x)
         assert rollout.impact is not None
         first = torque_index(rollout.impact.substep // CONFIG.substeps, n_c)
-        return np.array([MOTORS_AFTER_IMPACT @ U[5 * k:5 * k + 5] + U[5 * n_c:] for k in range(first, n_c)])
+        return first, np.array([MOTORS_AFTER_IMPACT @ U[5 * k:5 * k + 5] + U[5 * n_c:] for k in range(first, n_c)])
 
-    U = perturbed_guess(biped, state)
-    U[5 * n_c + 3] += limit + 150.0 - torques_after(U)[:, 3].max()  # one torque at limit + 150
-    assert np.abs(torques_after(U)).max() == pytest.approx(limit + 150.0)
+    def over_by(excess):
+        """The guess with the new stance hip's torque (3) at the limit + excess after the
+        touchdown: its entry at the limit, the moves' stance hip at the excess."""
+        U = perturbed_guess(biped, state)
+        first, _ = torques_after(U)
+        source = int(np.flatnonzero(MOTORS_AFTER_IMPACT[3])[0])
+        U[5 * n_c + 3] = limit
+        for k in range(first, n_c):
+            U[5 * k + source] = MOTORS_AFTER_IMPACT[3, source] * excess
+        assert np.all(np.abs(U) <= limit)
+        assert np.abs(torques_after(U)[1]).max() == pytest.approx(limit + excess)
+        return U
+
+    U = over_by(150.0)
     assert np.any(np.abs(problem.evaluate(U, derivatives=False).constraint - 150.0) < 1e-9)  # its row, in N m
-    U[5 * n_c + 3] -= 130.0  # 20 N m over: the SQP brings it back within the limit
-    report = SqpSolver(problem).solve(U)
+    unbounded = HorizonProblem(biped, dataclasses.replace(CONFIG, post_touchdown_torque_limit=False))
+    unbounded.set_state(state)
+    assert not np.any(np.abs(unbounded.evaluate(U, derivatives=False).constraint - 150.0) < 1e-9)
+    report = SqpSolver(problem).solve(over_by(20.0))
     assert report.violation < 1e-6, report.message
-    assert np.abs(torques_after(report.U)).max() <= limit + 1e-6
+    assert np.abs(torques_after(report.U)[1]).max() <= limit + 1e-6
 
 
 @pytest.mark.parametrize("name", ALL_STATES)
@@ -408,20 +422,26 @@ def test_on_qp_hook_sees_every_sqp_iteration_and_changes_nothing(biped, states):
 
 
 @pytest.mark.parametrize("name", ["dsp", "ssp_behind"])
-def test_full_steps_evaluated_with_derivatives_take_the_same_iterates_in_fewer_evaluations(biped, states, name):
+def test_full_steps_evaluated_with_derivatives_take_the_same_steps_in_fewer_evaluations(biped, states, name):
     """An accepted full step evaluated with derivatives is not evaluated again: the same
-    SQP iterates (the values of both evaluations agree to rounding), fewer evaluations."""
+    QP steps and plan (the values of both evaluations agree to rounding), fewer evaluations.
+    Both states also reject such a full step at least once (then the shorter trials, and the
+    next full step, are evaluated without derivatives)."""
     guess = gravity_guess(biped, states[name])
-    reports, iterates = {}, {}
+    reports, steps, plain = {}, {}, {}
     for flag in (False, True):
-        seen = iterates[flag] = []
-        solver = SqpSolver(problem_at(biped, states[name]), SqpSettings(full_step_derivatives=flag),
+        problem = problem_at(biped, states[name])
+        evaluate, plain[flag] = problem.evaluate, []
+        problem.evaluate = lambda U, derivatives=True: (plain[flag].append(not derivatives), evaluate(U, derivatives))[1]
+        seen = steps[flag] = []
+        solver = SqpSolver(problem, SqpSettings(full_step_derivatives=flag),
                            on_qp=lambda qp, solution: seen.append(solution.x.copy()))
         reports[flag] = solver.solve(guess)
     assert reports[True].iterations == reports[False].iterations >= 2
-    assert all(np.allclose(a, b, rtol=0, atol=1e-9) for a, b in zip(iterates[True], iterates[False]))
+    assert all(np.allclose(a, b, rtol=0, atol=1e-9) for a, b in zip(steps[True], steps[False]))
     assert np.allclose(reports[True].U, reports[False].U, rtol=0, atol=1e-9)
-    assert reports[True].evaluations < reports[False].evaluations
+    assert reports[True].evaluations == len(plain[True]) < reports[False].evaluations
+    assert any(plain[True])  # a plain trial: only after a rejected full step with derivatives
 
 
 def test_slsqp_respects_iteration_cap(biped, states):
