@@ -13,7 +13,6 @@ largest difference between the two plans [N m].
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -88,9 +87,7 @@ def main(argv=None) -> int:
     result = measure(bench.pick_states(recording.states, args.states), args.repeat)
     print("\n".join(format_result(result)))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=1) + "\n")
-        print(f"wrote {args.json}")
+        print(f"wrote {bench.write_result(result, args.json)}")
     return 0
 
 

@@ -217,12 +217,8 @@ class NmpcConfig:
                 f"push_margin must be in [0, 1000] N m, got {self.push_margin!r}")
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
-        require(isinstance(self.predict_touchdown, bool), f"predict_touchdown must be true or false, got {self.predict_touchdown!r}")
-        require(isinstance(self.estimate_push, bool), f"estimate_push must be true or false, got {self.estimate_push!r}")
-        require(isinstance(self.push_margin_every_move, bool),
-                f"push_margin_every_move must be true or false, got {self.push_margin_every_move!r}")
-        require(isinstance(self.liftoff_warm_start, bool), f"liftoff_warm_start must be true or false, got {self.liftoff_warm_start!r}")
-        for name in ("post_touchdown_move", "post_touchdown_torque_limit"):
+        for name in ("predict_touchdown", "estimate_push", "push_margin_every_move", "liftoff_warm_start",
+                     "post_touchdown_move", "post_touchdown_torque_limit"):
             require(isinstance(getattr(self, name), bool), f"{name} must be true or false, got {getattr(self, name)!r}")
         require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
                 f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
