@@ -99,8 +99,10 @@ def config_from_log(path: str | Path) -> WalkConfig:
 
 #: Keys added to a config table since logs recorded it, and the values that made a log
 #: lacking them (so it reruns bit for bit): the Python kernel (C36), no post-touchdown
-#: move and no bound on its torques (C37), every line-search trial without derivatives (C38).
-LEGACY_VALUES = {"nmpc": {"kernel": "python", "post_touchdown_move": False, "post_touchdown_torque_limit": False},
+#: move and no bound on its torques (C37), every line-search trial without derivatives (C38),
+#: the full push margin always (C39).
+LEGACY_VALUES = {"nmpc": {"kernel": "python", "post_touchdown_move": False, "post_touchdown_torque_limit": False,
+                          "push_margin_price": 0.0},
                  "sqp": {"full_step_derivatives": False}}
 
 

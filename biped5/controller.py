@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from . import dynamics
@@ -26,7 +28,9 @@ class NmpcController:
     ``plan`` is the latest solution U (5 n_c moves, then the after-impact ankle torque); the
     torque applied is its first move. Warm start: ``shift_plan`` of the previous plan. A
     failed solve never stops the loop: the shifted previous plan is applied and counted in
-    ``failures``.
+    ``failures``. In DSP, with ``NmpcConfig.grades_push_margin``, a second problem holds the
+    relaxed push margin (``_relaxed_plan``, choice C39); ``push_margin`` is the margin the
+    applied plan holds [N m].
     """
 
     def __init__(self, biped: Biped, config: NmpcConfig = NmpcConfig(),
@@ -40,6 +44,19 @@ class NmpcController:
         self.reports: list[SolveReport] = []
         self._last_phase: int | None = None
         self.observer = PushObserver(self.problem.predictor, config.dt)  # logged; used if estimate_push
+        self.push_margin = config.push_margin
+        self.relaxed = None
+        if config.grades_push_margin:
+            relaxed = HorizonProblem(biped, dataclasses.replace(config, push_margin=config.push_margin
+                                                                * config.push_margin_relaxed))
+            self.relaxed = SqpSolver(relaxed, settings)
+
+    @property
+    def applied_problem(self) -> HorizonProblem:
+        """The problem the applied plan solves (the relaxed one when C39 took it): the
+        latest report's cost and violation are that problem's."""
+        relaxed = self.relaxed is not None and self.push_margin < self.config.push_margin
+        return self.relaxed.problem if relaxed else self.problem
 
     def warm_start(self) -> np.ndarray:
         return shift_plan(self.plan, self.config.n_c)
@@ -63,16 +80,44 @@ class NmpcController:
         self._last_phase = state.phase
         guess = self.liftoff_guess(state) if liftoff else self.warm_start()
         report = self.solver.solve(guess)
+        self.push_margin = self.config.push_margin
         if report.status == SolveStatus.FAILED or not np.all(np.isfinite(report.U)):
             self.failures += 1
             self.plan = guess
         else:
             self.plan = report.U.copy()
+            if self.relaxed is not None and state.phase == Phase.DSP:
+                report = self._relaxed_plan(state, report)
         self.reports.append(report)
         self.observer.expect(state, self.plan, self.problem.push_response[0])
         if self.recorder is not None:
             self.recorder.nmpc(nmpc_time=t, nmpc_phase=state.phase, nmpc_status=report.status,
                                nmpc_iterations=report.iterations, nmpc_cost=report.cost,
                                nmpc_violation=report.violation, nmpc_ms=report.wall_ms,
-                               nmpc_push_estimate=self.observer.value)
+                               nmpc_push_estimate=self.observer.value, nmpc_push_margin=self.push_margin)
         return self.plan[:5].copy()
+
+    def _relaxed_plan(self, state: PlantState, full: SolveReport) -> SolveReport:
+        """C39: if a push-robust row binds at the full-margin plan, solve with the relaxed push
+        margin from that plan (the full margin's rows imply the relaxed ones: the pushed
+        reactions at D/2 are the mean of those at D and the unpushed ones, so the plan is
+        feasible there; where no row binds it is already the relaxed optimum); apply it when its cost plus push_margin_price per N m of margin given up
+        is below the full plan's, with no larger violation. Returns the report of the plan
+        applied, its wall time and iterations the two solves' sums."""
+        cfg = self.config
+        if not self.problem.evaluate(full.U, derivatives=False).push_margin_binds():
+            return full  # the relaxed problem's optimum is this plan: nothing to pay for
+        problem = self.relaxed.problem
+        problem.set_state(state, self.problem.disturbance)
+        relaxed = self.relaxed.solve(full.U)
+        given_up = cfg.push_margin - problem.config.push_margin  # [N m]
+        better = (relaxed.status != SolveStatus.FAILED and np.all(np.isfinite(relaxed.U))
+                  and relaxed.violation <= max(full.violation, 1e-6)
+                  and relaxed.cost + cfg.push_margin_price * given_up < full.cost)
+        chosen = relaxed if better else full
+        if better:
+            self.plan, self.push_margin = relaxed.U.copy(), problem.config.push_margin
+        return dataclasses.replace(chosen, wall_ms=full.wall_ms + relaxed.wall_ms,
+                                   iterations=full.iterations + relaxed.iterations,
+                                   qp_iterations=full.qp_iterations + relaxed.qp_iterations,
+                                   evaluations=full.evaluations + relaxed.evaluations)

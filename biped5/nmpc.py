@@ -86,6 +86,13 @@ class NmpcConfig:
             never counts on a later move it could not hold when its turn comes; false:
             under the first move only (measured: the plan then put off the acceleration
             to its later moves, solve after solve, and stalled in double support).
+        push_margin_price: [cost units per N m] in DSP the controller also solves with the
+            margin relaxed to ``push_margin_relaxed`` x push_margin (warm-started from the
+            full-margin plan) and applies that plan when its cost plus this price times the
+            margin given up is lower (choice C39: with the full margin under every move a
+            slow CoM far behind the front ankle could not be accelerated, and low speed
+            commands stalled in double support). 0: off, the full margin always.
+        push_margin_relaxed: the relaxed margin's fraction of push_margin, in [0, 1) [-].
         estimate_push: the prediction holds the external torque on joint 1 estimated from
             the last control period's prediction error (``observer.PushObserver``; the
             estimate is logged either way), to the horizon's end or a predicted impact.
@@ -159,6 +166,8 @@ class NmpcConfig:
     cop_margin: float = 0.01
     push_margin: float = 100.0
     push_margin_every_move: bool = True
+    push_margin_price: float = 2.0
+    push_margin_relaxed: float = 0.5
     estimate_push: bool = False
     landing_speed_max: float = 0.4
     landing_speed_slope: float = 30.0
@@ -215,6 +224,10 @@ class NmpcConfig:
                 f"friction_margin must be in [0, friction_coefficient), got {self.friction_margin!r}")
         require(is_finite_number(self.push_margin) and 0 <= self.push_margin <= 1000,
                 f"push_margin must be in [0, 1000] N m, got {self.push_margin!r}")
+        require(is_finite_number(self.push_margin_price) and self.push_margin_price >= 0,
+                f"push_margin_price must be a finite number >= 0 per N m, got {self.push_margin_price!r}")
+        require(is_finite_number(self.push_margin_relaxed) and 0 <= self.push_margin_relaxed < 1,
+                f"push_margin_relaxed must be in [0, 1), got {self.push_margin_relaxed!r}")
         require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
                 f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
         for name in ("predict_touchdown", "estimate_push", "push_margin_every_move", "liftoff_warm_start",
@@ -234,6 +247,11 @@ class NmpcConfig:
     def n_u(self) -> int:
         """Decision variables (``prediction.decision_size``)."""
         return decision_size(self.n_c, self.post_touchdown_move)
+
+    @property
+    def grades_push_margin(self) -> bool:
+        """Whether DSP solves also try the relaxed push margin (C39)."""
+        return self.push_margin > 0 and self.push_margin_price > 0
 
     @property
     def push_robust_moves(self) -> int:
@@ -276,6 +294,14 @@ class Evaluation:
     constraint: np.ndarray
     constraint_jac: np.ndarray | None
     outputs: np.ndarray  # (n_p, len(OUTPUTS)) predicted outputs
+    push_rows: slice  # the push-robust rows (C32) in ``constraint``
+
+    def push_margin_binds(self, tolerance: float = 1e-4) -> bool:
+        """Whether a push-robust row is active (within ``tolerance`` of its bound, in its
+        unit) or violated here: if none is, a smaller margin leaves this point's active set,
+        hence its optimality, unchanged (C39)."""
+        rows = self.constraint[self.push_rows]
+        return bool(rows.size and rows.max() > -tolerance)
 
     def _huber(self):
         root = np.sqrt(self.abs_residual**2 + self.abs_smoothing**2)
@@ -390,14 +416,18 @@ class HorizonProblem:
         for phase, mask in ((Phase.SSP, ssp), (Phase.DSP, ~ssp)):
             if mask.any():
                 rows += self._constraint_rows(Y[mask], dY[mask] if derivatives else None, phase)
-        rows += self._contact_rows(U, rollout)
+        before = sum(r[0].size for r in rows)
+        contact, robust = self._contact_rows(U, rollout)
+        push_rows = slice(before + sum(r[0].size for r in contact[:robust.start]),
+                          before + sum(r[0].size for r in contact[:robust.stop]))
+        rows += contact
         if rollout.impact is not None:
             rows += self._impact_rows(rollout)
             if cfg.post_touchdown_move and cfg.post_touchdown_torque_limit:
                 rows += self._torque_rows_after_impact(U, rollout.impact, derivatives)
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
-        return self._cost(U, Y, dY, ssp, constraint, constraint_jac)
+        return self._cost(U, Y, dY, ssp, constraint, constraint_jac, push_rows)
 
     def _impact_rows(self, rollout):
         """At a predicted touchdown (issue 9's gentle landing, exact where it happens):
@@ -443,7 +473,8 @@ class HorizonProblem:
         """The contact wrench cone at every substep (issue 9), in units of 1 % of the weight:
         normal force >= rear_force_min on each foot in contact (stance_force_min on the
         stance/front foot), |F_t| <= (mu - margin) F_n, and the stance foot's CoP -T1 / F_n
-        within [cop_margin, F_L - cop_margin]; and the push-robust rows (``push_margin``)."""
+        within [cop_margin, F_L - cop_margin]; and the push-robust rows (``push_margin``).
+        Returns the list of row blocks and the slice of it that holds the push-robust ones."""
         cfg = self.config
         d = rollout.contact_force_dU is not None
         F, W = rollout.contact_force, self.weight
@@ -466,6 +497,7 @@ class HorizonProblem:
             return rows
 
         rows = foot(F[:, :2], dF[:, :2] if d else None, cfg.stance_force_min, T1, dT1)
+        first_robust = len(rows)
         if cfg.push_margin > 0:  # the held moves' samples, in the measured phase
             held = np.flatnonzero(rollout.force_phase[:cfg.push_robust_moves * self.predictor.substeps]
                                   == self.state.phase)
@@ -476,6 +508,7 @@ class HorizonProblem:
                 if self.state.phase == Phase.DSP:  # the rear foot must not slip (its friction
                     # faces; they keep it loaded too, a conservative side of "lifts or holds")
                     rows += foot(pushed[:, 2:], dF[held, 2:] if d else None, None)
+        robust = slice(first_robust, len(rows))
         if dsp.any():  # the rear foot, at the DSP samples only
             rows += foot(F[dsp, 2:], dF[dsp, 2:] if d else None, cfg.rear_force_min)
         ssp = ~dsp
@@ -483,9 +516,9 @@ class HorizonProblem:
             # allows 1 mm: a foot released at ground level sits ~1e-5 m below it)
             rows.append((-rollout.swing_height[ssp] - 0.5 * GROUND_TOLERANCE,
                          -rollout.swing_height_dU[ssp] if d else None))
-        return rows
+        return rows, robust
 
-    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac) -> Evaluation:
+    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, push_rows: slice) -> Evaluation:
         """Eq. 6 on the samples predicted in DSP, eq. 7 on those in SSP; w1 of the measured
         phase on the torques."""
         cfg = self.config
@@ -505,7 +538,7 @@ class HorizonProblem:
         linear_grad = (w2 * dY[ssp, O["tip_z"]].sum(axis=0)) if d else None
         quad_weight = np.full(self.n_u, w1)
         return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight, abs_smoothing,
-                          constraint, constraint_jac, Y)
+                          constraint, constraint_jac, Y, push_rows)
 
     def _constraint_rows(self, Y, dY, phase):
         """List of (values, jacobian) blocks, each block one constraint over the samples

@@ -204,8 +204,18 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "nmpc_status_counts": {s.name.lower(): int(np.sum(a["nmpc_status"] == s)) for s in SolveStatus},
         "qp_failures": int(qp_failures if qp_failures is not None else np.sum(a["nmpc_status"] == SolveStatus.FAILED)),
         "max_constraint_violation": extreme(np.max, a["nmpc_violation"]),
+        # C39: control steps whose applied plan held the relaxed push margin (None: a log
+        # from before C39)
+        "relaxed_push_margin_solves": (int(np.sum(a["nmpc_push_margin"] < _push_margin(log)))
+                                       if "nmpc_push_margin" in a else None),
         **contact_figures,
     }
+
+
+def _push_margin(log: WalkLog) -> float:
+    """The run's configured push margin [N m] (the NmpcConfig default if the log has none)."""
+    nmpc = (log.meta.get("config") or {}).get("nmpc") or {}
+    return float(nmpc.get("push_margin", NmpcConfig().push_margin))
 
 
 #: Ratios and margins of a foot are taken only where its normal force exceeds this

@@ -83,7 +83,8 @@ def _limit(name: str, *options: str) -> Job:
 
 
 SPEED_JOBS = {  # the issue's range, its ends and inside; the ends also without C32's push margin
-    "speed_0.15": ("--speed", "0.15"), "speed_0.2": ("--speed", "0.2"), "speed_0.4": ("--speed", "0.4"),
+    "speed_0.15": ("--speed", "0.15"), "speed_0.18": ("--speed", "0.18"), "speed_0.2": ("--speed", "0.2"),
+    "speed_0.25": ("--speed", "0.25"), "speed_0.4": ("--speed", "0.4"),
     "speed_0.45": ("--speed", "0.45"), "speed_0.15_no_margin": ("--speed", "0.15", "--push-margin", "0"),
     "speed_0.45_no_margin": ("--speed", "0.45", "--push-margin", "0")}
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
@@ -117,6 +118,7 @@ JOBS = (
         ("ablation_C37", ("--horizon", "15", "--config", "docs/ablations/c37_no_post_touchdown_move.toml")),
         ("ablation_C31", ("--speed", "0.2", "--config", "docs/ablations/c31_no_liftoff_warm_start.toml")),
         ("ablation_C32", ("--push-torque", "100", "--config", "docs/ablations/c32_no_push_margin.toml")),
+        ("ablation_C39", ("--speed", "0.15", "--config", "docs/ablations/c39_full_margin_always.toml")),
         ("push_back_100", ("--push-torque", "-100", "--push-start", "1.294")),
         ("ablation_C32_moves", ("--push-torque", "-100", "--push-start", "1.294",
                                 "--config", "docs/ablations/c32_first_move_only.toml")))),
@@ -515,6 +517,7 @@ ABLATIONS = (  # job, what is switched off, the run it is compared with
     ("ablation_C31", "C31 off at 0.2 m/s: `liftoff_warm_start = false`", "speed_0.2"),
     ("ablation_D6", "D6 off at 0.4 m/s: `stance_force_min = 20`", "speed_0.4"),
     ("ablation_C32", "C32 off under a 100 N m push at 1.46 s: `push_margin = 0`", "push_100"),
+    ("ablation_C39", "C39 off at 0.15 m/s: `push_margin_price = 0` (the full margin always)", "speed_0.15"),
     ("ablation_C32_moves", "C32 under the first move only, -100 N m push at 1.294 s (early in the single support): "
                            "`push_margin_every_move = false`", "push_back_100"),
 )

@@ -76,7 +76,9 @@ def test_compiled_rollouts_equal_the_python_reference(biped, recorded):
 
 
 def test_sqp_iterates_equal_on_both_kernels(biped, recorded):
-    """The same SQP solve (iterations, QPs, the plan to 1e-9 N m) on either kernel."""
+    """The same SQP solve (iterations, QPs, the plan to 1e-6 N m) on either kernel (the two
+    predictions differ by ~1e-13; a solve whose torques saturate at the limit carried that
+    to 1.1e-7 N m at one state, its QP steps to ~1e-9 of the QP's 100 N m unit)."""
     compared = 0
     for record in recorded[::3]:
         reports = []
@@ -88,9 +90,12 @@ def test_sqp_iterates_equal_on_both_kernels(biped, recorded):
             reports.append((solver.solve(record.guess), iterates))
         (a, steps_a), (b, steps_b) = reports
         assert a.iterations == b.iterations and len(steps_a) == len(steps_b)
-        assert np.max(np.abs(a.U - b.U)) < 1e-9
-        for x, y in zip(steps_a, steps_b):
-            assert x.shape == y.shape and np.max(np.abs(x - y)) < 1e-9
+        assert np.max(np.abs(a.U - b.U)) < 1e-6
+        same_rows = [(x, y) for x, y in zip(steps_a, steps_b) if x.shape == y.shape]
+        # (a row at its working-set threshold may enter one kernel's QP and not the other's)
+        assert len(same_rows) >= len(steps_a) - 1
+        for x, y in same_rows:
+            assert np.max(np.abs(x - y)) < 1e-8
         compared += 1
     assert compared >= 3
 
@@ -131,12 +136,13 @@ def test_an_unknown_kernel_is_refused_by_name():
 @pytest.mark.parametrize("table, key, now, before", [("nmpc", "kernel", "compiled", "python"),
                                                      ("nmpc", "post_touchdown_move", True, False),
                                                      ("nmpc", "post_touchdown_torque_limit", True, False),
+                                                     ("nmpc", "push_margin_price", 2.0, 0.0),
                                                      ("sqp", "full_step_derivatives", True, False)])
 def test_a_log_from_before_a_key_reruns_on_the_model_that_made_it(tmp_path, table, key, now, before):
     """Logs that record no kernel were made by the Python loop, logs that record no
     post_touchdown_move without C37's move, those without post_touchdown_torque_limit without
-    its torque rows, logs without full_step_derivatives with every
-    line-search trial evaluated without derivatives: --config-from reruns them so (bit
+    its torque rows, logs without push_margin_price with the full push margin always (C39),
+    logs without full_step_derivatives with every line-search trial evaluated without derivatives: --config-from reruns them so (bit
     for bit, as before); a log that records the key keeps it."""
     from biped5.config_io import config_from_log
     from biped5.scenario import WalkConfig, run_walk

@@ -531,7 +531,7 @@ def test_controller_success_counts_no_failure(biped, states):
     assert controller.failures == 0 and torque.shape == (5,)
     assert np.all(np.abs(torque) <= CONFIG.torque_limit)
     np.testing.assert_array_equal(torque, controller.plan[:5])
-    check_report(controller.reports[-1], controller.problem)
+    check_report(controller.reports[-1], controller.applied_problem)
 
 
 def test_liftoff_warm_start_carries_the_rear_load(biped, states):
@@ -575,7 +575,7 @@ def test_stance_foot_floor_is_its_own(biped, states):
         U = gravity_guess(biped, state)
         rollout = problem.predictor.rollout(state.phase, state.q, state.v, U, None, False,
                                             stance_ankle_x=state.stance_ankle_x)
-        rows = problem._contact_rows(U, rollout)
+        rows, _ = problem._contact_rows(U, rollout)
         np.testing.assert_allclose(rows[0][0], (floor - rollout.contact_force[:, 1]) / problem.weight)
 
 
@@ -726,6 +726,74 @@ def test_every_move_of_a_dsp_plan_keeps_the_feet_in_their_cones_under_a_push(bip
     assert _held_plan_outcomes(biped, states["dsp"], every_move=True) == [None, None]
     assert _held_plan_outcomes(biped, states["dsp"], every_move=False) != [None, None]
 
+
+
+# ------------------------------------------------------------------ graded push margin (C39)
+#: A double support recorded in the 0.18 m/s walk before C39, at 3.18 s: the CoM 0.18 m
+#: behind the front ankle and nearly at rest, torso and hip at their bounds (it stalled there).
+SLOW_DSP = PlantState(3.18, Phase.DSP,
+                      np.array([0.20307941988992448, -1.0241999550672631, 0.7740761204867391,
+                                -0.4343114280487111, 1.1662537587952062]),
+                      np.array([0.08641293175788681, -0.0784059031324609, -0.0058773022880388,
+                                0.05012107056173701, 0.0042768346310328]),
+                      0.5671925142628369, np.array([-0.2869327513763533, 5.578000894512769e-09]), 0)
+SLOW = NmpcConfig(desired_speed=0.18)
+
+
+def _end_speed(biped, config: NmpcConfig) -> tuple[float, SolveReport]:
+    """The predicted CoM speed at the horizon's end [m/s] of the plan solved at SLOW_DSP."""
+    problem = HorizonProblem(biped, config)
+    problem.set_state(SLOW_DSP)
+    report = SqpSolver(problem).solve(np.zeros(problem.n_u))
+    return float(problem.evaluate(report.U).outputs[-1, 1]), report
+
+
+def test_the_full_push_margin_forbids_accelerating_a_slow_wide_double_support(biped):
+    """The stall C39 answers: with +-100 N m under every move no plan speeds the CoM up
+    (it stops by the horizon's end); with half of it the plan accelerates."""
+    full, _ = _end_speed(biped, SLOW)
+    half, _ = _end_speed(biped, dataclasses.replace(SLOW, push_margin=50.0))
+    assert abs(full) < 0.01 and half > 0.1
+
+
+@pytest.mark.parametrize("price", [2.0, 1e4])
+def test_the_controller_applies_the_relaxed_margin_only_when_it_pays_its_price(biped, price):
+    """NmpcController in DSP: the relaxed plan (solved from the full one) is applied iff its
+    cost plus the price of the 50 N m given up is below the full plan's; the margin the
+    applied plan holds is what it reports (and logs)."""
+    config = dataclasses.replace(SLOW, push_margin_price=price)
+    controller = NmpcController(biped, config)
+    torque = controller(SLOW_DSP.t, SLOW_DSP)
+    _, full = _end_speed(biped, config)
+    relaxed_problem = HorizonProblem(biped, dataclasses.replace(config, push_margin=50.0))
+    relaxed_problem.set_state(SLOW_DSP)
+    relaxed = SqpSolver(relaxed_problem).solve(full.U)
+    pays = relaxed.cost + price * 50.0 < full.cost
+    assert pays == (price == 2.0)  # the state is one where it pays at the default price
+    assert controller.push_margin == (50.0 if pays else 100.0)
+    np.testing.assert_allclose(torque, (relaxed if pays else full).U[:5], atol=1e-6)
+
+
+
+@pytest.mark.parametrize("name", ["dsp", "ssp_behind"])
+def test_push_rows_mark_exactly_the_rows_the_push_margin_adds(biped, states, name):
+    """Evaluation.push_rows (what C39's check reads): removing them from the rows at
+    push_margin = 100 N m leaves the rows at push_margin = 0, in order."""
+    state = states[name]
+    evaluations = []
+    for margin in (100.0, 0.0):
+        problem = HorizonProblem(biped, NmpcConfig(push_margin=margin))
+        problem.set_state(state)
+        evaluations.append(problem.evaluate(gravity_guess(biped, state), derivatives=False))
+    pushed, plain = evaluations
+    assert plain.push_rows.stop == plain.push_rows.start and pushed.push_rows.stop > pushed.push_rows.start
+    kept = np.delete(pushed.constraint, np.arange(pushed.constraint.size)[pushed.push_rows])
+    np.testing.assert_array_equal(kept, plain.constraint)
+
+def test_without_a_price_the_controller_holds_the_full_margin_and_solves_once(biped):
+    controller = NmpcController(biped, dataclasses.replace(SLOW, push_margin_price=0.0))
+    controller(SLOW_DSP.t, SLOW_DSP)
+    assert controller.relaxed is None and controller.push_margin == 100.0
 
 # ------------------------------------------------------------------ push observer
 @pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))

@@ -137,3 +137,18 @@ def test_the_single_support_splits_at_the_pass(one_step):
     assert support["swing_behind"] == pytest.approx(-0.30, abs=1e-9)  # C14's rear ankle
     assert 0 < support["swing_height_at_pass"] <= support["swing_height_max"]
     assert one_step.summary["single_supports"][0] == support
+
+
+@pytest.mark.slow
+def test_the_slow_end_of_the_speed_range_walks_through_its_double_supports():
+    """--speed 0.15 (issue 11's low end) for 5 s: before C39 it stalled in its first double
+    support at 1.5 s (the full push margin forbade accelerating the slow CoM far behind the
+    front ankle). It walks, at the command within 0.03 m/s from the first lift-off on, and
+    some of its solves held the relaxed margin."""
+    result = run_walk(WalkConfig(duration=5.0, nmpc=NmpcConfig(desired_speed=0.15)))
+    s, a = result.summary, result.log.arrays
+    assert not s["fell"] and len(s["step_lengths"]) >= 2
+    assert s["relaxed_push_margin_solves"] > 0
+    first = int(np.argmax(a["phase"] == Phase.SSP))
+    speed = (a["com"][-1, 0] - a["com"][first, 0]) / (a["t"][-1] - a["t"][first])
+    assert abs(speed - 0.15) < 0.03, speed
