@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 
 from . import dynamics
 from .log import LogRecorder, Phase
 from .model import Biped
-from .nmpc import HorizonProblem, NmpcConfig
+from .nmpc import O, HorizonProblem, NmpcConfig
 from .observer import PushObserver
 from .plant import PlantState
 from .sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
@@ -98,26 +99,33 @@ class NmpcController:
         return self.plan[:5].copy()
 
     def _relaxed_plan(self, state: PlantState, full: SolveReport) -> SolveReport:
-        """C39: if a push-robust row binds at the full-margin plan, solve with the relaxed push
-        margin from that plan (the full margin's rows imply the relaxed ones: the pushed
-        reactions at D/2 are the mean of those at D and the unpushed ones, so the plan is
-        feasible there; where no row binds it is already the relaxed optimum); apply it when its cost plus push_margin_price per N m of margin given up
-        is below the full plan's, with no larger violation. Returns the report of the plan
-        applied, its wall time and iterations the two solves' sums."""
-        cfg = self.config
-        if not self.problem.evaluate(full.U, derivatives=False).push_margin_binds():
-            return full  # the relaxed problem's optimum is this plan: nothing to pay for
-        problem = self.relaxed.problem
-        problem.set_state(state, self.problem.disturbance)
-        relaxed = self.relaxed.solve(full.U)
-        given_up = cfg.push_margin - problem.config.push_margin  # [N m]
+        """C39: if a push-robust row binds at the full-margin plan and that plan slows the CoM
+        while it is below the command (its predicted speed ends below both its first sample's
+        and the command: the margin holds the walk back), solve with the relaxed push margin
+        from that plan. The full margin's rows imply the relaxed ones (the pushed reactions at
+        D/2 are the mean of those at D and the unpushed ones), so the plan is feasible there,
+        and where no row binds it is already the relaxed optimum. The relaxed plan is applied
+        when its cost plus push_margin_price per N m of margin given up is below the full
+        plan's, with no larger violation. Returns the report of the plan applied; its wall
+        time includes this check, its iterations those of both solves."""
+        cfg, start = self.config, time.perf_counter()
+        ev = self.problem.evaluate(full.U, derivatives=False)
+        speed = ev.outputs[:, O["com_vx"]]
+        relaxed = None
+        if ev.push_margin_binds() and speed[-1] < min(speed[0], cfg.desired_speed):
+            problem = self.relaxed.problem
+            problem.set_state(state, self.problem.disturbance)
+            relaxed = self.relaxed.solve(full.U)
+        wall_ms = full.wall_ms + 1e3 * (time.perf_counter() - start)
+        if relaxed is None:
+            return dataclasses.replace(full, wall_ms=wall_ms)
+        given_up = cfg.push_margin - self.relaxed.problem.config.push_margin  # [N m]
         better = (relaxed.status != SolveStatus.FAILED and np.all(np.isfinite(relaxed.U))
                   and relaxed.violation <= max(full.violation, 1e-6)
                   and relaxed.cost + cfg.push_margin_price * given_up < full.cost)
-        chosen = relaxed if better else full
         if better:
-            self.plan, self.push_margin = relaxed.U.copy(), problem.config.push_margin
-        return dataclasses.replace(chosen, wall_ms=full.wall_ms + relaxed.wall_ms,
+            self.plan, self.push_margin = relaxed.U.copy(), self.relaxed.problem.config.push_margin
+        return dataclasses.replace(relaxed if better else full, wall_ms=wall_ms,
                                    iterations=full.iterations + relaxed.iterations,
                                    qp_iterations=full.qp_iterations + relaxed.qp_iterations,
                                    evaluations=full.evaluations + relaxed.evaluations)

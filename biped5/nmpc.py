@@ -86,12 +86,14 @@ class NmpcConfig:
             never counts on a later move it could not hold when its turn comes; false:
             under the first move only (measured: the plan then put off the acceleration
             to its later moves, solve after solve, and stalled in double support).
-        push_margin_price: [cost units per N m] in DSP the controller also solves with the
-            margin relaxed to ``push_margin_relaxed`` x push_margin (warm-started from the
-            full-margin plan) and applies that plan when its cost plus this price times the
-            margin given up is lower (choice C39: with the full margin under every move a
-            slow CoM far behind the front ankle could not be accelerated, and low speed
-            commands stalled in double support). 0: off, the full margin always.
+        push_margin_price: [cost units per N m] in DSP, when a push-robust row binds at the
+            full-margin plan and that plan slows a CoM that is below the command, the
+            controller also solves with the margin relaxed to ``push_margin_relaxed`` x
+            push_margin (warm-started from the full-margin plan) and applies that plan when
+            its cost plus this price times the margin given up is lower (choice C39: with
+            the full margin under every move a slow CoM far behind the front ankle could
+            not be accelerated, and low speed commands stalled in double support). 0: off,
+            the full margin always.
         push_margin_relaxed: the relaxed margin's fraction of push_margin, in [0, 1) [-].
         estimate_push: the prediction holds the external torque on joint 1 estimated from
             the last control period's prediction error (``observer.PushObserver``; the
