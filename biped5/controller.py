@@ -81,12 +81,11 @@ class NmpcController:
         self._last_phase = state.phase
         guess = self.liftoff_guess(state) if liftoff else self.warm_start()
         report = self.solver.solve(guess)
-        self.push_margin = self.config.push_margin
         if report.status == SolveStatus.FAILED or not np.all(np.isfinite(report.U)):
             self.failures += 1
-            self.plan = guess
+            self.plan = guess  # (with the margin of the plan it shifts: push_margin unchanged)
         else:
-            self.plan = report.U.copy()
+            self.plan, self.push_margin = report.U.copy(), self.config.push_margin
             if self.relaxed is not None and state.phase == Phase.DSP:
                 report = self._relaxed_plan(state, report)
         self.reports.append(report)
@@ -102,14 +101,15 @@ class NmpcController:
         """C39: if a push-robust row binds at the full-margin plan and that plan slows the CoM
         while it is below the command (its predicted speed ends below both its first sample's
         and the command: the margin holds the walk back), solve with the relaxed push margin
-        from that plan. The full margin's rows imply the relaxed ones (the pushed reactions at
-        D/2 are the mean of those at D and the unpushed ones), so the plan is feasible there,
-        and where no row binds it is already the relaxed optimum. The relaxed plan is applied
-        when its cost plus push_margin_price per N m of margin given up is below the full
-        plan's, with no larger violation. Returns the report of the plan applied; its wall
-        time includes this check, its iterations those of both solves."""
+        from that plan. With rear_force_min <= stance_force_min the full margin's rows imply
+        the relaxed ones (the pushed reactions at D/2 are the mean of those at D and the
+        unpushed ones), so the plan is feasible there, and where no row binds a converged plan
+        is already the relaxed optimum. The relaxed plan is applied when its cost plus
+        push_margin_price per N m of margin given up is below the full plan's, with no larger
+        violation. Returns the report of the plan applied; its wall time includes this check,
+        its iterations and evaluations are those of both solves."""
         cfg, start = self.config, time.perf_counter()
-        ev = self.problem.evaluate(full.U, derivatives=False)
+        ev = self.solver.last_evaluation  # at full.U
         speed = ev.outputs[:, O["com_vx"]]
         relaxed = None
         if ev.push_margin_binds() and speed[-1] < min(speed[0], cfg.desired_speed):

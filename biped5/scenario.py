@@ -206,7 +206,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "max_constraint_violation": extreme(np.max, a["nmpc_violation"]),
         # C39: control steps whose applied plan held the relaxed push margin (None: a log
         # from before C39)
-        "relaxed_push_margin_solves": (int(np.sum(a["nmpc_push_margin"] < _push_margin(log)))
+        "relaxed_push_margin_steps": (int(np.sum(a["nmpc_push_margin"] < _push_margin(log)))
                                        if "nmpc_push_margin" in a else None),
         **contact_figures,
     }

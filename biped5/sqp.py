@@ -229,6 +229,7 @@ class SqpSolver:
         self.on_qp = on_qp
         self._workspaces: dict[tuple[int, int], QpWorkspace] = {}
         self.last_qp: QpProblem | None = None  # the latest QP (benchmarks replay them)
+        self.last_evaluation: Evaluation | None = None  # at the latest report's U
         self._elastic = False  # this solve's QPs go straight to the elastic form
 
     def merit(self, ev: Evaluation) -> float:
@@ -416,5 +417,6 @@ class SqpSolver:
         return self._report(ev, status, iterations, start, qp_iterations, message, evaluations)
 
     def _report(self, ev, status, iterations, start, qp_iterations, message, evaluations) -> SolveReport:
+        self.last_evaluation = ev
         return SolveReport(ev.U.copy(), status, iterations, ev.cost(), ev.violation(),
                            1e3 * (time.perf_counter() - start), qp_iterations, message, evaluations)

@@ -76,9 +76,7 @@ def test_compiled_rollouts_equal_the_python_reference(biped, recorded):
 
 
 def test_sqp_iterates_equal_on_both_kernels(biped, recorded):
-    """The same SQP solve (iterations, QPs, the plan to 1e-6 N m) on either kernel (the two
-    predictions differ by ~1e-13; a solve whose torques saturate at the limit carried that
-    to 1.1e-7 N m at one state, its QP steps to ~1e-9 of the QP's 100 N m unit)."""
+    """The same SQP solve (iterations, QPs, the plan to 1e-9 N m) on either kernel."""
     compared = 0
     for record in recorded[::3]:
         reports = []
@@ -90,12 +88,9 @@ def test_sqp_iterates_equal_on_both_kernels(biped, recorded):
             reports.append((solver.solve(record.guess), iterates))
         (a, steps_a), (b, steps_b) = reports
         assert a.iterations == b.iterations and len(steps_a) == len(steps_b)
-        assert np.max(np.abs(a.U - b.U)) < 1e-6
-        same_rows = [(x, y) for x, y in zip(steps_a, steps_b) if x.shape == y.shape]
-        # (a row at its working-set threshold may enter one kernel's QP and not the other's)
-        assert len(same_rows) >= len(steps_a) - 1
-        for x, y in same_rows:
-            assert np.max(np.abs(x - y)) < 1e-8
+        assert np.max(np.abs(a.U - b.U)) < 1e-9
+        for x, y in zip(steps_a, steps_b):
+            assert x.shape == y.shape and np.max(np.abs(x - y)) < 1e-9
         compared += 1
     assert compared >= 3
 

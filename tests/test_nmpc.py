@@ -775,7 +775,7 @@ def test_the_controller_applies_the_relaxed_margin_only_when_it_pays_its_price(b
 
 
 
-@pytest.mark.parametrize("name", ["dsp", "ssp_behind"])
+@pytest.mark.parametrize("name", ["dsp", "ssp_behind", "ssp_passed"])
 def test_push_rows_mark_exactly_the_rows_the_push_margin_adds(biped, states, name):
     """Evaluation.push_rows (what C39's check reads): removing them from the rows at
     push_margin = 100 N m leaves the rows at push_margin = 0, in order."""

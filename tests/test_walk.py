@@ -148,7 +148,7 @@ def test_the_slow_end_of_the_speed_range_walks_through_its_double_supports():
     result = run_walk(WalkConfig(duration=5.0, nmpc=NmpcConfig(desired_speed=0.15)))
     s, a = result.summary, result.log.arrays
     assert not s["fell"] and len(s["step_lengths"]) >= 2
-    assert s["relaxed_push_margin_solves"] > 0
+    assert s["relaxed_push_margin_steps"] > 0
     first = int(np.argmax(a["phase"] == Phase.SSP))
     speed = (a["com"][-1, 0] - a["com"][first, 0]) / (a["t"][-1] - a["t"][first])
     assert abs(speed - 0.15) < 0.03, speed
