@@ -213,20 +213,6 @@ def _warn_versions(args, config) -> None:
                   "may differ in its last bits, and then in its gait (docs/model_choices.md C35)", file=sys.stderr)
 
 
-def _note_fixed_step(nmpc) -> None:
-    """Fixed mode at another speed than the default with the default L_fix: say that L_fix
-    is the default walk's step (the baseline lands there; measured: at 0.4 m/s the CoM
-    leaves the toe before the foot gets 0.24 m ahead)."""
-    from .nmpc import NmpcConfig
-
-    default = NmpcConfig()
-    if (nmpc.mode == "fixed" and nmpc.fixed_step_length == default.fixed_step_length
-            and nmpc.desired_speed != default.desired_speed):
-        print(f"biped5: note: fixed mode lands at fixed_step_length = {nmpc.fixed_step_length} m, the step of the "
-              f"{default.desired_speed} m/s adaptive walk; at {nmpc.desired_speed} m/s set [nmpc] fixed_step_length "
-              "to that speed's adaptive step (biped5 walk --speed S --summary-json shows it)", file=sys.stderr)
-
-
 def cmd_walk(args) -> int:
     from .scenario import run_walk
 
@@ -234,7 +220,6 @@ def cmd_walk(args) -> int:
     _check_outputs(args)
     if args.config_from is not None:
         _warn_versions(args, config)
-    _note_fixed_step(config.nmpc)
     try:
         result = run_walk(config, progress=not args.quiet)
     except KeyboardInterrupt as error:

@@ -121,13 +121,6 @@ def test_version_and_python_dash_m():
     assert bad.returncode == 2 and bad.stderr.strip() == "biped5: error: --horizon must be an integer in [1, 200], got 0"
 
 
-@pytest.mark.parametrize("speed, noted", [("0.4", True), ("0.3", False)])
-def test_fixed_mode_at_another_speed_names_its_step_length(capsys, speed, noted):
-    """L_fix defaults to the 0.3 m/s walk's step: at another speed the run says which key to set."""
-    assert main(["walk", "--quiet", "--duration", SHORT, "--mode", "fixed", "--speed", speed]) == 0
-    assert ("set [nmpc] fixed_step_length" in capsys.readouterr().err) == noted
-
-
 @pytest.mark.parametrize("speed", ["0", "-0.1", "1.5", "nan"])
 def test_a_speed_command_outside_its_range_is_refused_naming_the_range(capsys, speed):
     assert main(["walk", "--quiet", "--duration", SHORT, "--speed", speed]) == 2
