@@ -152,3 +152,17 @@ def test_the_slow_end_of_the_speed_range_walks_through_its_double_supports():
     first = int(np.argmax(a["phase"] == Phase.SSP))
     speed = (a["com"][-1, 0] - a["com"][first, 0]) / (a["t"][-1] - a["t"][first])
     assert abs(speed - 0.15) < 0.03, speed
+
+
+def test_a_log_from_before_c39_loads_and_summarises_without_the_margin_count(tmp_path):
+    """Logs made before C39 have no nmpc_push_margin: they load and summarise, the count is
+    None (not 0: nothing was measured); a new log counts its relaxed steps (0 here, at rest)."""
+    from biped5.log import WalkLog
+    from biped5.scenario import summarize
+
+    log = run_walk(WalkConfig(duration=0.04)).log
+    assert summarize(log)["relaxed_push_margin_steps"] == 0
+    assert np.all(log.arrays["nmpc_push_margin"] == NmpcConfig().push_margin)
+    del log.arrays["nmpc_push_margin"]
+    log.save(tmp_path / "old.npz")
+    assert summarize(WalkLog.load(tmp_path / "old.npz"))["relaxed_push_margin_steps"] is None
