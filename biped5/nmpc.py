@@ -418,10 +418,8 @@ class HorizonProblem:
         for phase, mask in ((Phase.SSP, ssp), (Phase.DSP, ~ssp)):
             if mask.any():
                 rows += self._constraint_rows(Y[mask], dY[mask] if derivatives else None, phase)
-        before = sum(r[0].size for r in rows)
+        first_contact = len(rows)
         contact, robust = self._contact_rows(U, rollout)
-        push_rows = slice(before + sum(r[0].size for r in contact[:robust.start]),
-                          before + sum(r[0].size for r in contact[:robust.stop]))
         rows += contact
         if rollout.impact is not None:
             rows += self._impact_rows(rollout)
@@ -429,6 +427,8 @@ class HorizonProblem:
                 rows += self._torque_rows_after_impact(U, rollout.impact, derivatives)
         constraint = np.concatenate([r[0] for r in rows])
         constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
+        offsets = np.cumsum([0] + [r[0].size for r in rows])  # of each block in ``constraint``
+        push_rows = slice(int(offsets[first_contact + robust.start]), int(offsets[first_contact + robust.stop]))
         return self._cost(U, Y, dY, ssp, constraint, constraint_jac, push_rows)
 
     def _impact_rows(self, rollout):

@@ -14,7 +14,7 @@ from biped5.dynamics import bias_forces
 from biped5.errors import ConfigError, SolverError
 from biped5.log import Phase
 from biped5.model import FOOT_LENGTH, double_support_posture, load_model
-from biped5.nmpc import HorizonProblem, NmpcConfig
+from biped5.nmpc import O, HorizonProblem, NmpcConfig
 from biped5.plant import Plant, PlantConfig, PlantState, Push
 from biped5.prediction import MOTORS_AFTER_IMPACT, Predictor, torque_index
 from biped5.slsqp import solve_slsqp
@@ -745,7 +745,7 @@ def _end_speed(biped, config: NmpcConfig) -> tuple[float, SolveReport]:
     problem = HorizonProblem(biped, config)
     problem.set_state(SLOW_DSP)
     report = SqpSolver(problem).solve(np.zeros(problem.n_u))
-    return float(problem.evaluate(report.U).outputs[-1, 1]), report
+    return float(problem.evaluate(report.U).outputs[-1, O["com_vx"]]), report
 
 
 def test_the_full_push_margin_forbids_accelerating_a_slow_wide_double_support(biped):
