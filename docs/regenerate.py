@@ -86,7 +86,10 @@ SPEED_JOBS = {  # the issue's range, its ends and inside; the ends also without 
     "speed_0.15": ("--speed", "0.15"), "speed_0.18": ("--speed", "0.18"), "speed_0.2": ("--speed", "0.2"),
     "speed_0.25": ("--speed", "0.25"), "speed_0.4": ("--speed", "0.4"),
     "speed_0.45": ("--speed", "0.45"), "speed_0.15_no_margin": ("--speed", "0.15", "--push-margin", "0"),
-    "speed_0.45_no_margin": ("--speed", "0.45", "--push-margin", "0")}
+    "speed_0.45_no_margin": ("--speed", "0.45", "--push-margin", "0"),
+    "speed_0.45_close_start": ("--speed", "0.45", "--config", "docs/variants/start_feet_0.2.toml")}
+FIXED_SPEED_JOBS = {"fixed_0.2": ("--mode", "fixed", "--speed", "0.2"), "fixed_0.4": ("--mode", "fixed", "--speed", "0.4")}
+EQ8_H_JOBS = {f"eq8_h{h}": ("--config", f"docs/variants/eq8_h{h}.toml") for h in (200, 120, 50)}  # eq. 8's knob
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
     "horizon_15": ("--horizon", "15"), "horizon_20": ("--horizon", "20"),
     "control_2": ("--control-horizon", "2"), "control_5": ("--control-horizon", "5")}
@@ -97,6 +100,8 @@ JOBS = (
     _walk("walk_fixed", "--duration", "10", "--mode", "fixed"),
     *(_walk(name, "--duration", "10", *options) for name, options in SPEED_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HORIZON_JOBS.items()),
+    *(_walk(name, "--duration", "10", *options) for name, options in FIXED_SPEED_JOBS.items()),
+    *(_walk(name, "--duration", "10", *options) for name, options in EQ8_H_JOBS.items()),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -264,9 +269,17 @@ def _limits(s: dict) -> str:
 
 
 def _speed_run(s: dict, command: str) -> str:
-    speed = f"{s['mean_speed']:.3f} m/s"
-    return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then)"
-                                if s["fell"] else f"walks at {speed}"))
+    speed, steps = f"{s['mean_speed']:.3f} m/s", s["step_lengths"]
+    shown = f"{len(steps)} steps" + (f" of {min(steps):.3f}-{max(steps):.3f} m" if steps else "")
+    return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then) after {shown}"
+                                if s["fell"] else f"walks at {speed}, {shown}"))
+
+
+def _touchdown_com(s: dict) -> str:
+    """How far the CoM got on the stance foot by the touchdowns, and the least support margin."""
+    ends = [x["com"]["end"] for x in s.get("single_supports") or [] if x["end"] is not None]
+    at = f"CoM at the touchdowns {min(ends):.3f}-{max(ends):.3f} m ahead of the stance ankle, " if ends else ""
+    return at + f"support margin >= {s['com_support_margin_min']:.3f} m"
 
 
 def _after_push(s: dict, push_start: float) -> str:
@@ -339,6 +352,11 @@ def render_results(jobs: dict) -> str:
          f"{_outcome(r['walk_fixed'])}, {_steps(r['walk_fixed'])}, CoM margin >= "
          f"{r['walk_fixed']['com_support_margin_min']:.3f} m", "-", f"`{c['walk_fixed']}`"),
         ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in SPEED_JOBS), "-", "as shown"),
+        ("undisturbed walk, fixed step at other speeds (L_fix 0.24 m), 10 s", "-",
+         "; ".join(_speed_run(r[n], c[n]) for n in FIXED_SPEED_JOBS), "-", "as shown"),
+        ("eq. 8's h, the paper's step-length knob (paper and default 500), 10 s", "h = 500",
+         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}; {_touchdown_com(r[n])}" for n in ("figures", *EQ8_H_JOBS)),
+         "-", "as shown"),
         ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)), "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
