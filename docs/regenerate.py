@@ -268,9 +268,15 @@ def _limits(s: dict) -> str:
             f"swing foot <= {_f(s['swing_height_max'])} m, CoM margin >= {s['com_support_margin_min']:.3f} m")
 
 
+def _shown_steps(steps: list) -> str:
+    """'n steps of min-max m' (one step: its length)."""
+    if len(steps) == 1:
+        return f"1 step of {steps[0]:.3f} m"
+    return f"{len(steps)} steps" + (f" of {min(steps):.3f}-{max(steps):.3f} m" if steps else "")
+
+
 def _speed_run(s: dict, command: str) -> str:
-    speed, steps = f"{s['mean_speed']:.3f} m/s", s["step_lengths"]
-    shown = f"{len(steps)} steps" + (f" of {min(steps):.3f}-{max(steps):.3f} m" if steps else "")
+    speed, shown = f"{s['mean_speed']:.3f} m/s", _shown_steps(s["step_lengths"])
     return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then) after {shown}"
                                 if s["fell"] else f"walks at {speed}, {shown}"))
 
@@ -308,7 +314,9 @@ def provenance(jobs: dict) -> str:
         by_commit.setdefault(label, []).append(name)
     if len(by_commit) == 1:
         return f"every job on commit {next(iter(by_commit))}"
-    return "; ".join(f"commit {label}: {', '.join(names)}" for label, names in by_commit.items())
+    most = max(by_commit, key=lambda label: len(by_commit[label]))
+    return (f"every job on commit {most} but "
+            + "; ".join(f"{', '.join(names)} on commit {label}" for label, names in by_commit.items() if label != most))
 
 
 def _single_supports(summary: dict) -> str:
@@ -355,7 +363,8 @@ def render_results(jobs: dict) -> str:
         ("undisturbed walk, fixed step at other speeds (L_fix 0.24 m), 10 s", "-",
          "; ".join(_speed_run(r[n], c[n]) for n in FIXED_SPEED_JOBS), "-", "as shown"),
         ("eq. 8's h, the paper's step-length knob (paper and default 500), 10 s", "h = 500",
-         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}; {_touchdown_com(r[n])}" for n in ("figures", *EQ8_H_JOBS)),
+         "; ".join(f"`{c[n].split(' && ')[0]}`: {_walk_result(r[n])}; {_touchdown_com(r[n])}"
+                   for n in ("figures", *EQ8_H_JOBS)),
          "-", "as shown"),
         ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)), "-", "as shown"),
@@ -542,8 +551,7 @@ ABLATIONS = (  # job, what is switched off, the run it is compared with
 
 
 def _walk_result(s: dict) -> str:
-    steps = s["step_lengths"]
-    shown = f"{len(steps)} steps" + (f" of {min(steps):.3f}-{max(steps):.3f} m" if steps else "")
+    shown = _shown_steps(s["step_lengths"])
     if s["fell"]:
         return f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}) after {shown}"
     return f"walks 10 s: {shown}, {s['mean_speed']:.3f} m/s"
