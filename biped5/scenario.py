@@ -191,6 +191,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "single_supports": log.single_supports(),
         "mean_speed": float((a["com"][-1, 0] - a["com"][0, 0]) / duration) if duration > 0 else 0.0,
         "max_abs_torque": float(np.abs(a["torque"]).max()),
+        "torque_at_limit": _torque_at_limit(log),
         "hip_height_min": float(a["points"][:, 2, 1].min()),
         "hip_height_max": float(a["points"][:, 2, 1].max()),
         "torso_angle_min": float(theta[:, 2].min()),
@@ -210,6 +211,25 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
                                        if "nmpc_push_margin" in a else None),
         **contact_figures,
     }
+
+
+#: A torque counts as at its limit within this much of it [N m] (the QP's tolerance is far below).
+AT_LIMIT_TOLERANCE = 0.01
+
+
+def _torque_at_limit(log: WalkLog) -> dict[str, list[float] | None]:
+    """Per phase ("ssp", "dsp"), the share of its samples [-] in which each joint's torque
+    (stance ankle, stance knee, stance hip, swing hip, swing knee) is at the run's torque
+    limit (within AT_LIMIT_TOLERANCE); None for a phase with no sample."""
+    a = log.arrays
+    nmpc = (log.meta.get("config") or {}).get("nmpc") or {}
+    limit = float(nmpc.get("torque_limit", NmpcConfig().torque_limit))
+    at_limit = np.abs(a["torque"]) >= limit - AT_LIMIT_TOLERANCE
+    shares = {}
+    for name, phase in (("ssp", Phase.SSP), ("dsp", Phase.DSP)):
+        rows = at_limit[a["phase"] == phase]
+        shares[name] = [float(x) for x in rows.mean(axis=0)] if rows.size else None
+    return shares
 
 
 def _push_margin(log: WalkLog) -> float:

@@ -87,7 +87,8 @@ SPEED_JOBS = {  # the issue's range, its ends and inside; the ends also without 
     "speed_0.25": ("--speed", "0.25"), "speed_0.4": ("--speed", "0.4"),
     "speed_0.45": ("--speed", "0.45"), "speed_0.15_no_margin": ("--speed", "0.15", "--push-margin", "0"),
     "speed_0.45_no_margin": ("--speed", "0.45", "--push-margin", "0"),
-    "speed_0.45_close_start": ("--speed", "0.45", "--config", "docs/variants/start_feet_0.2.toml")}
+    "speed_0.45_close_start": ("--speed", "0.45", "--config", "docs/variants/start_feet_0.2.toml"),
+    "speed_0.5_close_start": ("--speed", "0.5", "--config", "docs/variants/start_feet_0.2.toml")}
 FIXED_SPEED_JOBS = {"fixed_0.2": ("--mode", "fixed", "--speed", "0.2"), "fixed_0.4": ("--mode", "fixed", "--speed", "0.4")}
 EQ8_H_JOBS = {f"eq8_h{h}": ("--config", f"docs/variants/eq8_h{h}.toml") for h in (200, 120, 50)}  # eq. 8's knob
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
@@ -262,8 +263,15 @@ def _landings(s: dict) -> str:
             f"{_f(s['impact_friction_ratio_max'], '.2f')}, {s['impacts_to_ssp']} of {n} landings to SSP at once")
 
 
+def _swing_hip_at_limit(s: dict) -> str:
+    """The swing hip's share of single-support samples at the torque limit ('' if not summarised)."""
+    shares = (s.get("torque_at_limit") or {}).get("ssp")
+    return f"the swing hip at the limit in {100 * shares[3]:.0f} % of the single-support samples" if shares else ""
+
+
 def _limits(s: dict) -> str:
-    return (f"torques <= {s['max_abs_torque']:.0f} N m, hip [{s['hip_height_min']:.3f}, {s['hip_height_max']:.3f}] m, "
+    at_limit = _swing_hip_at_limit(s)
+    return (f"torques <= {s['max_abs_torque']:.0f} N m" + (f" ({at_limit})" if at_limit else "") + ", hip [{s['hip_height_min']:.3f}, {s['hip_height_max']:.3f}] m, "
             f"torso [{math.degrees(s['torso_angle_min']):.1f}, {math.degrees(s['torso_angle_max']):.1f}] deg, "
             f"swing foot <= {_f(s['swing_height_max'])} m, CoM margin >= {s['com_support_margin_min']:.3f} m")
 
@@ -278,7 +286,8 @@ def _shown_steps(steps: list) -> str:
 def _speed_run(s: dict, command: str) -> str:
     speed, shown = f"{s['mean_speed']:.3f} m/s", _shown_steps(s["step_lengths"])
     return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then) after {shown}"
-                                if s["fell"] else f"walks at {speed}, {shown}"))
+                                if s["fell"] else f"walks at {speed}, {shown}")
+            + (f", {_swing_hip_at_limit(s)}" if _swing_hip_at_limit(s) else ""))
 
 
 def _touchdown_com(s: dict) -> str:

@@ -519,6 +519,20 @@ def test_summary_reports_each_foot_where_it_is_loaded(biped):
     assert s["landing_speed_max"] == 0.6 and s["impact_friction_ratio_max"] == 0.3 and s["impacts_to_ssp"] == 1
 
 
+def test_summary_counts_the_samples_at_the_torque_limit_per_phase_and_joint(biped):
+    log = synthetic_log(biped)
+    torque = log.arrays["torque"]
+    torque[0, 3] = -270.0  # SSP: the swing hip at the default limit,
+    torque[1, 3] = 269.9  # within a tenth of it (not at it),
+    torque[1, 0] = 269.995  # the ankle within the tolerance of it
+    torque[2, 1] = 300.0  # DSP: the knee beyond it
+    s = summarize(log)["torque_at_limit"]
+    assert s["ssp"] == [0.5, 0.0, 0.0, 0.5, 0.0]
+    assert s["dsp"] == [0.0, 1.0, 0.0, 0.0, 0.0]
+    log.meta["config"] = {"nmpc": {"torque_limit": 300.0}}  # the run's own limit counts
+    assert summarize(log)["torque_at_limit"] == {"ssp": [0.0] * 5, "dsp": [0.0, 1.0, 0.0, 0.0, 0.0]}
+
+
 def test_summary_of_a_log_without_impact_rows(biped, tmp_path):
     log = synthetic_log(biped, impacts=False)
     old = WalkLog({k: v for k, v in log.arrays.items() if not k.startswith("impact_")}, {})
