@@ -271,7 +271,8 @@ def _swing_hip_at_limit(s: dict) -> str:
 
 def _limits(s: dict) -> str:
     at_limit = _swing_hip_at_limit(s)
-    return (f"torques <= {s['max_abs_torque']:.0f} N m" + (f" ({at_limit})" if at_limit else "") + ", hip [{s['hip_height_min']:.3f}, {s['hip_height_max']:.3f}] m, "
+    return (f"torques <= {s['max_abs_torque']:.0f} N m" + (f" ({at_limit})" if at_limit else "")
+            + f", hip [{s['hip_height_min']:.3f}, {s['hip_height_max']:.3f}] m, "
             f"torso [{math.degrees(s['torso_angle_min']):.1f}, {math.degrees(s['torso_angle_max']):.1f}] deg, "
             f"swing foot <= {_f(s['swing_height_max'])} m, CoM margin >= {s['com_support_margin_min']:.3f} m")
 
