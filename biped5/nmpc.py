@@ -59,6 +59,11 @@ class NmpcConfig:
         w11, w21, w31: SSP weights while the swing ankle is behind the stance ankle (V=1).
             w21 < 0 rewards swing height (deviation D1, paper: 0).
         w12, w32: SSP weights once it has passed it (V=2); w22 from eq. 8 with h, s.
+        reach_weight: [-] V = 1: eq. 8's w22 (at the measured CoM) times this on the distance
+            the swing ankle has still to go to the stance ankle, sum_i (x_b - x_e,i) [m] over
+            the single-support samples, so that eq. 8's urgency to provide a new support acts
+            before the pass too (option D7; paper and default 0: V = 1 has no term for it, and
+            today's swing comes from the elastic QPs' whip, README "solve classes").
         weight_h [-], weight_s [m]: eq. 8's h and s.
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
         swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).
@@ -151,6 +156,7 @@ class NmpcConfig:
     w31: float = 100.0
     w12: float = 0.001
     w32: float = 100.0
+    reach_weight: float = 0.0
     weight_h: float = 500.0
     weight_s: float = 0.05
     torso_limit: float = math.radians(3.0)
@@ -226,6 +232,8 @@ class NmpcConfig:
                 f"friction_margin must be in [0, friction_coefficient), got {self.friction_margin!r}")
         require(is_finite_number(self.push_margin) and 0 <= self.push_margin <= 1000,
                 f"push_margin must be in [0, 1000] N m, got {self.push_margin!r}")
+        require(is_finite_number(self.reach_weight) and self.reach_weight >= 0,
+                f"reach_weight must be a finite number >= 0, got {self.reach_weight!r}")
         require(is_finite_number(self.push_margin_price) and self.push_margin_price >= 0,
                 f"push_margin_price must be a finite number >= 0 per N m, got {self.push_margin_price!r}")
         require(is_finite_number(self.push_margin_relaxed) and 0 <= self.push_margin_relaxed < 1,
@@ -538,6 +546,11 @@ class HorizonProblem:
                                         np.full(Y.shape[0], cfg.speed_smoothing)))
         linear = w2 * Y[ssp, O["tip_z"]].sum()
         linear_grad = (w2 * dY[ssp, O["tip_z"]].sum(axis=0)) if d else None
+        if self.state.phase == Phase.SSP and not self.swing_passed and cfg.reach_weight > 0:  # D7
+            reach = cfg.reach_weight * self.w22
+            linear -= reach * Y[ssp, O["tip_x"]].sum()  # + reach sum (x_b - x_e), x_b = 0 here
+            if d:
+                linear_grad = linear_grad - reach * dY[ssp, O["tip_x"]].sum(axis=0)
         quad_weight = np.full(self.n_u, w1)
         return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight, abs_smoothing,
                           constraint, constraint_jac, Y, push_rows)

@@ -91,6 +91,11 @@ SPEED_JOBS = {  # the issue's range, its ends and inside; the ends also without 
     "speed_0.5_close_start": ("--speed", "0.5", "--config", "docs/variants/start_feet_0.2.toml")}
 FIXED_SPEED_JOBS = {"fixed_0.2": ("--mode", "fixed", "--speed", "0.2"), "fixed_0.4": ("--mode", "fixed", "--speed", "0.4")}
 EQ8_H_JOBS = {f"eq8_h{h}": ("--config", f"docs/variants/eq8_h{h}.toml") for h in (200, 120, 50)}  # eq. 8's knob
+REACH = ("--config", "docs/variants/reach_1.toml")  # D7 on (an option, off by default)
+REACH_JOBS = {"reach": REACH, "reach_0.15": ("--speed", "0.15", *REACH), "reach_0.4": ("--speed", "0.4", *REACH),
+              "reach_0.45": ("--speed", "0.45", *REACH), "reach_control_2": ("--control-horizon", "2", *REACH),
+              "reach_horizon_5": ("--horizon", "5", "--control-horizon", "3", *REACH),
+              "reach_push_100": ("--push-torque", "100", *REACH)}
 SUBSTEP_JOBS = {f"substeps_{n}": ("--config", f"docs/variants/prediction_substeps_{n}.toml") for n in (4, 8)}  # C8
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
     "horizon_15": ("--horizon", "15"), "horizon_20": ("--horizon", "20"),
@@ -105,6 +110,7 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in FIXED_SPEED_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in EQ8_H_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in SUBSTEP_JOBS.items()),
+    *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -380,6 +386,8 @@ def render_results(jobs: dict) -> str:
          "-", "as shown"),
         ("the prediction's Euler substeps per 20 ms (C8: 2), 10 s", "-",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in SUBSTEP_JOBS), "-", "as shown"),
+        ("D7, eq. 8's urgency before the pass (`reach_weight = 1`; default 0, off), 10 s", "-",
+         "; ".join(_speed_run(r[n], c[n]) for n in REACH_JOBS), "-", "as shown"),
         ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)), "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",

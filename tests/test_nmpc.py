@@ -222,6 +222,28 @@ def test_problem_jacobians_match_finite_differences(biped, states, name):
     assert plain.cost() == pytest.approx(ev.cost(), rel=1e-12)
 
 
+@pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed"))
+def test_the_reach_term_prices_the_distance_still_to_go_behind_the_stance_ankle(biped, states, name):
+    """D7: in V = 1, k w22 sum (x_b - x_e) over the single-support samples, with its gradient;
+    nothing once the swing ankle has passed the stance ankle."""
+    k = 0.7
+    plain, reaching = problem_at(biped, states[name]), HorizonProblem(biped, dataclasses.replace(CONFIG, reach_weight=k))
+    reaching.set_state(states[name])
+    U = perturbed_guess(biped, states[name], seed=2)
+    ev, base = reaching.evaluate(U), plain.evaluate(U)
+    extra = ev.linear - base.linear
+    if name == "ssp_passed":
+        assert extra == 0 and np.array_equal(ev.linear_grad, base.linear_grad)
+        return
+    state = states[name]
+    rollout = reaching.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, False,
+                                         CONFIG.predict_touchdown, stance_ankle_x=state.stance_ankle_x)
+    behind = -ev.outputs[rollout.phase == Phase.SSP, O["tip_x"]]
+    assert np.all(behind > 0) and extra == pytest.approx(k * reaching.w22 * behind.sum(), rel=1e-12)
+    assert_jacobian_close(ev.linear_grad, central_difference(lambda x: np.array([reaching.evaluate(x, False).linear]),
+                                                              U, 1e-3)[0])
+
+
 # ------------------------------------------------- ground height (uneven-ground groundwork)
 def hilly_ground(monkeypatch, rise=0.05, ripple=0.005):
     """Replace the flat ground (every height and slope is read through ``contact``) by one
@@ -466,6 +488,8 @@ def test_rti_and_single_iteration_reports(biped, states):
     ({"w2_dsp": float("nan")}, "w2_dsp"),
     ({"w31": float("nan")}, "w31"),
     ({"mode": "clever"}, "mode"),
+    ({"reach_weight": -1.0}, "reach_weight"),
+    ({"reach_weight": float("inf")}, "reach_weight"),
 ])
 def test_config_validation(changes, field):
     with pytest.raises(ConfigError, match=field):
