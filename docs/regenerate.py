@@ -387,7 +387,9 @@ def render_results(jobs: dict) -> str:
         ("the prediction's Euler substeps per 20 ms (C8: 2), 10 s", "-",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in SUBSTEP_JOBS), "-", "as shown"),
         ("D7, eq. 8's urgency before the pass (`reach_weight = 1`; default 0, off), 10 s", "-",
-         "; ".join(_speed_run(r[n], c[n]) for n in REACH_JOBS), "-", "as shown"),
+         "; ".join(f"{_speed_run(r[n], c[n])}, hip [{r[n]['hip_height_min']:.3f}, {r[n]['hip_height_max']:.3f}] m, "
+                   f"swing foot <= {_f(r[n]['swing_height_max'])} m, landings <= {_f(r[n]['landing_speed_max'], '.2f')} m/s"
+                   for n in REACH_JOBS), "-", "as shown"),
         ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)), "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
