@@ -59,11 +59,13 @@ class NmpcConfig:
         w11, w21, w31: SSP weights while the swing ankle is behind the stance ankle (V=1).
             w21 < 0 rewards swing height (deviation D1, paper: 0).
         w12, w32: SSP weights once it has passed it (V=2); w22 from eq. 8 with h, s.
-        reach_weight: [-] V = 1: eq. 8's w22 (at the measured CoM) times this on the distance
-            the swing ankle has still to go to the stance ankle, sum_i (x_b - x_e,i) [m] over
-            the single-support samples, so that eq. 8's urgency to provide a new support acts
-            before the pass too (option D7; paper and default 0: V = 1 has no term for it, and
-            today's swing comes from the elastic QPs' whip, README "solve classes").
+        reach_weight: [-] V = 1: the solve's w22 (eq. 8 at the measured CoM; fixed mode: its
+            constant) times this on the swing ankle's signed distance behind the stance ankle,
+            sum_i (x_b - x_e,i) [m] over the single-support samples (negative at samples
+            predicted past it: the term rewards forward progress over the whole V = 1
+            horizon), so that eq. 8's urgency to provide a new support acts before the pass
+            too (option D7; paper and default 0: V = 1 has no term for it, and today's swing
+            comes from the elastic QPs' whip, README "solve classes").
         weight_h [-], weight_s [m]: eq. 8's h and s.
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
         swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).

@@ -273,8 +273,11 @@ def _landings(s: dict) -> str:
 
 def _swing_hip_at_limit(s: dict) -> str:
     """The swing hip's share of single-support samples at the torque limit ('' if not summarised)."""
+    from biped5.model import JOINT_NAMES
+
     shares = (s.get("torque_at_limit") or {}).get("ssp")
-    return f"the swing hip at the limit in {100 * shares[3]:.0f} % of the single-support samples" if shares else ""
+    share = shares[JOINT_NAMES.index("swing_hip")] if shares else None
+    return f"the swing hip at the limit in {100 * share:.0f} % of the single-support samples" if shares else ""
 
 
 def _limits(s: dict) -> str:
@@ -293,10 +296,10 @@ def _shown_steps(steps: list) -> str:
 
 
 def _speed_run(s: dict, command: str) -> str:
-    speed, shown = f"{s['mean_speed']:.3f} m/s", _shown_steps(s["step_lengths"])
+    speed, shown, at_limit = f"{s['mean_speed']:.3f} m/s", _shown_steps(s["step_lengths"]), _swing_hip_at_limit(s)
     return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then) after {shown}"
                                 if s["fell"] else f"walks at {speed}, {shown}")
-            + (f", {_swing_hip_at_limit(s)}" if _swing_hip_at_limit(s) else ""))
+            + (f", {at_limit}" if at_limit else ""))
 
 
 def _touchdown_com(s: dict) -> str:
@@ -354,6 +357,9 @@ def _single_supports(summary: dict) -> str:
 
 
 def render_results(jobs: dict) -> str:
+    from biped5 import NmpcConfig
+
+    nmpc = NmpcConfig()  # the defaults the labels name
     r = {name: job["result"] for name, job in jobs.items()}
     c = {name: job["command"] for name, job in jobs.items()}
     walk, ideal = r["walk"], r["walk_ideal"]
@@ -378,13 +384,13 @@ def render_results(jobs: dict) -> str:
          f"{_outcome(r['walk_fixed'])}, {_steps(r['walk_fixed'])}, CoM margin >= "
          f"{r['walk_fixed']['com_support_margin_min']:.3f} m", "-", f"`{c['walk_fixed']}`"),
         ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in SPEED_JOBS), "-", "as shown"),
-        ("undisturbed walk, fixed step at other speeds (L_fix 0.24 m), 10 s", "-",
+        (f"undisturbed walk, fixed step at other speeds (L_fix {nmpc.fixed_step_length:g} m), 10 s", "-",
          "; ".join(_speed_run(r[n], c[n]) for n in FIXED_SPEED_JOBS), "-", "as shown"),
-        ("eq. 8's h, the paper's step-length knob (paper and default 500), 10 s", "h = 500",
+        (f"eq. 8's h, the paper's step-length knob (default {nmpc.weight_h:g}), 10 s", "h = 500",
          "; ".join(f"`{c[n].split(' && ')[0]}`: {_walk_result(r[n])}; {_touchdown_com(r[n])}"
                    for n in ("figures", *EQ8_H_JOBS)),
          "-", "as shown"),
-        ("the prediction's Euler substeps per 20 ms (C8: 2), 10 s", "-",
+        (f"the prediction's Euler substeps per 20 ms (C8: {nmpc.substeps}), 10 s", "-",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in SUBSTEP_JOBS), "-", "as shown"),
         ("D7, eq. 8's urgency before the pass (`reach_weight = 1`; default 0, off), 10 s", "-",
          "; ".join(f"{_speed_run(r[n], c[n])}, hip [{r[n]['hip_height_min']:.3f}, {r[n]['hip_height_max']:.3f}] m, "

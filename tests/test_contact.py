@@ -531,6 +531,8 @@ def test_summary_counts_the_samples_at_the_torque_limit_per_phase_and_joint(bipe
     assert s["dsp"] == [0.0, 1.0, 0.0, 0.0, 0.0]
     log.meta["config"] = {"nmpc": {"torque_limit": 300.0}}  # the run's own limit counts
     assert summarize(log)["torque_at_limit"] == {"ssp": [0.0] * 5, "dsp": [0.0, 1.0, 0.0, 0.0, 0.0]}
+    single = WalkLog({k: v[:2] if v.shape[:1] == (3,) else v for k, v in log.arrays.items()}, {})  # SSP only
+    assert summarize(single)["torque_at_limit"]["dsp"] is None  # no double-support sample
 
 
 def test_summary_of_a_log_without_impact_rows(biped, tmp_path):

@@ -222,24 +222,24 @@ def test_problem_jacobians_match_finite_differences(biped, states, name):
     assert plain.cost() == pytest.approx(ev.cost(), rel=1e-12)
 
 
-@pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed"))
-def test_the_reach_term_prices_the_distance_still_to_go_behind_the_stance_ankle(biped, states, name):
+@pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed", "dsp"))
+def test_the_reach_term_prices_the_distance_behind_the_stance_ankle(biped, states, name):
     """D7: in V = 1, k w22 sum (x_b - x_e) over the single-support samples, with its gradient;
-    nothing once the swing ankle has passed the stance ankle."""
+    nothing once the swing ankle has passed the stance ankle, nor in double support."""
     k = 0.7
     plain, reaching = problem_at(biped, states[name]), HorizonProblem(biped, dataclasses.replace(CONFIG, reach_weight=k))
     reaching.set_state(states[name])
     U = perturbed_guess(biped, states[name], seed=2)
     ev, base = reaching.evaluate(U), plain.evaluate(U)
     extra = ev.linear - base.linear
-    if name == "ssp_passed":
+    if name != "ssp_behind":
         assert extra == 0 and np.array_equal(ev.linear_grad, base.linear_grad)
         return
     state = states[name]
     rollout = reaching.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, False,
                                          CONFIG.predict_touchdown, stance_ankle_x=state.stance_ankle_x)
     behind = -ev.outputs[rollout.phase == Phase.SSP, O["tip_x"]]
-    assert np.all(behind > 0) and extra == pytest.approx(k * reaching.w22 * behind.sum(), rel=1e-12)
+    assert behind.size and extra == pytest.approx(k * reaching.w22 * behind.sum(), rel=1e-12)
     assert_jacobian_close(ev.linear_grad, central_difference(lambda x: np.array([reaching.evaluate(x, False).linear]),
                                                               U, 1e-3)[0])
 
