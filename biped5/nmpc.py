@@ -117,7 +117,9 @@ class NmpcConfig:
         touchdown_speed_min [m/s], touchdown_height [m]: SSP, V = 2: below
             touchdown_height the swing ankle descends, yd_e <= -v_min (1 - y_e / height), so
             it touches down instead of hovering a millimetre above the ground (measured: it
-            hovered at 1 mm, 0.21 m ahead, while the CoM ran off the toe).
+            hovered at 1 mm, 0.21 m ahead, while the CoM ran off the toe). At n_p = 20 the plans
+            park the foot at exactly this height, where the row allows yd_e = 0; h_m closes that
+            (``docs/variants/no_hover_band_hm.toml``, at the price of harder landings).
         predict_touchdown: from SSP the horizon crosses a predicted impact (issue 11):
             the landing is then constrained exactly where it happens (speed, impulse in the
             friction cone, the rear foot keeping contact) and the next DSP is predicted.

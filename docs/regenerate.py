@@ -96,6 +96,8 @@ REACH_JOBS = {"reach": REACH, "reach_0.15": ("--speed", "0.15", *REACH), "reach_
               "reach_0.45": ("--speed", "0.45", *REACH), "reach_control_2": ("--control-horizon", "2", *REACH),
               "reach_horizon_5": ("--horizon", "5", "--control-horizon", "3", *REACH),
               "reach_push_100": ("--push-torque", "100", *REACH)}
+HOVER = ("--config", "docs/variants/no_hover_band_hm.toml")  # C23's band at h_m (an option)
+HOVER_JOBS = {"hover_band": HOVER, "hover_band_horizon_20": ("--horizon", "20", *HOVER)}
 SUBSTEP_JOBS = {f"substeps_{n}": ("--config", f"docs/variants/prediction_substeps_{n}.toml") for n in (4, 8)}  # C8
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
     "horizon_15": ("--horizon", "15"), "horizon_20": ("--horizon", "20"),
@@ -111,6 +113,7 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in EQ8_H_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in SUBSTEP_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
+    *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -396,6 +399,9 @@ def render_results(jobs: dict) -> str:
          "; ".join(f"{_speed_run(r[n], c[n])}, hip [{r[n]['hip_height_min']:.3f}, {r[n]['hip_height_max']:.3f}] m, "
                    f"swing foot <= {_f(r[n]['swing_height_max'])} m, landings <= {_f(r[n]['landing_speed_max'], '.2f')} m/s"
                    for n in REACH_JOBS), "-", "as shown"),
+        (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m), 10 s", "-",
+         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}; landings {_landings(r[n])}" for n in ("figures", *HOVER_JOBS)),
+         "-", "as shown"),
         ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)), "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
