@@ -400,7 +400,8 @@ def render_results(jobs: dict) -> str:
                    f"swing foot <= {_f(r[n]['swing_height_max'])} m, landings <= {_f(r[n]['landing_speed_max'], '.2f')} m/s"
                    for n in REACH_JOBS), "-", "as shown"),
         (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m), 10 s", "-",
-         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}; landings {_landings(r[n])}" for n in ("figures", *HOVER_JOBS)),
+         "; ".join(f"`{c[n].split(' && ')[0]}`: {_walk_result(r[n])}; landings {_landings(r[n])}"
+                   for n in ("figures", *HOVER_JOBS)),
          "-", "as shown"),
         ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)), "-", "as shown"),
