@@ -113,6 +113,11 @@ class WalkLog:
     def n_samples(self) -> int:
         return len(self.arrays["t"])
 
+    def setting(self, table: str, name: str, default=None):
+        """The run's ``[table] name`` as ``meta["config"]`` records it, else ``default`` (a log
+        that does not record it: an old or a hand-made one)."""
+        return ((self.meta.get("config") or {}).get(table) or {}).get(name, default)
+
     def events(self, kind: str) -> np.ndarray:
         """Times [s] of the events of one kind."""
         return self.arrays["event_time"][self.arrays["event_kind"] == kind]

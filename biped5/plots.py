@@ -62,16 +62,13 @@ def log_limits(log: WalkLog) -> Limits:
     """The limits of the run that wrote ``log``: ``meta["config"]``'s nmpc and plant
     fields, the NmpcConfig / PlantConfig defaults (the paper's values) where a log (an
     old one, a hand-made one) does not record them."""
-    config = log.meta.get("config") or {}
-    nmpc, plant = config.get("nmpc") or {}, config.get("plant") or {}
+    defaults = {"nmpc": NmpcConfig(), "plant": PlantConfig()}
 
-    def get(section: dict, default, name: str) -> float:
-        return float(section.get(name, getattr(default, name)))
+    def get(table: str, name: str) -> float:
+        return float(log.setting(table, name, getattr(defaults[table], name)))
 
-    defaults_nmpc, defaults_plant = NmpcConfig(), PlantConfig()
-    return Limits((get(nmpc, defaults_nmpc, "hip_min"), get(nmpc, defaults_nmpc, "hip_max")),
-                  get(nmpc, defaults_nmpc, "swing_height_max"), get(nmpc, defaults_nmpc, "torque_limit"),
-                  get(nmpc, defaults_nmpc, "desired_speed"), -get(plant, defaults_plant, "fall_margin"))
+    return Limits((get("nmpc", "hip_min"), get("nmpc", "hip_max")), get("nmpc", "swing_height_max"),
+                  get("nmpc", "torque_limit"), get("nmpc", "desired_speed"), -get("plant", "fall_margin"))
 
 
 def _limit_lines(ax: Axes, logs, labels, value, text) -> None:

@@ -222,8 +222,7 @@ def _torque_at_limit(log: WalkLog) -> dict[str, list[float] | None]:
     (stance ankle, stance knee, stance hip, swing hip, swing knee) is at the run's torque
     limit (within AT_LIMIT_TOLERANCE); None for a phase with no sample."""
     a = log.arrays
-    nmpc = (log.meta.get("config") or {}).get("nmpc") or {}
-    limit = float(nmpc.get("torque_limit", NmpcConfig().torque_limit))
+    limit = float(log.setting("nmpc", "torque_limit", NmpcConfig().torque_limit))
     at_limit = np.abs(a["torque"]) >= limit - AT_LIMIT_TOLERANCE
     shares = {}
     for name, phase in (("ssp", Phase.SSP), ("dsp", Phase.DSP)):
@@ -234,8 +233,7 @@ def _torque_at_limit(log: WalkLog) -> dict[str, list[float] | None]:
 
 def _push_margin(log: WalkLog) -> float:
     """The run's configured push margin [N m] (the NmpcConfig default if the log has none)."""
-    nmpc = (log.meta.get("config") or {}).get("nmpc") or {}
-    return float(nmpc.get("push_margin", NmpcConfig().push_margin))
+    return float(log.setting("nmpc", "push_margin", NmpcConfig().push_margin))
 
 
 #: Ratios and margins of a foot are taken only where its normal force exceeds this
@@ -252,8 +250,7 @@ def _contact_summary(log: WalkLog) -> dict[str, Any]:
     contact at its ankle, so it has none); per impact, the landing speed [m/s], the
     landing impulse's friction ratio [-] and the rule applied."""
     a, meta = log.arrays, log.meta
-    plant = (meta.get("config") or {}).get("plant") or {}
-    foot_length = plant.get("foot_length", FOOT_LENGTH)
+    foot_length = log.setting("plant", "foot_length", FOOT_LENGTH)
     mass = meta.get("plant_total_mass") or load_model().total_mass
     threshold = LOADED_FRACTION * mass * GRAVITY
     dsp = a["phase"] == Phase.DSP
@@ -273,7 +270,7 @@ def _contact_summary(log: WalkLog) -> dict[str, Any]:
     by_foot = [value for value in friction.values() if value is not None]
     rules = a.get("impact_rule", np.array([], dtype="<U3"))
     return {
-        "contact": meta.get("contact", plant.get("contact")),
+        "contact": meta.get("contact", log.setting("plant", "contact")),
         "normal_force_min": {"stance": extreme(np.min, stance[:, 1]), "rear": extreme(np.min, rear[:, 1])},
         "friction_ratio_max": max(by_foot) if by_foot else None,
         "friction_ratio_max_by_foot": friction,

@@ -279,8 +279,10 @@ def _swing_hip_at_limit(s: dict) -> str:
     from biped5.model import JOINT_NAMES
 
     shares = (s.get("torque_at_limit") or {}).get("ssp")
-    share = shares[JOINT_NAMES.index("swing_hip")] if shares else None
-    return f"the swing hip at the limit in {100 * share:.0f} % of the single-support samples" if shares else ""
+    if not shares:
+        return ""
+    share = shares[JOINT_NAMES.index("swing_hip")]
+    return f"the swing hip at the limit in {100 * share:.0f} % of the single-support samples"
 
 
 def _limits(s: dict) -> str:
@@ -303,6 +305,11 @@ def _speed_run(s: dict, command: str) -> str:
     return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then) after {shown}"
                                 if s["fell"] else f"walks at {speed}, {shown}")
             + (f", {at_limit}" if at_limit else ""))
+
+
+def _walk_command(command: str) -> str:
+    """The walk of a job's command (the ``figures`` job also plots: ``walk && plot``)."""
+    return command.split(" && ")[0]
 
 
 def _touchdown_com(s: dict) -> str:
@@ -390,7 +397,7 @@ def render_results(jobs: dict) -> str:
         (f"undisturbed walk, fixed step at other speeds (L_fix {nmpc.fixed_step_length:g} m), 10 s", "-",
          "; ".join(_speed_run(r[n], c[n]) for n in FIXED_SPEED_JOBS), "-", "as shown"),
         (f"eq. 8's h, the paper's step-length knob (default {nmpc.weight_h:g}), 10 s", "h = 500",
-         "; ".join(f"`{c[n].split(' && ')[0]}`: {_walk_result(r[n])}; {_touchdown_com(r[n])}"
+         "; ".join(f"`{_walk_command(c[n])}`: {_walk_result(r[n])}; {_touchdown_com(r[n])}"
                    for n in ("figures", *EQ8_H_JOBS)),
          "-", "as shown"),
         (f"the prediction's Euler substeps per 20 ms (C8: {nmpc.substeps}), 10 s", "-",
@@ -400,7 +407,7 @@ def render_results(jobs: dict) -> str:
                    f"swing foot <= {_f(r[n]['swing_height_max'])} m, landings <= {_f(r[n]['landing_speed_max'], '.2f')} m/s"
                    for n in REACH_JOBS), "-", "as shown"),
         (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m), 10 s", "-",
-         "; ".join(f"`{c[n].split(' && ')[0]}`: {_walk_result(r[n])}; landings {_landings(r[n])}"
+         "; ".join(f"`{_walk_command(c[n])}`: {_walk_result(r[n])}; landings {_landings(r[n])}"
                    for n in ("figures", *HOVER_JOBS)),
          "-", "as shown"),
         ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
