@@ -84,7 +84,8 @@ def _limit(name: str, *options: str) -> Job:
 
 SPEED_JOBS = {  # the issue's range, its ends and inside; the ends also without C32's push margin
     "speed_0.15": ("--speed", "0.15"), "speed_0.18": ("--speed", "0.18"), "speed_0.2": ("--speed", "0.2"),
-    "speed_0.25": ("--speed", "0.25"), "speed_0.4": ("--speed", "0.4"),
+    "speed_0.25": ("--speed", "0.25"), "speed_0.35": ("--speed", "0.35"), "speed_0.4": ("--speed", "0.4"),
+    "speed_0.42": ("--speed", "0.42"),
     "speed_0.45": ("--speed", "0.45"), "speed_0.15_no_margin": ("--speed", "0.15", "--push-margin", "0"),
     "speed_0.45_no_margin": ("--speed", "0.45", "--push-margin", "0"),
     "speed_0.45_close_start": ("--speed", "0.45", "--config", "docs/variants/start_feet_0.2.toml"),
@@ -100,8 +101,10 @@ HOVER = ("--config", "docs/variants/no_hover_band_hm.toml")  # C23's band at h_m
 HOVER_JOBS = {"hover_band": HOVER, "hover_band_horizon_20": ("--horizon", "20", *HOVER)}
 SUBSTEP_JOBS = {f"substeps_{n}": ("--config", f"docs/variants/prediction_substeps_{n}.toml") for n in (4, 8)}  # C8
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
+    "horizon_8": ("--horizon", "8"), "horizon_8_push_100": ("--horizon", "8", "--push-torque", "100"),
     "horizon_15": ("--horizon", "15"), "horizon_20": ("--horizon", "20"),
-    "control_2": ("--control-horizon", "2"), "control_5": ("--control-horizon", "5")}
+    "control_1": ("--control-horizon", "1"), "control_2": ("--control-horizon", "2"),
+    "control_5": ("--control-horizon", "5")}
 JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
@@ -293,6 +296,12 @@ def _limits(s: dict) -> str:
             f"swing foot <= {_f(s['swing_height_max'])} m, CoM margin >= {s['com_support_margin_min']:.3f} m")
 
 
+def _bounds(s: dict) -> str:
+    """The hip band, swing height and landing speed a run reached (the bounds a gait variant moves)."""
+    return (f"hip [{s['hip_height_min']:.3f}, {s['hip_height_max']:.3f}] m, swing foot <= {_f(s['swing_height_max'])} m, "
+            f"landings <= {_f(s['landing_speed_max'], '.2f')} m/s")
+
+
 def _shown_steps(steps: list) -> str:
     """'n steps of min-max m' (one step: its length)."""
     if len(steps) == 1:
@@ -403,15 +412,14 @@ def render_results(jobs: dict) -> str:
         (f"the prediction's Euler substeps per 20 ms (C8: {nmpc.substeps}), 10 s", "-",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in SUBSTEP_JOBS), "-", "as shown"),
         ("D7, eq. 8's urgency before the pass (`reach_weight = 1`; default 0, off), 10 s", "-",
-         "; ".join(f"{_speed_run(r[n], c[n])}, hip [{r[n]['hip_height_min']:.3f}, {r[n]['hip_height_max']:.3f}] m, "
-                   f"swing foot <= {_f(r[n]['swing_height_max'])} m, landings <= {_f(r[n]['landing_speed_max'], '.2f')} m/s"
-                   for n in REACH_JOBS), "-", "as shown"),
+         "; ".join(f"{_speed_run(r[n], c[n])}, {_bounds(r[n])}" for n in REACH_JOBS), "-", "as shown"),
         (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m), 10 s", "-",
          "; ".join(f"`{_walk_command(c[n])}`: {_walk_result(r[n])}; landings {_landings(r[n])}"
                    for n in ("figures", *HOVER_JOBS)),
          "-", "as shown"),
         ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
-         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)), "-", "as shown"),
+         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}; {_bounds(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)),
+         "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
          _after_push(r["push_adaptive"], 1.46), _after_push(r["push_adaptive_ideal"], 1.46),
          f"`{c['push_adaptive']}` (`... --contact ideal`)"),
