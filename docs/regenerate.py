@@ -298,8 +298,9 @@ def _limits(s: dict) -> str:
 
 def _bounds(s: dict) -> str:
     """The hip band, swing height and landing speed a run reached (the bounds a gait variant moves)."""
+    landing = s["landing_speed_max"]
     return (f"hip [{s['hip_height_min']:.3f}, {s['hip_height_max']:.3f}] m, swing foot <= {_f(s['swing_height_max'])} m, "
-            f"landings <= {_f(s['landing_speed_max'], '.2f')} m/s")
+            + ("no landing" if landing is None else f"landings <= {landing:.2f} m/s"))
 
 
 def _shown_steps(steps: list) -> str:
