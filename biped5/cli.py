@@ -244,11 +244,32 @@ def cmd_walk(args) -> int:
     print(f"{config.nmpc.mode}, {config.plant.contact} contact: {status}; steps [m]: {steps}; "
           f"mean speed {s['mean_speed']:.3f} m/s; "
           f"NMPC median {s['nmpc_ms']['median']:.2f} ms; failed solves {s['qp_failures']}")
+    exceeded = exceeded_spec_limits(s)
+    if exceeded:
+        print("SPEC bounds exceeded: " + ", ".join(exceeded))
     if args.view:
         from .live import view_log
 
         return view_log(result.log)  # until Ctrl-C: 130
     return 1 if failed else 0
+
+
+#: How the summary's "spec_limits" are shown: angles [rad] in degrees, the rest in SI units.
+SPEC_LIMIT_DISPLAY = {"torso": (math.degrees(1.0), "deg"), "knee": (math.degrees(1.0), "deg"),
+                      "com_speed": (1.0, "m/s"), "torque": (1.0, "N m")}
+
+
+def exceeded_spec_limits(summary: dict) -> list[str]:
+    """'name by excess unit' for each SPEC bound of a walk's summary exceeded beyond its
+    tolerance (``scenario.SPEC_LIMIT_TOLERANCE``); none for a summary without them."""
+    from .scenario import SPEC_LIMIT_TOLERANCE
+
+    shown = []
+    for name, limit in (summary.get("spec_limits") or {}).items():
+        if limit["excess"] > SPEC_LIMIT_TOLERANCE:
+            scale, unit = SPEC_LIMIT_DISPLAY.get(name, (1.0, "m"))
+            shown.append(f"{name} by {limit['excess'] * scale:.4g} {unit}")
+    return shown
 
 
 def cmd_config(args) -> int:

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .contact import ground_height
 from .controller import NmpcController
 from .errors import ConfigError, is_finite_number
 from .log import LogRecorder, Phase, WalkLog
@@ -192,6 +193,8 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "mean_speed": float((a["com"][-1, 0] - a["com"][0, 0]) / duration) if duration > 0 else 0.0,
         "max_abs_torque": float(np.abs(a["torque"]).max()),
         "torque_at_limit": _torque_at_limit(log),
+        "spec_limits": (limits := _spec_limits(log, theta)),
+        "spec_limits_held": all(limit["excess"] <= SPEC_LIMIT_TOLERANCE for limit in limits.values()),
         "hip_height_min": float(a["points"][:, 2, 1].min()),
         "hip_height_max": float(a["points"][:, 2, 1].max()),
         "torso_angle_min": float(theta[:, 2].min()),
@@ -229,6 +232,47 @@ def _torque_at_limit(log: WalkLog) -> dict[str, list[float] | None]:
         rows = at_limit[a["phase"] == phase]
         shares[name] = [float(x) for x in rows.mean(axis=0)] if rows.size else None
     return shares
+
+
+#: A SPEC bound counts as held within this much of it, in the bound's SI unit (m, rad, m/s,
+#: N m): the plant's 1 ms samples see excursions of ~1e-5 between the NMPC's 10 ms samples.
+SPEC_LIMIT_TOLERANCE = 1e-4
+
+
+def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
+    """SPEC section 3's bounds, as the run's own settings set them, against what the plant
+    measured at every sample: per bound, "bound" [lower, upper] (None: unbounded that side),
+    "range" [min, max] reached (None: no sample) and "excess" beyond the bound (>= 0), each in
+    the bound's SI unit. The torso angle [rad] and the knee flexions [rad] (constraint 1), the
+    CoM's forward speed [m/s] (2), the hip's height above the ground under the stance ankle
+    [m] (3), the CoM's margin inside the support area [m] (4), the swing ankle's height above
+    the ground under it in SSP [m] (5), the joint torques [N m] (8). Constraints 6 and 7 shape
+    the swing and are not bounds; they are not checked here."""
+    a, default = log.arrays, NmpcConfig()
+
+    def setting(name: str) -> float:
+        return float(log.setting("nmpc", name, getattr(default, name)))
+
+    torso, torque = setting("torso_limit"), setting("torque_limit")
+    ssp = a["phase"] == Phase.SSP
+    swing = a["points"][ssp, 5]
+    measured = {
+        "torso": (theta[:, 2], (-torso, torso)),
+        "knee": (np.concatenate((theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3])),
+                 (setting("knee_min"), setting("knee_max"))),
+        "com_speed": (a["com_velocity"][:, 0], (0.0, None)),
+        "hip_height": (a["points"][:, 2, 1] - ground_height(a["stance_ankle_x"]), (setting("hip_min"), setting("hip_max"))),
+        "com_support_margin": (a["support_margin"], (0.0, None)),
+        "swing_height": (swing[:, 1] - ground_height(swing[:, 0]), (0.0, setting("swing_height_max"))),
+        "torque": (a["torque"].ravel(), (-torque, torque)),
+    }
+    limits = {}
+    for name, (values, (low, high)) in measured.items():
+        reached = [float(values.min()), float(values.max())] if values.size else None
+        below = low - reached[0] if reached and low is not None else 0.0
+        above = reached[1] - high if reached and high is not None else 0.0
+        limits[name] = {"bound": [low, high], "range": reached, "excess": max(0.0, below, above)}
+    return limits
 
 
 def _push_margin(log: WalkLog) -> float:

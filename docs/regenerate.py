@@ -288,12 +288,24 @@ def _swing_hip_at_limit(s: dict) -> str:
     return f"the swing hip at the limit in {100 * share:.0f} % of the single-support samples"
 
 
+def _spec_verdict(s: dict) -> str:
+    """'every SPEC bound held' or 'SPEC bounds exceeded: ...' from the summary's spec_limits
+    ('' for a summary made before the key)."""
+    from biped5.cli import exceeded_spec_limits
+
+    if "spec_limits" not in s:
+        return ""
+    exceeded = exceeded_spec_limits(s)
+    return "SPEC bounds exceeded: " + ", ".join(exceeded) if exceeded else "every SPEC bound held"
+
+
 def _limits(s: dict) -> str:
-    at_limit = _swing_hip_at_limit(s)
+    at_limit, verdict = _swing_hip_at_limit(s), _spec_verdict(s)
     return (f"torques <= {s['max_abs_torque']:.0f} N m" + (f" ({at_limit})" if at_limit else "")
             + f", hip [{s['hip_height_min']:.3f}, {s['hip_height_max']:.3f}] m, "
             f"torso [{math.degrees(s['torso_angle_min']):.1f}, {math.degrees(s['torso_angle_max']):.1f}] deg, "
-            f"swing foot <= {_f(s['swing_height_max'])} m, CoM margin >= {s['com_support_margin_min']:.3f} m")
+            f"swing foot <= {_f(s['swing_height_max'])} m, CoM margin >= {s['com_support_margin_min']:.3f} m"
+            + (f"; {verdict}" if verdict else ""))
 
 
 def _bounds(s: dict) -> str:
@@ -312,9 +324,10 @@ def _shown_steps(steps: list) -> str:
 
 def _speed_run(s: dict, command: str) -> str:
     speed, shown, at_limit = f"{s['mean_speed']:.3f} m/s", _shown_steps(s["step_lengths"]), _swing_hip_at_limit(s)
+    verdict = "" if s["fell"] else _spec_verdict(s)  # a fall exceeds the support bound by definition
     return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then) after {shown}"
                                 if s["fell"] else f"walks at {speed}, {shown}")
-            + (f", {at_limit}" if at_limit else ""))
+            + (f", {at_limit}" if at_limit else "") + (f"; {verdict}" if verdict else ""))
 
 
 def _walk_command(command: str) -> str:
@@ -604,10 +617,10 @@ ABLATIONS = (  # job, what is switched off, the run it is compared with
 
 
 def _walk_result(s: dict) -> str:
-    shown = _shown_steps(s["step_lengths"])
-    if s["fell"]:
+    shown, verdict = _shown_steps(s["step_lengths"]), _spec_verdict(s)
+    if s["fell"]:  # (a fall exceeds the support bound by definition: no verdict)
         return f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}) after {shown}"
-    return f"walks 10 s: {shown}, {s['mean_speed']:.3f} m/s"
+    return f"walks 10 s: {shown}, {s['mean_speed']:.3f} m/s" + (f" ({verdict})" if verdict else "")
 
 
 def render_ablations(jobs: dict) -> str:

@@ -29,7 +29,8 @@ from biped5.errors import ConfigError  # noqa: E402
 from biped5.log import LogRecorder, Phase, WalkLog  # noqa: E402
 from biped5.plant import BELOW_GROUND, STALLED, STALLED_IN_DSP, Plant, PlantConfig, PlantState  # noqa: E402
 from biped5.config_io import load_config  # noqa: E402
-from biped5.scenario import summarize  # noqa: E402
+from biped5.cli import exceeded_spec_limits  # noqa: E402
+from biped5.scenario import SPEC_LIMIT_TOLERANCE, summarize  # noqa: E402
 
 MU = 0.7
 F_L = bm.FOOT_LENGTH
@@ -533,6 +534,37 @@ def test_summary_counts_the_samples_at_the_torque_limit_per_phase_and_joint(bipe
     assert summarize(log)["torque_at_limit"] == {"ssp": [0.0] * 5, "dsp": [0.0, 1.0, 0.0, 0.0, 0.0]}
     single = WalkLog({k: v[:2] if v.shape[:1] == (3,) else v for k, v in log.arrays.items()}, {})  # SSP only
     assert summarize(single)["torque_at_limit"]["dsp"] is None  # no double-support sample
+
+
+def test_summary_measures_each_spec_bound_against_the_runs_own_settings(biped):
+    log = synthetic_log(biped)
+    a = log.arrays
+    a["q"][:] = (0.0, -0.5, 0.5, 0.0, 0.5)  # both knees flexed 0.5 rad, the torso upright
+    a["points"][:, 2, 1] = (0.70, 0.685, 0.6795)  # the hip 0.5 mm under its 0.68 m at the DSP sample
+    a["points"][:, 5, 1] = (0.05, 0.1002, 0.3)  # swing ankle 0.2 mm over h_m in SSP (not the DSP sample)
+    a["com_velocity"][:, 0] = (0.3, 0.2, -0.01)
+    a["torque"][0, 2] = -275.0
+    s = summarize(log)
+    limits = s["spec_limits"]
+    assert limits["hip_height"]["range"] == [0.6795, 0.70]
+    assert limits["hip_height"]["excess"] == pytest.approx(5e-4)
+    assert limits["swing_height"]["range"] == [0.05, 0.1002] and limits["swing_height"]["excess"] == pytest.approx(2e-4)
+    assert limits["com_speed"]["excess"] == pytest.approx(0.01) and limits["com_speed"]["bound"] == [0.0, None]
+    assert limits["torque"]["excess"] == pytest.approx(5.0)
+    assert limits["knee"]["excess"] == 0.0 and limits["torso"]["excess"] == 0.0
+    assert not s["spec_limits_held"]
+    assert exceeded_spec_limits(s) == ["com_speed by 0.01 m/s", "hip_height by 0.0005 m", "swing_height by 0.0002 m",
+                                       "torque by 5 N m"]
+    a["points"][2, 2, 1], a["points"][1, 5, 1], a["com_velocity"][2, 0], a["torque"][0, 2] = 0.68, 0.1, 0.0, 0.0
+    a["points"][2, 2, 1] -= 0.5 * SPEC_LIMIT_TOLERANCE  # within the tolerance: held
+    assert summarize(log)["spec_limits_held"] and exceeded_spec_limits(summarize(log)) == []
+    log.meta["config"] = {"nmpc": {"hip_min": 0.69, "torso_limit": 0.01}}  # the run's own bounds count
+    a["q"][:, 2] = 0.52  # the torso at q1 + q2 + q3 = 0.02 rad, over the run's 0.01
+    limits = summarize(log)["spec_limits"]
+    assert limits["hip_height"]["excess"] == pytest.approx(0.69 - 0.68 + 0.5 * SPEC_LIMIT_TOLERANCE)
+    assert limits["torso"]["bound"] == [-0.01, 0.01] and limits["torso"]["excess"] == pytest.approx(0.01)
+    single = WalkLog({k: v[2:] if v.shape[:1] == (3,) else v for k, v in log.arrays.items()}, {})  # DSP only
+    assert summarize(single)["spec_limits"]["swing_height"] == {"bound": [0.0, 0.1], "range": None, "excess": 0.0}
 
 
 def test_summary_of_a_log_without_impact_rows(biped, tmp_path):

@@ -41,6 +41,8 @@ def test_one_step_lands_ahead_with_limits_held(one_step):
     cop = log.stance_cop_x - log.stance_ankle_x
     assert np.all((cop >= 0) & (cop <= FOOT_LENGTH))
     assert s["landing_speed_max"] <= 0.6 and s["impact_friction_ratio_max"] <= 0.7
+    # and every SPEC bound the summary checks held, as measured at every 1 ms sample
+    assert s["spec_limits_held"], {name: limit for name, limit in s["spec_limits"].items() if limit["excess"]}
 
 
 def test_phase_and_status_enums_keep_the_logged_ints():
