@@ -254,9 +254,10 @@ def cmd_walk(args) -> int:
     return 1 if failed else 0
 
 
-#: How the summary's "spec_limits" are shown: angles [rad] in degrees, the rest in SI units.
+#: How the summary's "spec_limits" are shown: angles [rad] in degrees, lengths [m] in mm.
 SPEC_LIMIT_DISPLAY = {"torso": (math.degrees(1.0), "deg"), "knee": (math.degrees(1.0), "deg"),
                       "com_speed": (1.0, "m/s"), "torque": (1.0, "N m")}
+LENGTH_DISPLAY = (1e3, "mm")
 
 
 def exceeded_spec_limits(summary: dict) -> list[str]:
@@ -267,8 +268,8 @@ def exceeded_spec_limits(summary: dict) -> list[str]:
     shown = []
     for name, limit in (summary.get("spec_limits") or {}).items():
         if limit["excess"] > SPEC_LIMIT_TOLERANCE:
-            scale, unit = SPEC_LIMIT_DISPLAY.get(name, (1.0, "m"))
-            shown.append(f"{name} by {limit['excess'] * scale:.4g} {unit}")
+            scale, unit = SPEC_LIMIT_DISPLAY.get(name, LENGTH_DISPLAY)
+            shown.append(f"{name} by {limit['excess'] * scale:.2g} {unit}")
     return shown
 
 

@@ -322,12 +322,14 @@ def _shown_steps(steps: list) -> str:
     return f"{len(steps)} steps" + (f" of {min(steps):.3f}-{max(steps):.3f} m" if steps else "")
 
 
-def _speed_run(s: dict, command: str) -> str:
+def _speed_run(s: dict, command: str, details: str = "") -> str:
+    """A walk of the speed rows: its outcome, steps, the swing hip's share at the torque limit,
+    ``details`` and the SPEC verdict."""
     speed, shown, at_limit = f"{s['mean_speed']:.3f} m/s", _shown_steps(s["step_lengths"]), _swing_hip_at_limit(s)
     verdict = "" if s["fell"] else _spec_verdict(s)  # a fall exceeds the support bound by definition
     return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then) after {shown}"
                                 if s["fell"] else f"walks at {speed}, {shown}")
-            + (f", {at_limit}" if at_limit else "") + (f"; {verdict}" if verdict else ""))
+            + "".join(f", {part}" for part in (at_limit, details) if part) + (f"; {verdict}" if verdict else ""))
 
 
 def _walk_command(command: str) -> str:
@@ -426,7 +428,7 @@ def render_results(jobs: dict) -> str:
         (f"the prediction's Euler substeps per 20 ms (C8: {nmpc.substeps}), 10 s", "-",
          "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in SUBSTEP_JOBS), "-", "as shown"),
         ("D7, eq. 8's urgency before the pass (`reach_weight = 1`; default 0, off), 10 s", "-",
-         "; ".join(f"{_speed_run(r[n], c[n])}, {_bounds(r[n])}" for n in REACH_JOBS), "-", "as shown"),
+         "; ".join(_speed_run(r[n], c[n], _bounds(r[n])) for n in REACH_JOBS), "-", "as shown"),
         (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m), 10 s", "-",
          "; ".join(f"`{_walk_command(c[n])}`: {_walk_result(r[n])}; landings {_landings(r[n])}"
                    for n in ("figures", *HOVER_JOBS)),

@@ -553,7 +553,7 @@ def test_summary_measures_each_spec_bound_against_the_runs_own_settings(biped):
     assert limits["torque"]["excess"] == pytest.approx(5.0)
     assert limits["knee"]["excess"] == 0.0 and limits["torso"]["excess"] == 0.0
     assert not s["spec_limits_held"]
-    assert exceeded_spec_limits(s) == ["com_speed by 0.01 m/s", "hip_height by 0.0005 m", "swing_height by 0.0002 m",
+    assert exceeded_spec_limits(s) == ["com_speed by 0.01 m/s", "hip_height by 0.5 mm", "swing_height by 0.2 mm",
                                        "torque by 5 N m"]
     a["points"][2, 2, 1], a["points"][1, 5, 1], a["com_velocity"][2, 0], a["torque"][0, 2] = 0.68, 0.1, 0.0, 0.0
     a["points"][2, 2, 1] -= 0.5 * SPEC_LIMIT_TOLERANCE  # within the tolerance: held
