@@ -244,9 +244,8 @@ def cmd_walk(args) -> int:
     print(f"{config.nmpc.mode}, {config.plant.contact} contact: {status}; steps [m]: {steps}; "
           f"mean speed {s['mean_speed']:.3f} m/s; "
           f"NMPC median {s['nmpc_ms']['median']:.2f} ms; failed solves {s['qp_failures']}")
-    exceeded = exceeded_spec_limits(s)
-    if exceeded:
-        print("SPEC bounds exceeded: " + ", ".join(exceeded))
+    if not s.get("spec_limits_held", True):
+        print(spec_verdict(s))
     if args.view:
         from .live import view_log
 
@@ -261,16 +260,28 @@ LENGTH_DISPLAY = (1e3, "mm")
 
 
 def exceeded_spec_limits(summary: dict) -> list[str]:
-    """'name by excess unit' for each SPEC bound of a walk's summary exceeded beyond its
-    tolerance (``scenario.SPEC_LIMIT_TOLERANCE``); none for a summary without them."""
+    """'name by excess unit' (or 'name at n non-finite samples') for each SPEC bound of a
+    walk's summary not held (``scenario.SPEC_LIMIT_TOLERANCE``); none for a summary without
+    them."""
     from .scenario import SPEC_LIMIT_TOLERANCE
 
     shown = []
     for name, limit in (summary.get("spec_limits") or {}).items():
         if limit["excess"] > SPEC_LIMIT_TOLERANCE:
             scale, unit = SPEC_LIMIT_DISPLAY.get(name, LENGTH_DISPLAY)
-            shown.append(f"{name} by {limit['excess'] * scale:.2g} {unit}")
+            excess = limit["excess"] * scale
+            shown.append(f"{name} by {excess:.2g} {unit}" if excess < 100 else f"{name} by {excess:.0f} {unit}")
+        if limit.get("non_finite"):
+            shown.append(f"{name} at {limit['non_finite']} non-finite samples")
     return shown
+
+
+def spec_verdict(summary: dict) -> str:
+    """'every SPEC bound held' or 'SPEC bounds exceeded: ...' ('' for a summary without them)."""
+    if "spec_limits" not in summary:
+        return ""
+    exceeded = exceeded_spec_limits(summary)
+    return "SPEC bounds exceeded: " + ", ".join(exceeded) if exceeded else "every SPEC bound held"
 
 
 def cmd_config(args) -> int:

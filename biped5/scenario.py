@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .contact import ground_height
+from .contact import clearance
 from .controller import NmpcController
 from .errors import ConfigError, is_finite_number
 from .log import LogRecorder, Phase, WalkLog
@@ -194,7 +194,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "max_abs_torque": float(np.abs(a["torque"]).max()),
         "torque_at_limit": _torque_at_limit(log),
         "spec_limits": (limits := _spec_limits(log, theta)),
-        "spec_limits_held": all(limit["excess"] <= SPEC_LIMIT_TOLERANCE for limit in limits.values()),
+        "spec_limits_held": spec_limits_held(limits),
         "hip_height_min": float(a["points"][:, 2, 1].min()),
         "hip_height_max": float(a["points"][:, 2, 1].max()),
         "torso_angle_min": float(theta[:, 2].min()),
@@ -235,19 +235,21 @@ def _torque_at_limit(log: WalkLog) -> dict[str, list[float] | None]:
 
 
 #: A SPEC bound counts as held within this much of it, in the bound's SI unit (m, rad, m/s,
-#: N m): the plant's 1 ms samples see excursions of ~1e-5 between the NMPC's 10 ms samples.
+#: N m): the plant's 1 ms samples see excursions of ~1e-5 between the NMPC's 20 ms samples.
 SPEC_LIMIT_TOLERANCE = 1e-4
 
 
 def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     """SPEC section 3's bounds, as the run's own settings set them, against what the plant
     measured at every sample: per bound, "bound" [lower, upper] (None: unbounded that side),
-    "range" [min, max] reached (None: no sample) and "excess" beyond the bound (>= 0), each in
-    the bound's SI unit. The torso angle [rad] and the knee flexions [rad] (constraint 1), the
-    CoM's forward speed [m/s] (2), the hip's height above the ground under the stance ankle
-    [m] (3), the CoM's margin inside the support area [m] (4), the swing ankle's height above
-    the ground under it in SSP [m] (5), the joint torques [N m] (8). Constraints 6 and 7 shape
-    the swing and are not bounds; they are not checked here."""
+    "range" [min, max] reached over the finite samples (None: none), "excess" beyond the bound
+    (>= 0), each in the bound's SI unit, and "non_finite", the samples that are not finite
+    (a run that ended on a non-finite state logs one; it counts as not held). The torso angle
+    [rad] and the knee flexions [rad] (constraint 1), the CoM's forward speed [m/s] (2), the
+    hip's height above the stance ankle, which is on the ground [m] (3), the CoM's margin inside
+    the support area [m] (4), the swing ankle's clearance above the ground under it in SSP [m]
+    (5), the joint torques [N m] (8). Constraints 6 and 7 shape the swing and are not bounds;
+    they are not checked here."""
     a, default = log.arrays, NmpcConfig()
 
     def setting(name: str) -> float:
@@ -255,24 +257,31 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
 
     torso, torque = setting("torso_limit"), setting("torque_limit")
     ssp = a["phase"] == Phase.SSP
-    swing = a["points"][ssp, 5]
+    x_b, swing = a["stance_ankle_x"][ssp], a["points"][ssp, 5]  # points: world x, height from the stance ankle
     measured = {
         "torso": (theta[:, 2], (-torso, torso)),
         "knee": (np.concatenate((theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3])),
                  (setting("knee_min"), setting("knee_max"))),
         "com_speed": (a["com_velocity"][:, 0], (0.0, None)),
-        "hip_height": (a["points"][:, 2, 1] - ground_height(a["stance_ankle_x"]), (setting("hip_min"), setting("hip_max"))),
+        "hip_height": (a["points"][:, 2, 1], (setting("hip_min"), setting("hip_max"))),
         "com_support_margin": (a["support_margin"], (0.0, None)),
-        "swing_height": (swing[:, 1] - ground_height(swing[:, 0]), (0.0, setting("swing_height_max"))),
+        "swing_height": (clearance(x_b, swing[:, 0] - x_b, swing[:, 1])[0], (0.0, setting("swing_height_max"))),
         "torque": (a["torque"].ravel(), (-torque, torque)),
     }
     limits = {}
     for name, (values, (low, high)) in measured.items():
-        reached = [float(values.min()), float(values.max())] if values.size else None
+        finite = values[np.isfinite(values)]
+        reached = [float(finite.min()), float(finite.max())] if finite.size else None
         below = low - reached[0] if reached and low is not None else 0.0
         above = reached[1] - high if reached and high is not None else 0.0
-        limits[name] = {"bound": [low, high], "range": reached, "excess": max(0.0, below, above)}
+        limits[name] = {"bound": [low, high], "range": reached, "excess": max(0.0, below, above),
+                        "non_finite": int(values.size - finite.size)}
     return limits
+
+
+def spec_limits_held(limits: dict[str, dict[str, Any]]) -> bool:
+    """Every bound of ``_spec_limits`` within SPEC_LIMIT_TOLERANCE, at finite samples only."""
+    return all(limit["excess"] <= SPEC_LIMIT_TOLERANCE and not limit["non_finite"] for limit in limits.values())
 
 
 def _push_margin(log: WalkLog) -> float:

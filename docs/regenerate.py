@@ -289,14 +289,10 @@ def _swing_hip_at_limit(s: dict) -> str:
 
 
 def _spec_verdict(s: dict) -> str:
-    """'every SPEC bound held' or 'SPEC bounds exceeded: ...' from the summary's spec_limits
-    ('' for a summary made before the key)."""
-    from biped5.cli import exceeded_spec_limits
+    """The summary's SPEC verdict (``biped5.cli.spec_verdict``; '' for one made before the key)."""
+    from biped5.cli import spec_verdict
 
-    if "spec_limits" not in s:
-        return ""
-    exceeded = exceeded_spec_limits(s)
-    return "SPEC bounds exceeded: " + ", ".join(exceeded) if exceeded else "every SPEC bound held"
+    return spec_verdict(s)
 
 
 def _limits(s: dict) -> str:
@@ -326,7 +322,7 @@ def _speed_run(s: dict, command: str, details: str = "") -> str:
     """A walk of the speed rows: its outcome, steps, the swing hip's share at the torque limit,
     ``details`` and the SPEC verdict."""
     speed, shown, at_limit = f"{s['mean_speed']:.3f} m/s", _shown_steps(s["step_lengths"]), _swing_hip_at_limit(s)
-    verdict = "" if s["fell"] else _spec_verdict(s)  # a fall exceeds the support bound by definition
+    verdict = _spec_verdict(s)
     return (f"`{command}`: " + (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}; {speed} until then) after {shown}"
                                 if s["fell"] else f"walks at {speed}, {shown}")
             + "".join(f", {part}" for part in (at_limit, details) if part) + (f"; {verdict}" if verdict else ""))
@@ -620,9 +616,9 @@ ABLATIONS = (  # job, what is switched off, the run it is compared with
 
 def _walk_result(s: dict) -> str:
     shown, verdict = _shown_steps(s["step_lengths"]), _spec_verdict(s)
-    if s["fell"]:  # (a fall exceeds the support bound by definition: no verdict)
-        return f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}) after {shown}"
-    return f"walks 10 s: {shown}, {s['mean_speed']:.3f} m/s" + (f" ({verdict})" if verdict else "")
+    outcome = (f"falls at {s['fall_time']:.2f} s ({s['fall_reason']}) after {shown}" if s["fell"]
+               else f"walks 10 s: {shown}, {s['mean_speed']:.3f} m/s")
+    return outcome + (f" ({verdict})" if verdict else "")
 
 
 def render_ablations(jobs: dict) -> str:

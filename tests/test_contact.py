@@ -563,8 +563,20 @@ def test_summary_measures_each_spec_bound_against_the_runs_own_settings(biped):
     limits = summarize(log)["spec_limits"]
     assert limits["hip_height"]["excess"] == pytest.approx(0.69 - 0.68 + 0.5 * SPEC_LIMIT_TOLERANCE)
     assert limits["torso"]["bound"] == [-0.01, 0.01] and limits["torso"]["excess"] == pytest.approx(0.01)
+    log.meta["config"] = {"nmpc": {"torque_limit": 100.0, "knee_max": 0.4}}
+    a["torque"][1, 4], a["support_margin"][1] = -120.0, -0.004  # over the run's torque limit; the CoM outside
+    limits = summarize(log)["spec_limits"]
+    assert limits["torque"]["bound"] == [-100.0, 100.0] and limits["torque"]["excess"] == pytest.approx(20.0)
+    assert limits["knee"]["excess"] == pytest.approx(0.1)  # 0.5 rad flexion, the run's 0.4 at most
+    assert limits["com_support_margin"]["excess"] == pytest.approx(0.004)
+    a["q"][2, 1] = np.nan  # a run that ended on a non-finite state logs it: never a held bound
+    s = summarize(log)
+    assert s["spec_limits"]["knee"]["non_finite"] == 2 and s["spec_limits"]["knee"]["range"] == [0.5, 0.5]  # both knees
+    assert s["spec_limits"]["torso"]["non_finite"] == 1 and not s["spec_limits_held"]
+    assert "torso at 1 non-finite samples" in exceeded_spec_limits(s)
     single = WalkLog({k: v[2:] if v.shape[:1] == (3,) else v for k, v in log.arrays.items()}, {})  # DSP only
-    assert summarize(single)["spec_limits"]["swing_height"] == {"bound": [0.0, 0.1], "range": None, "excess": 0.0}
+    assert summarize(single)["spec_limits"]["swing_height"] == {"bound": [0.0, 0.1], "range": None, "excess": 0.0,
+                                                                "non_finite": 0}
 
 
 def test_summary_of_a_log_without_impact_rows(biped, tmp_path):
