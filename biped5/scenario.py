@@ -220,12 +220,17 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
 AT_LIMIT_TOLERANCE = 0.01
 
 
+def _nmpc_setting(log: WalkLog, name: str) -> float:
+    """The run's ``[nmpc] name`` (the NmpcConfig default where the log does not record it)."""
+    return float(log.setting("nmpc", name, getattr(NmpcConfig(), name)))
+
+
 def _torque_at_limit(log: WalkLog) -> dict[str, list[float] | None]:
     """Per phase ("ssp", "dsp"), the share of its samples [-] in which each joint's torque
     (stance ankle, stance knee, stance hip, swing hip, swing knee) is at the run's torque
     limit (within AT_LIMIT_TOLERANCE); None for a phase with no sample."""
     a = log.arrays
-    limit = float(log.setting("nmpc", "torque_limit", NmpcConfig().torque_limit))
+    limit = _nmpc_setting(log, "torque_limit")
     at_limit = np.abs(a["torque"]) >= limit - AT_LIMIT_TOLERANCE
     shares = {}
     for name, phase in (("ssp", Phase.SSP), ("dsp", Phase.DSP)):
@@ -250,22 +255,18 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     the support area [m] (4), the swing ankle's clearance above the ground under it in SSP [m]
     (5), the joint torques [N m] (8). Constraints 6 and 7 shape the swing and are not bounds;
     they are not checked here."""
-    a, default = log.arrays, NmpcConfig()
-
-    def setting(name: str) -> float:
-        return float(log.setting("nmpc", name, getattr(default, name)))
-
-    torso, torque = setting("torso_limit"), setting("torque_limit")
+    a = log.arrays
+    torso, torque = _nmpc_setting(log, "torso_limit"), _nmpc_setting(log, "torque_limit")
     ssp = a["phase"] == Phase.SSP
     x_b, swing = a["stance_ankle_x"][ssp], a["points"][ssp, 5]  # points: world x, height from the stance ankle
     measured = {
         "torso": (theta[:, 2], (-torso, torso)),
         "knee": (np.concatenate((theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3])),
-                 (setting("knee_min"), setting("knee_max"))),
+                 (_nmpc_setting(log, "knee_min"), _nmpc_setting(log, "knee_max"))),
         "com_speed": (a["com_velocity"][:, 0], (0.0, None)),
-        "hip_height": (a["points"][:, 2, 1], (setting("hip_min"), setting("hip_max"))),
+        "hip_height": (a["points"][:, 2, 1], (_nmpc_setting(log, "hip_min"), _nmpc_setting(log, "hip_max"))),
         "com_support_margin": (a["support_margin"], (0.0, None)),
-        "swing_height": (clearance(x_b, swing[:, 0] - x_b, swing[:, 1])[0], (0.0, setting("swing_height_max"))),
+        "swing_height": (clearance(x_b, swing[:, 0] - x_b, swing[:, 1])[0], (0.0, _nmpc_setting(log, "swing_height_max"))),
         "torque": (a["torque"].ravel(), (-torque, torque)),
     }
     limits = {}
@@ -286,7 +287,7 @@ def spec_limits_held(limits: dict[str, dict[str, Any]]) -> bool:
 
 def _push_margin(log: WalkLog) -> float:
     """The run's configured push margin [N m] (the NmpcConfig default if the log has none)."""
-    return float(log.setting("nmpc", "push_margin", NmpcConfig().push_margin))
+    return _nmpc_setting(log, "push_margin")
 
 
 #: Ratios and margins of a foot are taken only where its normal force exceeds this
