@@ -45,7 +45,7 @@ WALK_OPTIONS = (
     WalkOption("--contact", "plant", "contact",
                "plant contact model: physical (wrench cone, impact rules) or ideal (pinned ankles)",
                type=str, choices=CONTACT_MODES),
-    WalkOption("--mu", "plant", "friction_coefficient", "ground friction coefficient [-] (plant and NMPC)", "MU"),
+    WalkOption("--mu", "plant", "friction_coefficient", "ground friction coefficient [-] (the plant's, which the NMPC plans with)", "MU"),
     WalkOption("--urdf", None, "urdf", "robot description (URDF, joints and frames as biped5.urdf's)", "PATH",
                str),
 )
@@ -136,8 +136,6 @@ def walk_config(args):
         if option.field == "urdf":
             value = str(Path(value).resolve())
         values[option.section][option.field] = value
-    if "friction_coefficient" in values["plant"]:  # the ground's mu, known to the controller too
-        values["nmpc"]["friction_coefficient"] = values["plant"]["friction_coefficient"]
     if "n_p" in values["nmpc"] and "n_c" not in values["nmpc"] and values["nmpc"]["n_p"] < config.nmpc.n_c:
         values["nmpc"]["n_c"] = values["nmpc"]["n_p"]  # a short horizon shortens the control horizon
     config = build_from_options(

@@ -12,7 +12,7 @@ from .log import LogRecorder, Phase
 from .model import Biped
 from .nmpc import O, HorizonProblem, NmpcConfig
 from .observer import PushObserver
-from .plant import PlantState
+from .plant import PlantConfig, PlantState
 from .sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
 
 
@@ -35,9 +35,10 @@ class NmpcController:
     """
 
     def __init__(self, biped: Biped, config: NmpcConfig = NmpcConfig(),
-                 settings: SqpSettings = SqpSettings(), recorder: LogRecorder | None = None) -> None:
+                 settings: SqpSettings = SqpSettings(), recorder: LogRecorder | None = None,
+                 plant: PlantConfig = PlantConfig()) -> None:
         self.config, self.settings = config, settings
-        self.problem = HorizonProblem(biped, config)
+        self.problem = HorizonProblem(biped, config, plant)
         self.solver = SqpSolver(self.problem, settings)
         self.recorder = recorder
         self.plan = np.zeros(self.problem.n_u)
@@ -49,7 +50,7 @@ class NmpcController:
         self.relaxed = None
         if config.grades_push_margin:
             relaxed = HorizonProblem(biped, dataclasses.replace(config, push_margin=config.push_margin
-                                                                * config.push_margin_relaxed))
+                                                                * config.push_margin_relaxed), plant)
             self.relaxed = SqpSolver(relaxed, settings)
 
     @property

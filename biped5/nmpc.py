@@ -20,7 +20,7 @@ from .kernel import require_known
 from .log import Phase
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
-from .plant import PlantState
+from .plant import PlantConfig, PlantState
 from .prediction import Predictor, decision_size
 
 #: Foot-placement modes of the controller (``NmpcConfig.mode``): "adaptive", eq. 8's
@@ -42,7 +42,7 @@ class NmpcConfig:
             (n_p = 10 is deviation D4: the paper's 5 gives alternating long/short steps).
         substeps: Euler substeps per dt in the prediction model.
         desired_speed: xd_CoM^d [m/s], in (0, ``MAX_DESIRED_SPEED``] (the speeds walked
-            are measured in the README). liftoff_offset: dx [m].
+            are measured in the README).
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
         fixed_w22_com_x: fixed mode's constant w22 is eq. 8's value at this CoM position
             ahead of the stance ankle [m] (choice C16; default the toe, F_L: as urgent
@@ -79,8 +79,6 @@ class NmpcConfig:
         stance_force_min: least normal force on the stance foot (SSP) / front foot (DSP)
             [N]: the CoP -T1 / F_n of a lightly loaded foot moves by x_cop dF_n / F_n under a
             prediction error dF_n, so the CoP rows need load to be robust over the hold.
-        friction_coefficient: mu of the ground, |F_t| <= mu F_n [-] (the plant's own mu may
-            differ: this is the controller's belief).
         friction_margin: the predicted friction ratio is held below mu - this [-].
         cop_margin: the predicted CoP stays this far inside [heel, toe] [m].
         push_margin: D [N m]; over the intervals of the n_c moves (the first, the torque
@@ -126,9 +124,6 @@ class NmpcConfig:
         liftoff_warm_start: at a lift-off the first solve starts from the DSP plan plus the
             rear foot's reaction as joint torques (J^T lambda), not the plain shifted plan
             (``NmpcController.liftoff_guess``): the released foot's load is carried on.
-        impact_duration: tau [s] the controller assumes for an impact (the plant's
-            ``PlantConfig.impact_duration``): the old stance foot stays down while
-            P_rear + F_pre tau pushes.
         position_smoothing [m], speed_smoothing [m/s]: eps of the smoothed |r| of the cost
             (choice C20).
         kernel: "compiled" (the prediction's substep loop in C++, ``biped5.kernel``,
@@ -147,7 +142,6 @@ class NmpcConfig:
     n_c: int = 3
     substeps: int = 2
     desired_speed: float = 0.3
-    liftoff_offset: float = 0.02
     mode: str = "adaptive"
     fixed_step_length: float = 0.24
     fixed_w22_com_x: float = FOOT_LENGTH
@@ -173,7 +167,6 @@ class NmpcConfig:
     constraint_penalty: float = 1e5
     rear_force_min: float = 20.0
     stance_force_min: float = 120.0
-    friction_coefficient: float = 0.7
     friction_margin: float = 0.1
     cop_margin: float = 0.01
     push_margin: float = 100.0
@@ -188,7 +181,6 @@ class NmpcConfig:
     touchdown_height: float = 0.01
     predict_touchdown: bool = True
     liftoff_warm_start: bool = True
-    impact_duration: float = 0.01
     position_smoothing: float = 0.005
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
@@ -214,7 +206,7 @@ class NmpcConfig:
         require(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
         require(self.mode in MODES, f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
         require_known(self.kernel)
-        for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32", "liftoff_offset"):
+        for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be finite, got {value!r}")
         require(0 < self.knee_min < self.knee_max, f"need 0 < knee_min < knee_max, got {self.knee_min}, {self.knee_max}")
@@ -223,17 +215,14 @@ class NmpcConfig:
         require(math.isfinite(self.torso_backoff) and 0 <= self.torso_backoff < self.torso_limit,
              f"torso_backoff must be in [0, torso_limit) rad, got {self.torso_backoff}")
         require(0 < self.hip_min < self.hip_max, f"need 0 < hip_min < hip_max, got {self.hip_min}, {self.hip_max}")
-        require(is_finite_number(self.fixed_w22_com_x) and 0 <= self.fixed_w22_com_x <= FOOT_LENGTH,
-                f"fixed_w22_com_x must be in [0, {FOOT_LENGTH}] m, got {self.fixed_w22_com_x!r}")
-        require(0 <= self.liftoff_offset < FOOT_LENGTH, f"liftoff_offset must be in [0, {FOOT_LENGTH}) m, got {self.liftoff_offset}")
+        require(is_finite_number(self.fixed_w22_com_x) and self.fixed_w22_com_x >= 0,
+                f"fixed_w22_com_x must be a finite number >= 0 m, got {self.fixed_w22_com_x!r}")
         require(is_finite_number(self.rear_force_min) and self.rear_force_min >= 0,
              f"rear_force_min must be a finite number >= 0 N, got {self.rear_force_min!r}")
         require(is_finite_number(self.stance_force_min) and self.stance_force_min >= 0,
              f"stance_force_min must be a finite number >= 0 N, got {self.stance_force_min!r}")
-        require(is_finite_number(self.friction_coefficient) and 0 < self.friction_coefficient <= 2,
-                f"friction_coefficient must be in (0, 2], got {self.friction_coefficient!r}")
-        require(is_finite_number(self.friction_margin) and 0 <= self.friction_margin < self.friction_coefficient,
-                f"friction_margin must be in [0, friction_coefficient), got {self.friction_margin!r}")
+        require(is_finite_number(self.friction_margin) and self.friction_margin >= 0,
+                f"friction_margin must be a finite number >= 0, got {self.friction_margin!r}")
         require(is_finite_number(self.push_margin) and 0 <= self.push_margin <= 1000,
                 f"push_margin must be in [0, 1000] N m, got {self.push_margin!r}")
         require(is_finite_number(self.reach_weight) and self.reach_weight >= 0,
@@ -242,13 +231,11 @@ class NmpcConfig:
                 f"push_margin_price must be a finite number >= 0 per N m, got {self.push_margin_price!r}")
         require(is_finite_number(self.push_margin_relaxed) and 0 <= self.push_margin_relaxed < 1,
                 f"push_margin_relaxed must be in [0, 1), got {self.push_margin_relaxed!r}")
-        require(is_finite_number(self.cop_margin) and 0 <= self.cop_margin < FOOT_LENGTH / 2,
-                f"cop_margin must be in [0, {FOOT_LENGTH / 2}) m, got {self.cop_margin!r}")
+        require(is_finite_number(self.cop_margin) and self.cop_margin >= 0,
+                f"cop_margin must be a finite number >= 0 m, got {self.cop_margin!r}")
         for name in ("predict_touchdown", "estimate_push", "push_margin_every_move", "liftoff_warm_start",
                      "post_touchdown_move", "post_touchdown_torque_limit"):
             require(isinstance(getattr(self, name), bool), f"{name} must be true or false, got {getattr(self, name)!r}")
-        require(is_finite_number(self.impact_duration) and 0 <= self.impact_duration <= 0.05,
-                f"impact_duration must be in [0, 0.05] s, got {self.impact_duration!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
                      "approach_slope", "touchdown_speed_min", "touchdown_height"):
             value = getattr(self, name)
@@ -256,6 +243,20 @@ class NmpcConfig:
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be a finite number, got {value!r}")
+
+    def check_against(self, plant: PlantConfig) -> None:
+        """Raise a ConfigError if a margin does not fit the plant's foot or ground: the
+        friction margin below its mu, the CoP margin below half its sole, fixed mode's CoM
+        position on its sole."""
+        require(self.friction_margin < plant.friction_coefficient,
+                f"friction_margin must be in [0, {plant.friction_coefficient}) (the plant's friction_coefficient), "
+                f"got {self.friction_margin!r}")
+        require(self.cop_margin < plant.foot_length / 2,
+                f"cop_margin must be in [0, {plant.foot_length / 2}) m (half the plant's foot_length), "
+                f"got {self.cop_margin!r}")
+        require(self.fixed_w22_com_x <= plant.foot_length,
+                f"fixed_w22_com_x must be in [0, {plant.foot_length}] m (the plant's foot_length), "
+                f"got {self.fixed_w22_com_x!r}")
 
     @property
     def n_u(self) -> int:
@@ -272,13 +273,14 @@ class NmpcConfig:
         """How many moves, from the first, the push-robust rows hold under (C32)."""
         return self.n_c if self.push_margin_every_move else 1
 
-    def w22(self, com_x: float) -> float:
+    def w22(self, com_x: float, foot_length: float = FOOT_LENGTH) -> float:
         """Eq. (8) as printed: h exp((F_L + s) / (F_L + s - x_CoM)), x_CoM from the stance
-        ankle [m] (h e at x_CoM = 0). Fixed mode: the constant eq. (8) at fixed_w22_com_x."""
+        ankle [m] (h e at x_CoM = 0), F_L = foot_length [m] (the plant's,
+        ``PlantConfig.foot_length``). Fixed mode: the constant eq. (8) at fixed_w22_com_x."""
         if self.mode == "fixed":
             com_x = self.fixed_w22_com_x
-        denominator = max(FOOT_LENGTH + self.weight_s - com_x, 1e-3)
-        return self.weight_h * math.exp(min((FOOT_LENGTH + self.weight_s) / denominator, 50.0))
+        denominator = max(foot_length + self.weight_s - com_x, 1e-3)
+        return self.weight_h * math.exp(min((foot_length + self.weight_s) / denominator, 50.0))
 
 
 #: Rows of the output vector evaluated at every predicted state.
@@ -340,10 +342,21 @@ class Evaluation:
 
 
 class HorizonProblem:
-    """One NMPC problem: the measured state fixes phase, V, w22 and the prediction start."""
+    """One NMPC problem: the measured state fixes phase, V, w22 and the prediction start.
 
-    def __init__(self, biped: Biped, config: NmpcConfig, predictor: Predictor | None = None) -> None:
-        self.biped, self.config = biped, config
+    Args:
+        biped: the controller's model.
+        config: the NMPC's settings.
+        plant: the feet and the ground as the plant has them (``PlantConfig``): the foot
+            length F_L, the friction coefficient mu, the lift-off offset dx and the impact
+            duration are read from it, so the controller plans with the plant's own.
+        predictor: the prediction model (default: one made from ``config``).
+    """
+
+    def __init__(self, biped: Biped, config: NmpcConfig, plant: PlantConfig = PlantConfig(),
+                 predictor: Predictor | None = None) -> None:
+        config.check_against(plant)
+        self.biped, self.config, self.plant = biped, config, plant
         self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps,
                                                 kernel=config.kernel, post_touchdown_move=config.post_touchdown_move)
         self.state: PlantState | None = None
@@ -360,14 +373,14 @@ class HorizonProblem:
         kin = self.biped.kinematics(state.q, state.v)
         self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
         self.measured_com_x = float(kin.com[0])
-        self.w22 = self.config.w22(self.measured_com_x)
+        self.w22 = self.config.w22(self.measured_com_x, self.plant.foot_length)
         self.approach_rows = None
         self.disturbance = disturbance
         # (d qdd, d reactions) / d tau_1 here: the push-robust rows' and the observer's
         self.push_response = self.predictor.push_response(state.phase, state.q, state.v, state.rear_anchor)
         if self.lands:  # faces of the landing impulse's friction cone, P = L v_e, as rows on v_e
             landing, _ = dynamics.impact_impulse_maps(self.biped, state.q)
-            mu = self.config.friction_coefficient - self.config.friction_margin
+            mu = self.plant.friction_coefficient - self.config.friction_margin
             faces = np.array([landing[0] - mu * landing[1], -landing[0] - mu * landing[1]])
             self.approach_rows = faces / np.linalg.norm(faces, axis=1, keepdims=True)
 
@@ -452,10 +465,10 @@ class HorizonProblem:
         cfg, impact = self.config, rollout.impact
         d = impact.landing_dU is not None
         unit = 0.01 * self.biped.total_mass  # [kg] x 1 cm/s: contact rows weigh 100 times more (see weight)
-        mu = cfg.friction_coefficient - cfg.friction_margin
-        pre = cfg.impact_duration * rollout.contact_force[impact.substep, :2]
+        mu = self.plant.friction_coefficient - cfg.friction_margin
+        pre = self.plant.impact_duration * rollout.contact_force[impact.substep, :2]
         rear = impact.rear_impulse + pre
-        rear_dU = (impact.rear_impulse_dU + cfg.impact_duration * rollout.contact_force_dU[impact.substep, :2]
+        rear_dU = (impact.rear_impulse_dU + self.plant.impact_duration * rollout.contact_force_dU[impact.substep, :2]
                    if d else None)
         v, v_dU = impact.landing_velocity, impact.landing_velocity_dU
         P, P_dU = impact.landing_impulse, impact.landing_impulse_dU
@@ -493,10 +506,10 @@ class HorizonProblem:
         d = rollout.contact_force_dU is not None
         F, W = rollout.contact_force, self.weight
         dF = rollout.contact_force_dU if d else None
-        mu = cfg.friction_coefficient - cfg.friction_margin
+        mu = self.plant.friction_coefficient - cfg.friction_margin
         T1, dT1 = rollout.ankle_torque, rollout.ankle_torque_dU
         dsp = rollout.force_phase == Phase.DSP
-        low, high = cfg.cop_margin, FOOT_LENGTH - cfg.cop_margin
+        low, high = cfg.cop_margin, self.plant.foot_length - cfg.cop_margin
 
         def foot(F, dF, floor, T1=None, dT1=None):
             """Rows of one foot from its reactions F (n, 2) (x, normal), dF (n, 2, n_u):
@@ -542,7 +555,7 @@ class HorizonProblem:
         speed_jac = dY[:, O["com_vx"]] if d else None
         w1_ssp, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
         w1 = cfg.w1_dsp if self.state.phase == Phase.DSP else w1_ssp
-        position_error = Y[dsp, O["com_x"]] - cfg.liftoff_offset
+        position_error = Y[dsp, O["com_x"]] - self.plant.liftoff_offset
         abs_residual = np.concatenate((position_error, speed_error))
         abs_jac = np.vstack((dY[dsp, O["com_x"]], speed_jac)) if d else None
         abs_weight = np.concatenate((np.full(dsp.sum(), cfg.w2_dsp), np.where(dsp, cfg.w3_dsp, w3)))
@@ -577,7 +590,7 @@ class HorizonProblem:
                 lower("knee2", cfg.knee_min), upper("knee2", cfg.knee_max),
                 lower("com_vx", 0.0),
                 lower("hip_z", cfg.hip_min), upper("hip_z", cfg.hip_max),
-                upper("com_x", FOOT_LENGTH)]
+                upper("com_x", self.plant.foot_length)]
         if phase == Phase.DSP:  # CoM ahead of the rear ankle
             rows.append((Y[:, O["tip_x"]] - Y[:, O["com_x"]],
                          (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))

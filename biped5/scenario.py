@@ -65,6 +65,7 @@ class WalkConfig:
         for name, cls in (("nmpc", NmpcConfig), ("sqp", SqpSettings), ("plant", PlantConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+        self.nmpc.check_against(self.plant)
         if self.urdf is not None and (not isinstance(self.urdf, (str, os.PathLike)) or str(self.urdf) == ""):
             raise ConfigError(f"urdf must be None (the packaged model) or a non-empty path, got {self.urdf!r}")
 
@@ -120,7 +121,7 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
     biped = load_model(config.urdf)
     plant_biped = plant_biped if plant_biped is not None else biped
     recorder = recorder if recorder is not None else LogRecorder()
-    controller = NmpcController(biped, config.nmpc, config.sqp, recorder=recorder)
+    controller = NmpcController(biped, config.nmpc, config.sqp, recorder=recorder, plant=config.plant)
     plant = Plant(plant_biped, config.plant)
     bar = None
     callback = None

@@ -156,7 +156,7 @@ def test_biped5_config_prints_the_effective_config(capsys):
     tomllib = pytest.importorskip("tomllib")
     data = tomllib.loads(capsys.readouterr().out)
     assert data["nmpc"]["desired_speed"] == 0.25 and data["nmpc"]["n_p"] == 2 and data["nmpc"]["n_c"] == 2
-    assert data["plant"]["friction_coefficient"] == data["nmpc"]["friction_coefficient"] == 0.5
+    assert data["plant"]["friction_coefficient"] == 0.5 and "friction_coefficient" not in data["nmpc"]
     assert set(data["nmpc"]) == {f.name for f in dataclasses.fields(NmpcConfig)}
 
 

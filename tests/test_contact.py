@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import lagrangian_reference as ref  # noqa: E402
 
 from biped5 import cli, contact, dynamics  # noqa: E402
+from biped5.controller import NmpcController  # noqa: E402
 from biped5 import model as bm  # noqa: E402
 from biped5.errors import ConfigError  # noqa: E402
 from biped5.log import LogRecorder, Phase, WalkLog  # noqa: E402
@@ -478,7 +479,8 @@ def test_cli_contact_and_mu_reach_plant_and_controller():
     args = cli.build_parser().parse_args(["walk", "--contact", "ideal", "--mu", "0.5"])
     config = cli.walk_config(args)
     assert config.plant.contact == "ideal"
-    assert config.plant.friction_coefficient == 0.5 and config.nmpc.friction_coefficient == 0.5
+    assert config.plant.friction_coefficient == 0.5  # the NMPC plans with the plant's (HorizonProblem.plant)
+    assert NmpcController(bm.load_model(), config.nmpc, plant=config.plant).problem.plant.friction_coefficient == 0.5
     default = cli.walk_config(cli.build_parser().parse_args(["walk"]))
     assert default.plant.contact == "physical" and default.plant.friction_coefficient == MU
     assert cli.main(["walk", "--mu", "-1", "--duration", "0.1", "--quiet"]) == 2

@@ -705,7 +705,7 @@ def push_outcomes(biped, states):
                 measured = plant.measure(state, report.U[:5], np.array([d, 0, 0, 0, 0.0]))
                 rear = measured["rear_force"] if state.phase == Phase.DSP else None
                 reasons.append(cone_violation(measured["stance_force"], measured["ankle_torque"],
-                                              config.friction_coefficient, FOOT_LENGTH, rear))
+                                              plant.config.friction_coefficient, FOOT_LENGTH, rear))
             outcomes[name, margin] = reasons
     return outcomes
 

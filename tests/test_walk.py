@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from biped5 import NmpcConfig, WalkConfig, run_walk
+from biped5 import NmpcConfig, PlantConfig, WalkConfig, run_walk
 from biped5.cli import main
 from biped5.log import Phase
 from biped5.model import FOOT_LENGTH
@@ -134,7 +134,7 @@ def test_the_single_support_splits_at_the_pass(one_step):
     (support,) = [s for s in log.single_supports() if s["end"] is not None]
     assert support["start"] < support["passed"] < support["end"]
     assert support["end"] == pytest.approx(log.step_times()[0], abs=1.5e-3)  # first sample after the impact
-    assert support["com"]["start"] == pytest.approx(NmpcConfig().liftoff_offset, abs=1e-4)
+    assert support["com"]["start"] == pytest.approx(PlantConfig().liftoff_offset, abs=1e-4)
     assert support["com"]["start"] < support["com"]["passed"] < support["com"]["end"] <= FOOT_LENGTH
     assert support["swing_behind"] == pytest.approx(-0.30, abs=1e-9)  # C14's rear ankle
     assert 0 < support["swing_height_at_pass"] <= support["swing_height_max"]
