@@ -105,7 +105,10 @@ def test_quick_benchmark_replays_the_qps_on_every_backend(quick):
     assert math.isfinite(result["qp_warm_cold_in_solver_max_torque_diff"])
     assert math.isfinite(replay["cold_reference_error"]["max"])
     assert set(result["goals"]) == {goal[0] for goal in bench.GOALS}
-    assert all(goal["met"] in (True, False) and math.isfinite(goal["value"]) for goal in result["goals"].values())
+    for name, goal in result["goals"].items():  # each verdict is its value against its bound
+        assert math.isfinite(goal["value"]), name
+        value, bound = goal["value"], goal["bound"]
+        assert goal["met"] is (value <= bound if goal["sense"] == "<=" else value >= bound), name
 
 
 @pytest.mark.slow

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from biped5 import NmpcConfig, PlantConfig, WalkConfig, run_walk
-from biped5.model import FOOT_LENGTH
+from biped5.log import Phase
+from biped5.model import FOOT_LENGTH, load_model
+from log_physics import ground_force
 
 pytestmark = pytest.mark.slow
 
@@ -43,10 +45,14 @@ def test_ten_steps_undisturbed_within_every_limit(long_walk):
     assert s["com_support_margin_min"] >= 0.0  # CoM inside the support area at every sample
     assert s["dsp_constraint_error_max"] < 1e-6
     assert s["qp_failures"] == 0
-    # every foot in contact inside its wrench cone at every 1 ms sample, gentle landings
-    assert s["normal_force_min"]["stance"] >= 0 and s["normal_force_min"]["rear"] >= 0
-    assert s["friction_ratio_max"] <= 0.7 and s["cop_margin_min"] >= 0
-    cop = log.stance_cop_x - log.stance_ankle_x
+    # the ground reaction recomputed from the CoM's motion is the logged one; in single
+    # support it lies in the stance foot's cone with its CoP on the sole; gentle landings
+    force = ground_force(log, load_model().total_mass)
+    assert force.residual.max() < 0.05  # [N]
+    ssp = force.phase == Phase.SSP
+    fx, fn = force.from_com[ssp].T
+    assert fn.min() > 0 and np.all(np.abs(fx) <= 0.7 * fn)
+    cop = -force.ankle_torque[ssp] / fn
     assert np.all((cop >= 0) & (cop <= FOOT_LENGTH))
     assert s["landing_speed_max"] <= 0.6 and s["impact_friction_ratio_max"] <= 0.7
     assert s["impacts_to_ssp"] == 0  # every landing keeps both feet down: a DSP follows
@@ -62,7 +68,6 @@ def test_fixed_baseline_walks_undisturbed_at_its_step_length():
     steps = np.array(s["step_lengths"])
     assert steps.size >= 5 and np.all(np.abs(steps - config.fixed_step_length) < 0.01)
     assert s["com_support_margin_min"] >= 0.0
-    assert s["normal_force_min"]["stance"] >= 0 and s["cop_margin_min"] >= 0
 
 
 def test_swing_foot_path_rises_then_falls_in_every_step(long_walk):

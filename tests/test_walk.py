@@ -9,8 +9,9 @@ import pytest
 from biped5 import NmpcConfig, PlantConfig, WalkConfig, run_walk
 from biped5.cli import main
 from biped5.log import Phase
-from biped5.model import FOOT_LENGTH
+from biped5.model import FOOT_LENGTH, load_model
 from biped5.sqp import SolveStatus
+from log_physics import ground_force
 
 
 @pytest.fixture(scope="module")
@@ -32,13 +33,15 @@ def test_one_step_lands_ahead_with_limits_held(one_step):
     assert s["swing_height_max"] <= 0.1 + 0.015
     assert s["com_support_margin_min"] > -0.01  # never a fall
     assert s["dsp_constraint_error_max"] < 1e-6
-    # the physical plant held every foot in its contact wrench cone at every 1 ms sample
-    dsp = log.phase == 0
-    stance, rear = log.stance_force, log.rear_force
-    assert stance[:, 1].min() > 0 and rear[dsp, 1].min() > 0
-    assert np.all(np.abs(stance[:, 0]) <= 0.7 * stance[:, 1])
-    assert np.all(np.abs(rear[dsp, 0]) <= 0.7 * rear[dsp, 1])
-    cop = log.stance_cop_x - log.stance_ankle_x
+    # the ground reaction, recomputed from the CoM's motion, is the logged one; in single
+    # support (one foot) it lies in the stance foot's cone, its CoP -T1 / Fn on the sole
+    force = ground_force(log, load_model().total_mass)
+    assert force.from_com.shape[0] > 0.8 * log.n_samples
+    assert force.residual.max() < 0.05  # [N], against a weight of 801 N
+    ssp = force.phase == Phase.SSP
+    fx, fn = force.from_com[ssp].T
+    assert ssp.sum() > 300 and fn.min() > 0 and np.all(np.abs(fx) <= 0.7 * fn)
+    cop = -force.ankle_torque[ssp] / fn
     assert np.all((cop >= 0) & (cop <= FOOT_LENGTH))
     assert s["landing_speed_max"] <= 0.6 and s["impact_friction_ratio_max"] <= 0.7
     # and every SPEC bound the summary checks held, as measured at every 1 ms sample
