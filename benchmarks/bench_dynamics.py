@@ -30,8 +30,9 @@ import pinocchio as pin  # noqa: E402
 
 from biped5 import dynamics  # noqa: E402
 from biped5 import model as bm  # noqa: E402
-from biped5.log import LogRecorder, Phase  # noqa: E402
-from biped5.plant import Plant, PlantConfig, PlantState  # noqa: E402
+from biped5.log import LogRecorder  # noqa: E402
+from biped5.plant import Plant, PlantConfig  # noqa: E402
+from biped5.state import Phase, PlantState  # noqa: E402
 
 
 def per_call_us(fun, repeat: int) -> float:

@@ -24,10 +24,10 @@ try:
 except ImportError:  # run from a source checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from biped5.log import Phase  # noqa: E402
 from biped5.model import load_model  # noqa: E402
 from biped5.nmpc import HorizonProblem, NmpcConfig  # noqa: E402
 from biped5.sqp import SqpSettings, SqpSolver  # noqa: E402
+from biped5.state import Phase  # noqa: E402
 from biped5.studies import bench  # noqa: E402
 
 SETTINGS = {"baseline": False, "full_step_derivatives": True}

@@ -33,9 +33,9 @@ except ImportError:  # run from a source checkout without installing
 
 from biped5.config_io import load_config  # noqa: E402
 from biped5.errors import Biped5Error  # noqa: E402
-from biped5.log import Phase  # noqa: E402
 from biped5.nmpc import NmpcConfig  # noqa: E402
 from biped5.scenario import WalkConfig, run_walk  # noqa: E402
+from biped5.state import Phase  # noqa: E402
 from biped5.studies.bench import sample_after_solve  # noqa: E402
 
 #: swing-ankle height below which a single-support state counts as near the ground [m]

@@ -26,9 +26,10 @@ _EXPORTS = {
     "WalkLog": "log",
     "Biped": "model", "load_model": "model", "q_from_theta": "model", "relabel": "model", "theta_from_q": "model",
     "HorizonProblem": "nmpc", "NmpcConfig": "nmpc",
-    "Plant": "plant", "PlantConfig": "plant", "PlantState": "plant", "Push": "plant",
+    "Plant": "plant", "PlantConfig": "plant", "Push": "plant",
     "WalkConfig": "scenario", "WalkResult": "scenario", "paper_scenario": "scenario", "run_walk": "scenario",
-    "summarize": "scenario",
+    "PlantState": "state",
+    "summarize": "summary",
     "config_from_log": "config_io", "config_to_toml": "config_io", "load_config": "config_io",
     "PredictedImpact": "prediction", "Predictor": "prediction", "Rollout": "prediction",
     "SqpSettings": "sqp", "SqpSolver": "sqp",
@@ -68,7 +69,9 @@ if TYPE_CHECKING:  # the eager imports, for type checkers and editors
     from .log import WalkLog
     from .model import Biped, load_model, q_from_theta, relabel, theta_from_q
     from .nmpc import HorizonProblem, NmpcConfig
-    from .plant import Plant, PlantConfig, PlantState, Push
+    from .plant import Plant, PlantConfig, Push
     from .prediction import PredictedImpact, Predictor, Rollout
-    from .scenario import WalkConfig, WalkResult, paper_scenario, run_walk, summarize
+    from .scenario import WalkConfig, WalkResult, paper_scenario, run_walk
     from .sqp import SqpSettings, SqpSolver
+    from .state import PlantState
+    from .summary import summarize

@@ -6,12 +6,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
-import re
 import sys
 from pathlib import Path
 
 from . import __version__
+from .cli_options import add_study_settings_options, build_from_options, finite_positive, study_base
 from .contact import CONTACT_MODES
 from .errors import EXIT_INTERRUPTED, EXIT_USAGE, Biped5Error, ConfigError
 from .nmpc import MAX_DESIRED_SPEED, MODES
@@ -49,54 +48,6 @@ WALK_OPTIONS = (
     WalkOption("--urdf", None, "urdf", "robot description (URDF, joints and frames as biped5.urdf's)", "PATH",
                str),
 )
-
-
-def option_names(message: str, fields_to_flags: dict[str, str]) -> str:
-    """The message with each config field name replaced by the option that set it
-    (``n_p must be ...`` -> ``--horizon must be ...``)."""
-    for field, flag in fields_to_flags.items():
-        message = re.sub(rf"(?<![\w.]){re.escape(field)}(?!\w)", flag, message)
-    return message
-
-
-def build_from_options(build, fields_to_flags: dict[str, str]):
-    """``build()`` (a config constructor), its ConfigError told in the options' names."""
-    try:
-        return build()
-    except ConfigError as error:
-        raise ConfigError(option_names(str(error), fields_to_flags)) from None
-
-
-def add_study_settings_options(parser: argparse.ArgumentParser) -> None:
-    """A study's ``--contact`` and ``--config`` (read back by ``study_base``)."""
-    parser.add_argument("--contact", choices=CONTACT_MODES,
-                        help="plant contact model (docs/contact.md) (default: physical, or the config file's)")
-    parser.add_argument("--config", type=Path, metavar="FILE.toml",
-                        help="TOML file of settings every run starts from (as biped5 walk --config: WalkConfig "
-                             "keys, [nmpc] [sqp] [plant] tables); the study sets each run's mode, duration and "
-                             "push over it (default: none)")
-
-
-def study_base(args):
-    """A study's ``--config`` and ``--contact``: (the config file's WalkConfig or None, the
-    contact model its runs use, that config as a JSON-able dict for the report or None)."""
-    from .config_io import load_config
-    from .scenario import config_dict
-
-    base = load_config(args.config) if args.config is not None else None
-    contact = args.contact or (base.plant.contact if base is not None else "physical")
-    return base, contact, config_dict(base) if base is not None else None
-
-
-def finite_positive(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {value}")
-    return value
 
 
 def port_number(text: str) -> int:
@@ -243,43 +194,14 @@ def cmd_walk(args) -> int:
           f"mean speed {s['mean_speed']:.3f} m/s; "
           f"NMPC median {s['nmpc_ms']['median']:.2f} ms; failed solves {s['qp_failures']}")
     if not s.get("spec_limits_held", True):
+        from .summary import spec_verdict
+
         print(spec_verdict(s))
     if args.view:
-        from .live import view_log
+        from .viz import view_log
 
         return view_log(result.log)  # until Ctrl-C: 130
     return 1 if failed else 0
-
-
-#: How the summary's "spec_limits" are shown: angles [rad] in degrees, lengths [m] in mm.
-SPEC_LIMIT_DISPLAY = {"torso": (math.degrees(1.0), "deg"), "knee": (math.degrees(1.0), "deg"),
-                      "com_speed": (1.0, "m/s"), "torque": (1.0, "N m")}
-LENGTH_DISPLAY = (1e3, "mm")
-
-
-def exceeded_spec_limits(summary: dict) -> list[str]:
-    """'name by excess unit' (or 'name at n non-finite samples') for each SPEC bound of a
-    walk's summary not held (``scenario.SPEC_LIMIT_TOLERANCE``); none for a summary without
-    them."""
-    from .scenario import SPEC_LIMIT_TOLERANCE
-
-    shown = []
-    for name, limit in (summary.get("spec_limits") or {}).items():
-        if limit["excess"] > SPEC_LIMIT_TOLERANCE:
-            scale, unit = SPEC_LIMIT_DISPLAY.get(name, LENGTH_DISPLAY)
-            excess = limit["excess"] * scale
-            shown.append(f"{name} by {excess:.2g} {unit}" if excess < 100 else f"{name} by {excess:.0f} {unit}")
-        if limit.get("non_finite"):
-            shown.append(f"{name} at {limit['non_finite']} non-finite samples")
-    return shown
-
-
-def spec_verdict(summary: dict) -> str:
-    """'every SPEC bound held' or 'SPEC bounds exceeded: ...' ('' for a summary without them)."""
-    if "spec_limits" not in summary:
-        return ""
-    exceeded = exceeded_spec_limits(summary)
-    return "SPEC bounds exceeded: " + ", ".join(exceeded) if exceeded else "every SPEC bound held"
 
 
 def cmd_config(args) -> int:
@@ -329,7 +251,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_view(args) -> int:
-    from .live import view_log  # meshcat and its server: imported by this command only
+    from .viz import view_log  # meshcat and its server: imported by this command only
     from .log import WalkLog
 
     return view_log(WalkLog.read(args.log), port=args.port, speed=args.speed, follow=args.follow)

@@ -8,12 +8,13 @@ import time
 import numpy as np
 
 from . import dynamics
-from .log import LogRecorder, Phase
+from .log import LogRecorder
 from .model import Biped
 from .nmpc import O, HorizonProblem, NmpcConfig
 from .observer import PushObserver
-from .plant import PlantConfig, PlantState
+from .plant import PlantConfig
 from .sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
+from .state import Phase, PlantState
 
 
 def shift_plan(U: np.ndarray, n_c: int) -> np.ndarray:

@@ -22,20 +22,20 @@ def require_known(kernel) -> None:
     require(kernel in KERNELS, f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
 
 
-def _extension():
-    """The ``_kernel`` extension module, or a ConfigError saying why it cannot be used."""
+def _kernel_class():
+    """The ``_kernel`` extension's ``Kernel`` class, or a ConfigError saying why it cannot be used."""
     try:
-        from . import _kernel
+        from ._kernel import Kernel
     except ImportError as error:
         raise ConfigError(f"kernel 'compiled' is not available ({error}); reinstall biped5 with a C++17 "
                           "compiler (pip install .), or use kernel = 'python'") from None
-    return _kernel
+    return Kernel
 
 
 def available() -> bool:
     """Whether the compiled kernel imports."""
     try:
-        _extension()
+        _kernel_class()
     except ConfigError:
         return False
     return True
@@ -44,7 +44,7 @@ def available() -> bool:
 def compiled_kernel(model):
     """A ``_kernel.Kernel`` on a copy of the Pinocchio ``model``'s numbers: every joint
     revolute about +y (JointModelRY), the swing ankle the frame ``swing_ankle``."""
-    extension = _extension()
+    kernel_class = _kernel_class()
     names = [model.joints[j].shortname() for j in range(1, model.njoints)]
     if any(name != "JointModelRY" for name in names):
         raise ModelError(f"the compiled kernel needs joints revolute about +y (JointModelRY), got {names}")
@@ -61,5 +61,5 @@ def compiled_kernel(model):
 
     inertias = np.array([inertia(model.inertias[j]) for j in joints])
     frame = model.frames[model.getFrameId("swing_ankle")]
-    return extension.Kernel(parents, translations, rotations, inertias, int(frame.parentJoint),
-                            frame.placement.translation, frame.placement.rotation, model.gravity.linear)
+    return kernel_class(parents, translations, rotations, inertias, int(frame.parentJoint),
+                        frame.placement.translation, frame.placement.rotation, model.gravity.linear)

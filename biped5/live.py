@@ -1,4 +1,7 @@
-"""Live Meshcat viewer of a walk, served on the loopback interface only (``biped5 view``).
+"""A Meshcat server on the loopback interface only, for the live viewer (``biped5 view``).
+
+It serves whatever a ``meshcat.Visualizer`` draws and knows nothing of walks: ``biped5.viz``
+draws a walk log into it (``viz.view_log``, ``viz.loop_walk``).
 
 Meshcat 0.3.2's server (``meshcat.servers.zmqserver``, started by ``meshcat.Visualizer()``)
 opens two listening sockets: a ZeroMQ REP socket for the Python client, bound to
@@ -20,9 +23,7 @@ import asyncio
 import atexit
 import contextlib
 import io
-import sys
 import threading
-import time
 
 import meshcat
 import tornado.httpserver
@@ -39,10 +40,9 @@ from meshcat.servers.zmqserver import (
     ZMQWebSocketBridge,
 )
 
-from .errors import EXIT_INTERRUPTED, Biped5Error
-from .log import WalkLog
+from .errors import Biped5Error
 
-__all__ = ["LOOPBACK", "LiveServer", "start_server", "loop_walk", "view_log"]
+__all__ = ["LOOPBACK", "LiveServer", "start_server"]
 
 LOOPBACK = "127.0.0.1"
 START_TIMEOUT = 10.0  # [s] for the server thread to bind its sockets
@@ -188,64 +188,3 @@ def start_server(http_port: int = 0) -> LiveServer:
         Biped5Error: the port cannot be bound, or the server did not start.
     """
     return LiveServer(http_port)
-
-
-def loop_walk(server: LiveServer, log: WalkLog, speed: float = 1.0, fps: float = 50,
-              follow: bool = True) -> None:
-    """Play the walk in the server's viewer, over and over, until Ctrl-C.
-
-    The scene and an endlessly repeating animation are sent once and the browser plays
-    them (a browser that connects later gets them too); then this waits.
-
-    Args:
-        server: a running server.
-        log: the walk.
-        speed: simulated seconds per wall-clock second.
-        fps: animation frames per second of simulated time [1/s].
-        follow: the camera follows the CoM; otherwise it frames the whole walk.
-
-    Raises:
-        Biped5Error: the server stopped.
-        KeyboardInterrupt: on Ctrl-C (the only way out).
-    """
-    from .viz import animate
-
-    animate(server.viewer, log, fps=fps, follow=follow, speed=speed, repetitions=float("inf"))
-    while server.running:
-        time.sleep(0.2)
-    raise Biped5Error("the Meshcat server stopped")
-
-
-def view_log(log: WalkLog, port: int = 0, speed: float = 1.0, follow: bool = True, fps: float = 50) -> int:
-    """Serve the walk on 127.0.0.1 until Ctrl-C (``biped5 view``, ``biped5 walk --view``).
-
-    Prints one line with the URL to stdout, loops the walk, and on Ctrl-C closes the server
-    and prints one line to stderr.
-
-    Args:
-        log: the walk.
-        port: HTTP port of the viewer; 0 picks a free one.
-        speed: simulated seconds per wall-clock second.
-        follow: the camera follows the CoM; otherwise it frames the whole walk.
-        fps: animation frames per second of simulated time [1/s].
-
-    Returns:
-        130, the shell's exit code for a command stopped by Ctrl-C.
-
-    Raises:
-        Biped5Error: the port cannot be bound or the server stopped.
-        ValueError: speed is not positive.
-    """
-    if speed <= 0:
-        raise ValueError(f"speed must be positive, got {speed}")
-    server = None
-    try:
-        server = start_server(port)
-        print(f"viewer at {server.url} (Ctrl-C to stop)", flush=True)
-        loop_walk(server, log, speed=speed, fps=fps, follow=follow)
-    except KeyboardInterrupt:
-        print("biped5: viewer stopped", file=sys.stderr, flush=True)
-        return EXIT_INTERRUPTED
-    finally:
-        if server is not None:
-            server.close()

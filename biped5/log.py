@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import enum
 import json
 import zipfile
 from pathlib import Path
@@ -22,19 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from .errors import Biped5Error
+from .state import Phase
 
 
 class LogError(Biped5Error, ValueError):
     """A file given as a walk log is missing or is not one."""
 
-
-
-class Phase(enum.IntEnum):
-    """Support phase of a plant state. The int is what a log stores (``phase``,
-    ``nmpc_phase``), so logs written before this enum existed read the same."""
-
-    DSP = 0  # double support: both feet on the ground
-    SSP = 1  # single support: the swing foot in the air
 
 #: [m] a jump of ``stance_ankle_x`` larger than this is a step (it is piecewise
 #: constant: only an impact's relabelling moves it).

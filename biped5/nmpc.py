@@ -17,11 +17,11 @@ from . import dynamics
 from .contact import clearance
 from .errors import is_finite_number, is_integer, require
 from .kernel import require_known
-from .log import Phase
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
-from .plant import PlantConfig, PlantState
+from .plant import PlantConfig
 from .prediction import Predictor, decision_size
+from .state import Phase, PlantState
 
 #: Foot-placement modes of the controller (``NmpcConfig.mode``): "adaptive", eq. 8's
 #: weight on the step; "fixed", a prescribed step length.

@@ -27,8 +27,8 @@ import dataclasses
 import numpy as np
 
 from .errors import is_finite_number, require
-from .plant import PlantState
 from .prediction import Predictor
+from .state import PlantState
 
 
 @dataclasses.dataclass(frozen=True)

@@ -25,8 +25,9 @@ import numpy as np
 
 from . import contact, dynamics
 from .errors import StateError, is_finite_number, require
-from .log import LogRecorder, Phase
-from .model import FOOT_LENGTH, Biped, check_state, relabel
+from .log import LogRecorder
+from .model import FOOT_LENGTH, Biped, relabel
+from .state import Phase, PlantState
 
 #: A swing ankle (SSP) or CoM (DSP) that gains less than this in world x over
 #: ``PlantConfig.stall_time`` has stalled [m] (issue 11).
@@ -133,33 +134,6 @@ class PlantConfig:
         for name in ("alpha", "beta"):
             value = getattr(self.baumgarte, name)
             require(is_finite_number(value) and value >= 0, f"baumgarte.{name} must be a finite number >= 0 [1/s], got {value!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class PlantState:
-    """What the controller measures at time t.
-
-    Attributes:
-        t: time [s]. phase: Phase.DSP or Phase.SSP. q [rad], v [rad/s]: joint state.
-        stance_ankle_x: x_b, world x of the stance ankle [m].
-        rear_anchor: DSP only, the rear ankle relative to the stance ankle (x, z) [m].
-        stance_leg: physical leg (0 = A, 1 = B) that is the model's stance leg.
-    """
-
-    t: float
-    phase: int
-    q: np.ndarray
-    v: np.ndarray
-    stance_ankle_x: float = 0.0
-    rear_anchor: np.ndarray | None = None
-    stance_leg: int = 0
-
-    def __post_init__(self) -> None:
-        check_state(self.q, self.v)
-        if self.phase not in (Phase.DSP, Phase.SSP):
-            raise StateError(f"phase must be Phase.DSP (0) or Phase.SSP (1), got {self.phase}")
-        if self.phase == Phase.DSP and self.rear_anchor is None:
-            raise StateError("a DSP state needs rear_anchor (the rear ankle position)")
 
 
 Controller = Callable[[float, PlantState], np.ndarray]

@@ -18,9 +18,10 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from biped5.log import POINT_NAMES, Phase, WalkLog
+from biped5.log import POINT_NAMES, WalkLog
 from biped5.nmpc import NmpcConfig
 from biped5.plant import PlantConfig
+from biped5.state import Phase
 
 DPI = 120
 FILE_NAMES = ("hip_swing_positions.png", "joint_torques.png", "com_support.png", "speed_steps.png")

@@ -34,8 +34,8 @@ import numpy as np
 from . import contact, dynamics
 from .chain import PlanarChain
 from .kernel import compiled_kernel, require_known
-from .log import Phase
 from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
+from .state import Phase
 
 #: The rear-foot reaction in SSP [N] (read-only: every SSP sample shares it).
 _NO_REAR_FORCE = np.zeros(2)

@@ -22,6 +22,7 @@ import base64
 import html
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -32,6 +33,8 @@ import numpy as np
 import umsgpack
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
+from biped5.errors import EXIT_INTERRUPTED, Biped5Error
+from biped5.live import LiveServer, start_server  # live serves what this module draws
 from biped5.log import LEGS, POINT_NAMES, WalkLog
 from biped5.model import FOOT_LENGTH
 
@@ -46,6 +49,8 @@ __all__ = [
     "record_html",
     "animate",
     "play",
+    "loop_walk",
+    "view_log",
     "show_in_notebook",
 ]
 
@@ -390,8 +395,6 @@ def play(
     if speed <= 0:
         raise ValueError(f"speed must be positive, got {speed}")
     if viewer is None:
-        from .live import start_server  # live serves what this module draws
-
         server = start_server()
         print(f"viewer at {server.url}")
         viewer = server.viewer
@@ -407,6 +410,65 @@ def play(
         if t_sim >= t[-1]:
             return viewer
         time.sleep(max(0.0, start + (t_sim - t[0]) / speed + 1.0 / fps - time.perf_counter()))
+
+
+def loop_walk(server: LiveServer, log: WalkLog, speed: float = 1.0, fps: float = 50,
+              follow: bool = True) -> None:
+    """Play the walk in the server's viewer, over and over, until Ctrl-C.
+
+    The scene and an endlessly repeating animation are sent once and the browser plays
+    them (a browser that connects later gets them too); then this waits.
+
+    Args:
+        server: a running server.
+        log: the walk.
+        speed: simulated seconds per wall-clock second.
+        fps: animation frames per second of simulated time [1/s].
+        follow: the camera follows the CoM; otherwise it frames the whole walk.
+
+    Raises:
+        Biped5Error: the server stopped.
+        KeyboardInterrupt: on Ctrl-C (the only way out).
+    """
+    animate(server.viewer, log, fps=fps, follow=follow, speed=speed, repetitions=float("inf"))
+    while server.running:
+        time.sleep(0.2)
+    raise Biped5Error("the Meshcat server stopped")
+
+
+def view_log(log: WalkLog, port: int = 0, speed: float = 1.0, follow: bool = True, fps: float = 50) -> int:
+    """Serve the walk on 127.0.0.1 until Ctrl-C (``biped5 view``, ``biped5 walk --view``).
+
+    Prints one line with the URL to stdout, loops the walk, and on Ctrl-C closes the server
+    and prints one line to stderr.
+
+    Args:
+        log: the walk.
+        port: HTTP port of the viewer; 0 picks a free one.
+        speed: simulated seconds per wall-clock second.
+        follow: the camera follows the CoM; otherwise it frames the whole walk.
+        fps: animation frames per second of simulated time [1/s].
+
+    Returns:
+        130, the shell's exit code for a command stopped by Ctrl-C.
+
+    Raises:
+        Biped5Error: the port cannot be bound or the server stopped.
+        ValueError: speed is not positive.
+    """
+    if speed <= 0:
+        raise ValueError(f"speed must be positive, got {speed}")
+    server = None
+    try:
+        server = start_server(port)
+        print(f"viewer at {server.url} (Ctrl-C to stop)", flush=True)
+        loop_walk(server, log, speed=speed, fps=fps, follow=follow)
+    except KeyboardInterrupt:
+        print("biped5: viewer stopped", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+    finally:
+        if server is not None:
+            server.close()
 
 
 def static_html(

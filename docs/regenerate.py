@@ -290,7 +290,7 @@ def _swing_hip_at_limit(s: dict) -> str:
 
 def _spec_verdict(s: dict) -> str:
     """The summary's SPEC verdict (``biped5.cli.spec_verdict``; '' for one made before the key)."""
-    from biped5.cli import spec_verdict
+    from biped5.summary import spec_verdict
 
     return spec_verdict(s)
 

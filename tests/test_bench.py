@@ -12,9 +12,8 @@ import pytest
 
 from biped5.studies import bench
 from biped5.cli import main
-from biped5.log import Phase
 from biped5.model import double_support_posture
-from biped5.plant import PlantState
+from biped5.state import Phase, PlantState
 
 TIMED = ("sqp_ms", "rti_ms", "slsqp_ms")
 OPTIONAL_INSTALLED = sorted(name for name, status in bench.known_qp_backends().items()

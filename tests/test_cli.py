@@ -320,10 +320,10 @@ def test_a_ctrl_c_while_the_command_starts_up_is_one_line_and_exit_130(monkeypat
 
 
 def test_walk_view_serves_the_walk_it_just_ran(monkeypatch):
-    import biped5.live
+    import biped5.viz
 
     served = []
-    monkeypatch.setattr(biped5.live, "view_log", lambda log, **kw: served.append(log) or 130)
+    monkeypatch.setattr(biped5.viz, "view_log", lambda log, **kw: served.append(log) or 130)
     assert main(["walk", "--quiet", "--duration", SHORT, "--view"]) == 130
     assert len(served) == 1 and served[0].n_samples == 60
 

@@ -27,11 +27,11 @@ from biped5 import cli, contact, dynamics  # noqa: E402
 from biped5.controller import NmpcController  # noqa: E402
 from biped5 import model as bm  # noqa: E402
 from biped5.errors import ConfigError  # noqa: E402
-from biped5.log import LogRecorder, Phase, WalkLog  # noqa: E402
-from biped5.plant import BELOW_GROUND, STALLED, STALLED_IN_DSP, Plant, PlantConfig, PlantState  # noqa: E402
+from biped5.log import LogRecorder, WalkLog  # noqa: E402
+from biped5.plant import BELOW_GROUND, STALLED, STALLED_IN_DSP, Plant, PlantConfig  # noqa: E402
+from biped5.state import Phase, PlantState  # noqa: E402
 from biped5.config_io import load_config  # noqa: E402
-from biped5.cli import exceeded_spec_limits  # noqa: E402
-from biped5.scenario import SPEC_LIMIT_TOLERANCE, summarize  # noqa: E402
+from biped5.summary import SPEC_LIMIT_TOLERANCE, exceeded_spec_limits, summarize  # noqa: E402
 
 MU = 0.7
 F_L = bm.FOOT_LENGTH

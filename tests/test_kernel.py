@@ -12,11 +12,11 @@ import pytest
 
 from biped5.errors import ConfigError, ModelError
 from biped5.kernel import compiled_kernel
-from biped5.log import Phase
 from biped5.model import load_model
 from biped5.nmpc import HorizonProblem, NmpcConfig
 from biped5.prediction import Predictor
 from biped5.sqp import SqpSolver
+from biped5.state import Phase
 from biped5.studies import bench
 
 CONFIG = NmpcConfig()

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import biped5
-from biped5 import live
+from biped5 import live, viz
 from biped5.cli import main
 from biped5.errors import Biped5Error
 
@@ -123,7 +123,7 @@ def test_loop_walk_plays_until_the_server_stops(log_path):
     stopper.start()
     try:
         with pytest.raises(Biped5Error, match="server stopped"):
-            live.loop_walk(server, biped5.WalkLog.read(log_path), speed=4.0)
+            viz.loop_walk(server, biped5.WalkLog.read(log_path), speed=4.0)
     finally:
         stopper.cancel()
         server.close()

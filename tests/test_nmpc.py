@@ -12,13 +12,13 @@ from biped5 import qp as qp_module
 from biped5.controller import NmpcController
 from biped5.dynamics import bias_forces
 from biped5.errors import ConfigError, SolverError
-from biped5.log import Phase
 from biped5.model import FOOT_LENGTH, double_support_posture, load_model
 from biped5.nmpc import O, HorizonProblem, NmpcConfig
-from biped5.plant import Plant, PlantConfig, PlantState, Push
+from biped5.plant import Plant, PlantConfig, Push
 from biped5.prediction import MOTORS_AFTER_IMPACT, Predictor, torque_index
 from biped5.slsqp import solve_slsqp
 from biped5.sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
+from biped5.state import Phase, PlantState
 
 CONFIG = NmpcConfig()
 

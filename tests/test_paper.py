@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from biped5 import NmpcConfig, PlantConfig, WalkConfig, run_walk
-from biped5.log import Phase
 from biped5.model import FOOT_LENGTH, load_model
+from biped5.state import Phase
 from log_physics import ground_force
 
 pytestmark = pytest.mark.slow

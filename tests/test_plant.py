@@ -22,8 +22,9 @@ import lagrangian_reference as ref  # noqa: E402
 from biped5 import dynamics  # noqa: E402
 from biped5 import model as bm  # noqa: E402
 from biped5.errors import ConfigError, StateError  # noqa: E402
-from biped5.log import LogRecorder, Phase, WalkLog  # noqa: E402
-from biped5.plant import Plant, PlantConfig, PlantState, Push  # noqa: E402
+from biped5.log import LogRecorder, WalkLog  # noqa: E402
+from biped5.plant import Plant, PlantConfig, Push  # noqa: E402
+from biped5.state import Phase, PlantState  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from biped5.log import LogRecorder, Phase, WalkLog
+from biped5.log import LogRecorder, WalkLog
 from biped5.plots import FILE_NAMES, default_labels, plot_walk, walk_figures
+from biped5.state import Phase
 
 DT = 0.005  # sample period [s]
 FOOT = 0.15  # F_L [m]

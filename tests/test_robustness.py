@@ -27,13 +27,14 @@ from biped5 import qp as qp_module
 from biped5.cli import main
 from biped5.controller import NmpcController
 from biped5.errors import ConfigError, ModelError, SolverError
-from biped5.log import LogRecorder, Phase, WalkLog
+from biped5.log import LogRecorder, WalkLog
 from biped5.model import default_urdf_path, double_support_posture, load_model
 from biped5.nmpc import HorizonProblem
-from biped5.plant import Plant, PlantConfig, PlantState
+from biped5.plant import Plant, PlantConfig
 from biped5.prediction import Predictor
 from biped5.qp import QpSolution, QpWorkspace
 from biped5.sqp import SolveStatus, SqpSettings
+from biped5.state import Phase, PlantState
 
 #: Log arrays that are wall-clock measurements, hence never equal between two runs.
 TIMINGS = {"nmpc_ms"}

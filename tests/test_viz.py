@@ -15,7 +15,8 @@ import pytest
 import umsgpack
 
 from biped5 import live, viz
-from biped5.log import POINT_NAMES, LogRecorder, Phase
+from biped5.log import POINT_NAMES, LogRecorder
+from biped5.state import Phase
 
 LENGTHS = (0.41, 0.41, 0.50, 0.41, 0.41)  # l_i [m], SPEC section 1
 MASSES = (5.93, 10.9, 48.0, 10.9, 5.93)  # m_i [kg]

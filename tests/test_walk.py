@@ -8,9 +8,9 @@ import pytest
 
 from biped5 import NmpcConfig, PlantConfig, WalkConfig, run_walk
 from biped5.cli import main
-from biped5.log import Phase
 from biped5.model import FOOT_LENGTH, load_model
 from biped5.sqp import SolveStatus
+from biped5.state import Phase
 from log_physics import ground_force
 
 
@@ -163,7 +163,7 @@ def test_a_log_from_before_c39_loads_and_summarises_without_the_margin_count(tmp
     """Logs made before C39 have no nmpc_push_margin: they load and summarise, the count is
     None (not 0: nothing was measured); a new log counts its relaxed steps (0 here, at rest)."""
     from biped5.log import WalkLog
-    from biped5.scenario import summarize
+    from biped5.summary import summarize
 
     log = run_walk(WalkConfig(duration=0.04)).log
     assert summarize(log)["relaxed_push_margin_steps"] == 0

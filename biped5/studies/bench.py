@@ -40,11 +40,10 @@ from typing import Any
 import numpy as np
 
 from ..controller import shift_plan
-from ..log import Phase
 from ..nmpc import HorizonProblem, NmpcConfig
-from ..plant import PlantState
 from ..qp import BACKENDS, QpProblem, QpSolution, QpWorkspace
 from ..sqp import TORQUE_SCALE, SolveStatus, SqpSettings, SqpSolver, objective_scale
+from ..state import Phase, PlantState
 from .writers import write_json
 
 HORIZONS = (5, 10, 20, 40)

@@ -1,7 +1,8 @@
 """The studies' subcommands: ``biped5 sweep``, ``long-walk``, ``mismatch`` and ``bench``.
 
-``biped5.cli`` calls ``add_subcommands`` on its subparsers; the studies import only public
-biped5 API, and the core package imports nothing from here.
+``biped5.cli`` calls ``add_subcommands`` on its subparsers, and that is the one edge between
+the two: the options both take are in ``biped5.cli_options``; the studies import only public
+biped5 API, and nothing else of the core package imports from here.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli import add_study_settings_options, build_from_options, finite_positive, study_base
+from ..cli_options import add_study_settings_options, build_from_options, finite_positive, study_base
 from ..errors import EXIT_INTERRUPTED, ConfigError
 from ..nmpc import MODES
 from ..outputs import check_output
