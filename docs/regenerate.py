@@ -1,5 +1,6 @@
-"""Rewrite the README's results and benchmark tables, docs/robustness.md's tables and the
-docs figures from fresh runs, so that numbers and code cannot drift apart.
+"""Rewrite the generated blocks of the README and of docs/ (results, benchmarks,
+robustness, ablations, and the manual's tables of settings, summary keys and log arrays)
+and the docs figures from fresh runs, so that numbers and code cannot drift apart.
 
 Usage (from the repository root, with biped5 installed):
 
@@ -8,13 +9,14 @@ Usage (from the repository root, with biped5 installed):
     python docs/regenerate.py --resume        # rerun only the jobs without a result yet
     python docs/regenerate.py --render        # no run: re-render from docs/results.json
 
-Each job is a documented command (the README's "command" column is its text) run as a
+Each job is a documented command (the tables' "command" column is its text) run as a
 subprocess that writes JSON; the results of every job go to ``docs/results.json`` (its
-``command`` and wall time too), and the marked blocks of the README and of
-docs/robustness.md (``<!-- generated: NAME -->`` ... ``<!-- end generated: NAME -->``)
-are rendered from that file alone; ``tests/test_docs.py`` holds the files to it. Runs are
-deterministic, so a fresh run reproduces every figure except wall-clock timings, which move
-with the machine's load.
+``command`` and wall time too), and the marked blocks of the documents in ``DOCUMENTS``
+(``<!-- generated: NAME -->`` ... ``<!-- end generated: NAME -->``) are rendered from that
+file, and the manual's reference tables from the code itself (the config dataclasses'
+defaults, the log's arrays); ``tests/test_docs.py`` holds the files to both. Runs are
+deterministic, so a fresh run reproduces every figure except wall-clock timings, which
+move with the machine's load.
 """
 
 from __future__ import annotations
@@ -39,8 +41,11 @@ _ENVIRONMENT_AT_START = dict(os.environ)
 RESULTS = ROOT / "docs" / "results.json"
 FIGURES = Path("docs") / "figures"
 WORK = Path("out") / "regenerate"
-DOCUMENTS = {"README.md": ("results", "benchmarks"), "docs/robustness.md": ("robustness",),
-             "docs/model_choices.md": ("ablations",)}
+DOCUMENTS = {"README.md": ("summary",),  # which generated blocks each document holds
+             "docs/results.md": ("results", "runs", "benchmarks"),
+             "docs/robustness.md": ("robustness",),
+             "docs/model_choices.md": ("ablations",),
+             "docs/usage.md": ("settings", "summary_keys", "log_arrays")}
 CODE_PATHS = ("biped5", "benchmarks", "models", "pyproject.toml", "hatch_build.py")  # what decides a run's numbers
 
 
@@ -289,7 +294,7 @@ def _swing_hip_at_limit(s: dict) -> str:
 
 
 def _spec_verdict(s: dict) -> str:
-    """The summary's SPEC verdict (``biped5.cli.spec_verdict``; '' for one made before the key)."""
+    """The summary's SPEC verdict (``biped5.summary.spec_verdict``; '' for one made before the key)."""
     from biped5.summary import spec_verdict
 
     return spec_verdict(s)
@@ -362,7 +367,7 @@ def provenance(jobs: dict) -> str:
     for name, job in sorted(jobs.items()):
         code = job.get("code") or {}
         label = (code.get("commit") or "unknown")[:10] + (" with uncommitted code changes" if code.get("dirty") else "")
-        label += f" on {job['cpu']}" if job.get("cpu") else ""  # (recorded from session 9 on)
+        label += f" on {job['cpu']}" if job.get("cpu") else ""  # (older results record no CPU)
         by_commit.setdefault(label, []).append(name)
     if len(by_commit) == 1:
         return f"every job on commit {next(iter(by_commit))}"
@@ -388,9 +393,8 @@ def _single_supports(summary: dict) -> str:
 
 
 def render_results(jobs: dict) -> str:
-    from biped5 import NmpcConfig
-
-    nmpc = NmpcConfig()  # the defaults the labels name
+    """docs/results.md: the default walk on both contact models against the paper, the
+    pushes, the push envelope in one line, the 60 s walk and the NMPC time."""
     r = {name: job["result"] for name, job in jobs.items()}
     c = {name: job["command"] for name, job in jobs.items()}
     walk, ideal = r["walk"], r["walk_ideal"]
@@ -411,27 +415,11 @@ def render_results(jobs: dict) -> str:
         ("contact cone, every 1 ms sample", "(pinned ankles)", _cone(walk), _cone(ideal), "same"),
         ("landings", "-", _landings(walk), _landings(ideal), "same"),
         ("limits (SPEC 3)", "held", _limits(walk), _limits(ideal), "same"),
+        ("NMPC time per control step (closed loop)", "0.2 s (MATLAB)", _nmpc(walk), _nmpc(ideal),
+         f"`{c['walk']}` (`{c['walk_ideal']}`)"),
         ("undisturbed walk, fixed step (the baseline), 10 s", "-",
          f"{_outcome(r['walk_fixed'])}, {_steps(r['walk_fixed'])}, CoM margin >= "
          f"{r['walk_fixed']['com_support_margin_min']:.3f} m", "-", f"`{c['walk_fixed']}`"),
-        ("other speeds, 10 s", "-", "; ".join(_speed_run(r[n], c[n]) for n in SPEED_JOBS), "-", "as shown"),
-        (f"undisturbed walk, fixed step at other speeds (L_fix {nmpc.fixed_step_length:g} m), 10 s", "-",
-         "; ".join(_speed_run(r[n], c[n]) for n in FIXED_SPEED_JOBS), "-", "as shown"),
-        (f"eq. 8's h, the paper's step-length knob (default {nmpc.weight_h:g}), 10 s", "h = 500",
-         "; ".join(f"`{_walk_command(c[n])}`: {_walk_result(r[n])}; {_touchdown_com(r[n])}"
-                   for n in ("figures", *EQ8_H_JOBS)),
-         "-", "as shown"),
-        (f"the prediction's Euler substeps per 20 ms (C8: {nmpc.substeps}), 10 s", "-",
-         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}" for n in SUBSTEP_JOBS), "-", "as shown"),
-        ("D7, eq. 8's urgency before the pass (`reach_weight = 1`; default 0, off), 10 s", "-",
-         "; ".join(_speed_run(r[n], c[n], _bounds(r[n])) for n in REACH_JOBS), "-", "as shown"),
-        (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m), 10 s", "-",
-         "; ".join(f"`{_walk_command(c[n])}`: {_walk_result(r[n])}; landings {_landings(r[n])}"
-                   for n in ("figures", *HOVER_JOBS)),
-         "-", "as shown"),
-        ("other horizons (default n_p = 10, n_c = 3), 10 s", "n_p = 5, n_c = 3",
-         "; ".join(f"`{c[n]}`: {_walk_result(r[n])}; {_bounds(r[n])}" for n in ("ablation_D4", *HORIZON_JOBS)),
-         "-", "as shown"),
         ("paper push, 400 N m at 1.46 s, adaptive", "survives, next step 0.32 m",
          _after_push(r["push_adaptive"], 1.46), _after_push(r["push_adaptive_ideal"], 1.46),
          f"`{c['push_adaptive']}` (`... --contact ideal`)"),
@@ -450,20 +438,122 @@ def render_results(jobs: dict) -> str:
          "-", "survived: " + ", ".join(f"{m} {n} of {sum(sweep['counts'][m].values())}" for m, n in counts.items())
          + "; largest push survived in any slot: " + ", ".join(f"{m} {backward[m]:+.0f} / {v:+.0f} N m"
                                                              for m, v in forward.items())
-         + " ([docs/robustness.md](docs/robustness.md))", "-", f"`{c['sweep']}`"),
+         + " ([robustness.md](robustness.md))", "-", f"`{c['sweep']}`"),
         ("60 s walk", "-", (_outcome(longw) if longw["fell"] else "no fall")
          + f", {longw['n_steps']} steps, {_f(steady['mean'], '.4f')} +- {_f(steady['std'], '.4f')} m (steady), "
          f"{longw['mean_speed']:.3f} m/s", "-", f"`{c['long_walk']}`"),
-        ("NMPC time per control step (closed loop)", "0.2 s (MATLAB)", _nmpc(walk), _nmpc(ideal),
-         f"`{c['walk']}` (`{c['walk_ideal']}`)"),
     ]
     lines = ["| quantity | paper | biped5, physical contact | biped5, ideal contact | command |", "|---|---|---|---|---|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     paper = r["paper_walk"]
-    lines += ["", f"Generated by `python docs/regenerate.py` ({provenance(jobs)}).", "",
-              f"The paper's 3 s scenario without the push (`{c['paper_walk']}`, the golden run the tests "
+    lines += ["", f"The paper's 3 s scenario without the push (`{c['paper_walk']}`, the golden run the tests "
               f"rerun): {_outcome(paper)}, steps {', '.join(f'{x:.3f}' for x in paper['step_lengths'])} m, "
-              f"{paper['mean_speed']:.3f} m/s."]
+              f"{paper['mean_speed']:.3f} m/s.", "", f"Code and machine: {provenance(jobs)}."]
+    return "\n".join(lines)
+
+
+def _exceeded(s: dict) -> str:
+    """The SPEC bounds a walk exceeded, short: 'held', 'hip_height by 0.44 mm, ...', or 'not
+    checked' for a summary without ``spec_limits`` (a study's)."""
+    from biped5.summary import exceeded_spec_limits
+
+    if "spec_limits" not in s:
+        return "not checked"
+    return ", ".join(exceeded_spec_limits(s)) or "held"
+
+
+def _step_range(steps: list, unit: str) -> str:
+    """'n of min-max' ('1 of x', '0')."""
+    if not steps:
+        return "0"
+    span = f"{steps[0]:.3f}" if len(steps) == 1 else f"{min(steps):.3f}-{max(steps):.3f}"
+    return f"{len(steps)} of {span}{unit}"
+
+
+def _run_cells(s: dict) -> list[str]:
+    """A walk's short cells: outcome, steps, speed, hip, swing foot, landings, swing hip at
+    the torque limit, CoM at the touchdowns, SPEC bounds exceeded."""
+    from biped5.model import JOINT_NAMES
+
+    steps = s["step_lengths"]
+    outcome = f"falls at {s['fall_time']:.2f} s: {s['fall_reason']}" if s["fell"] else "walks"
+    shown = _step_range(steps, "")
+    landing = s["landing_speed_max"]
+    shares = (s.get("torque_at_limit") or {}).get("ssp")
+    at_limit = f"{100 * shares[JOINT_NAMES.index('swing_hip')]:.0f} %" if shares else "-"
+    ends = [x["com"]["end"] for x in s.get("single_supports") or [] if x["end"] is not None]
+    com = f"{min(ends):.3f}-{max(ends):.3f}" if ends else "-"
+    return [outcome, shown, f"{s['mean_speed']:.3f}", f"{s['hip_height_min']:.3f}-{s['hip_height_max']:.3f}",
+            _f(s["swing_height_max"]), "-" if landing is None else f"{landing:.2f}", at_limit, com, _exceeded(s)]
+
+
+RUN_COLUMNS = ("command", "outcome", "steps [m]", "speed [m/s]", "hip [m]", "swing foot max [m]",
+               "landing max [m/s]", "swing hip at limit", "CoM at touchdowns [m]", "SPEC bounds exceeded")
+
+
+def _run_table(title: str, names: tuple[str, ...], jobs: dict) -> list[str]:
+    lines = [f"**{title}**", "", "| " + " | ".join(RUN_COLUMNS) + " |", "|" + "---|" * len(RUN_COLUMNS)]
+    for name in names:
+        cells = [f"`{_walk_command(jobs[name]['command'])}`", *_run_cells(jobs[name]["result"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def render_runs(jobs: dict) -> str:
+    """docs/results.md: every other walk, one row each, grouped by what it varies."""
+    from biped5 import NmpcConfig
+
+    nmpc = NmpcConfig()  # the defaults the titles name
+    groups = [
+        ("Speed commands (adaptive, 10 s; default 0.3 m/s)", ("figures", *SPEED_JOBS)),
+        (f"Fixed step, the baseline (L_fix {nmpc.fixed_step_length:g} m, 10 s)", ("walk_fixed", *FIXED_SPEED_JOBS)),
+        (f"Eq. 8's h, the paper's step-length knob (default {nmpc.weight_h:g}, 10 s)", ("figures", *EQ8_H_JOBS)),
+        (f"Euler substeps of the prediction per 20 ms (C8, default {nmpc.substeps}, 10 s)", ("figures", *SUBSTEP_JOBS)),
+        ("D7, eq. 8's urgency before the pass (`reach_weight = 1`; default 0, off; 10 s)", tuple(REACH_JOBS)),
+        (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m; 10 s)",
+         ("figures", *HOVER_JOBS)),
+        (f"Horizons (default n_p = {nmpc.n_p}, n_c = {nmpc.n_c}; the paper's n_p = 5, n_c = 3 first; 10 s)",
+         ("ablation_D4", *HORIZON_JOBS)),
+        ("Pushes on joint 1 (0.2 s long)", ("push_100", "push_back_100", "push_adaptive", "push_fixed")),
+    ]
+    lines = []
+    for title, names in groups:
+        lines += _run_table(title, names, jobs)
+    return "\n".join(lines).rstrip("\n")
+
+
+#: The README's rows: a label, the job.
+SUMMARY_ROWS = (
+    ("the paper's scenario without the push, 3 s", "paper_walk"),
+    ("default walk, 20 s", "walk"),
+    ("ideal contact (the paper's pinned ankles), 10 s", "walk_ideal"),
+    ("fixed step (the paper's baseline), 10 s", "walk_fixed"),
+    ("the paper's horizon n_p = 5, 10 s", "ablation_D4"),
+    ("speed command 0.15 m/s, 10 s", "speed_0.15"),
+    ("speed command 0.2 m/s, 10 s", "speed_0.2"),
+    ("speed command 0.4 m/s, 10 s", "speed_0.4"),
+    ("speed command 0.45 m/s, 10 s", "speed_0.45"),
+    ("100 N m push at 1.46 s, 10 s", "push_100"),
+    ("the paper's 400 N m push, adaptive", "push_adaptive"),
+    ("the paper's 400 N m push, fixed step", "push_fixed"),
+    ("60 s walk", "long_walk"),
+)
+
+
+def render_summary(jobs: dict) -> str:
+    """The README's table: one row per key walk, short cells."""
+    lines = ["| run | command | steps | speed [m/s] | SPEC bounds exceeded | falls |", "|---|---|---|---|---|---|"]
+    for label, name in SUMMARY_ROWS:
+        s = jobs[name]["result"]
+        shown = _step_range(s["step_lengths"], " m")
+        falls = f"at {s['fall_time']:.2f} s: {s['fall_reason']}" if s["fell"] else "no"
+        lines.append(f"| {label} | `{jobs[name]['command']}` | {shown} | {s['mean_speed']:.3f} | {_exceeded(s)} | {falls} |")
+    sweep, walk = jobs["sweep"], jobs["walk"]["result"]
+    counts = sweep["result"]["counts"]
+    lines += ["", f"Push envelope (`{sweep['command']}`): survived "
+              + ", ".join(f"{m} {c['survived']} of {sum(c.values())}" for m, c in counts.items())
+              + f" pushes. NMPC time per control step of the 20 s walk: median {walk['nmpc_ms']['median']:.1f} ms, "
+              f"p95 {walk['nmpc_ms']['p95']:.0f} ms."]
     return "\n".join(lines)
 
 
@@ -607,10 +697,10 @@ ABLATIONS = (  # job, what is switched off, the run it is compared with
     ("ablation_D5", "D5 off at 0.2 m/s: `w3_dsp = 100`", "speed_0.2"),
     ("ablation_C31", "C31 off at 0.2 m/s: `liftoff_warm_start = false`", "speed_0.2"),
     ("ablation_D6", "D6 off at 0.4 m/s: `stance_force_min = 20`", "speed_0.4"),
-    ("ablation_C32", "C32 off under a 100 N m push at 1.46 s: `push_margin = 0`", "push_100"),
-    ("ablation_C39", "C39 off at 0.15 m/s: `push_margin_price = 0` (the full margin always)", "speed_0.15"),
-    ("ablation_C32_moves", "C32 under the first move only, -100 N m push at 1.294 s (early in the single support): "
-                           "`push_margin_every_move = false`", "push_back_100"),
+    ("ablation_C32", "C32 off, 100 N m push at 1.46 s: `push_margin = 0`", "push_100"),
+    ("ablation_C39", "C39 off at 0.15 m/s: `push_margin_price = 0`", "speed_0.15"),
+    ("ablation_C32_moves", "C32 on the first move only, -100 N m push at 1.294 s: `push_margin_every_move = false`",
+     "push_back_100"),
 )
 
 
@@ -629,8 +719,276 @@ def render_ablations(jobs: dict) -> str:
     return "\n".join(lines)
 
 
-RENDERERS = {"results": render_results, "benchmarks": render_benchmarks, "robustness": render_robustness,
-             "ablations": render_ablations}
+# ---------------------------------------------------------- the manual's reference tables
+#: docs/usage.md's settings: "table.key" -> what it is, with its unit (a key not here is
+#: listed with a pointer to its dataclass's docstring; the defaults come from the code).
+SETTINGS = {
+    "duration": "simulated time [s]",
+    "push_torque": "push on joint 1, the stance ankle [N m]; 0: none (SPEC section 4: 400)",
+    "push_start": "push onset [s] (paper: 1.46)",
+    "push_duration": "push length [s] (paper: 0.2)",
+    "hip_x": "initial double support at rest: the hip's x from the front ankle [m]",
+    "hip_height": "initial hip height [m]",
+    "feet_apart": "initial distance from the rear to the front ankle [m] (choice C14)",
+    "urdf": "robot file; not set: the packaged `models/urdf/biped5.urdf` (a relative path is taken from the TOML's folder)",
+    "nmpc.dt": "control period Delta t [s]; each torque is held over it (zero-order hold)",
+    "nmpc.n_p": "prediction horizon n_p [control periods] (paper: 5; deviation D4)",
+    "nmpc.n_c": "control horizon n_c [moves]; the last move is held to the horizon's end",
+    "nmpc.substeps": "semi-implicit Euler substeps per control period in the prediction (choice C8)",
+    "nmpc.desired_speed": "commanded CoM speed xd^d [m/s], in (0, 1]",
+    "nmpc.mode": "`\"adaptive\"` (eq. 8's weight on the landing) or `\"fixed\"` (the paper's fixed-step baseline, C16)",
+    "nmpc.fixed_step_length": "L_fix, the fixed mode's step [m]",
+    "nmpc.fixed_w22_com_x": "fixed mode: its constant w22 is eq. 8 at this CoM position ahead of the stance ankle [m] (C16)",
+    "nmpc.max_step_length": "single support: the swing ankle at most this far ahead of the stance ankle [m] (D3)",
+    "nmpc.w1_dsp": "eq. 6, torque weight [1/(N m)^2]",
+    "nmpc.w2_dsp": "eq. 6, CoM position weight [1/m]",
+    "nmpc.w3_dsp": "eq. 6, CoM speed weight [s/m] (paper: 100; D5)",
+    "nmpc.w11": "eq. 7, V = 1 (swing ankle behind the stance ankle), torque weight [1/(N m)^2]",
+    "nmpc.w21": "eq. 7, V = 1, swing height weight [1/m]; negative rewards height (paper: 0; D1)",
+    "nmpc.w31": "eq. 7, V = 1, CoM speed weight [s/m]",
+    "nmpc.w12": "eq. 7, V = 2 (swing ankle passed), torque weight [1/(N m)^2]; w22 is eq. 8",
+    "nmpc.w32": "eq. 7, V = 2, CoM speed weight [s/m]",
+    "nmpc.reach_weight": "D7 (an option): in V = 1, this times w22 on the swing ankle's distance behind the stance ankle [-]; 0: off",
+    "nmpc.weight_h": "eq. 8's h [-]",
+    "nmpc.weight_s": "eq. 8's s [m]",
+    "nmpc.torso_limit": "torso angle bound [rad] (SPEC constraint 1: 3 deg)",
+    "nmpc.knee_min": "least knee flexion [rad] (constraint 1)",
+    "nmpc.knee_max": "largest knee flexion [rad] (constraint 1)",
+    "nmpc.hip_min": "least hip height [m] (constraint 3)",
+    "nmpc.hip_max": "largest hip height [m] (constraint 3)",
+    "nmpc.swing_height_max": "h_m, the swing ankle's largest height [m] (constraints 5, 6)",
+    "nmpc.torque_limit": "joint torque bound [N m] (constraint 8)",
+    "nmpc.constraint_penalty": "mu, the exact l1 penalty's price of one unit of constraint violation [-] (C10)",
+    "nmpc.rear_force_min": "least normal force on every foot in contact [N] (D2)",
+    "nmpc.stance_force_min": "least normal force on the stance foot (SSP) and the front foot (DSP) [N] (D6)",
+    "nmpc.friction_margin": "the predicted friction ratio stays below mu minus this [-] (C22)",
+    "nmpc.cop_margin": "the predicted CoP stays this far inside the sole [m] (C22)",
+    "nmpc.push_margin": "D: the held torque keeps the feet in their cones under an unforeseen +-D on joint 1 [N m]; 0: off (C32)",
+    "nmpc.push_margin_every_move": "C32's rows under every move of the plan; false: under the first move only",
+    "nmpc.push_margin_price": "C39: price of giving up push margin in a slow double support [cost per N m]; 0: the full margin always",
+    "nmpc.push_margin_relaxed": "C39: the relaxed margin's fraction of `push_margin` [-], in [0, 1)",
+    "nmpc.estimate_push": "hold the push observer's estimate in the prediction (C33; it is logged either way)",
+    "nmpc.landing_speed_max": "C23: largest swing-ankle speed component at the ground [m/s]",
+    "nmpc.landing_speed_slope": "C23: the landing speed bound grows by this per m of height [1/s]",
+    "nmpc.approach_slope": "C23: the approach direction rows' growth with height [1/s]",
+    "nmpc.touchdown_speed_min": "C23: least descent speed at the ground in V = 2 [m/s] (no hovering)",
+    "nmpc.touchdown_height": "C23: the no-hover row's band, from the ground up [m]",
+    "nmpc.predict_touchdown": "from single support the horizon crosses a predicted touchdown (C24)",
+    "nmpc.liftoff_warm_start": "at a lift-off, start from the DSP plan plus the rear foot's reaction as torques (C31)",
+    "nmpc.position_smoothing": "eps of the smoothed position |.| of eq. 6 [m] (C20)",
+    "nmpc.speed_smoothing": "eps of the smoothed speed |.| of eqs. 6-7 [m/s] (C20)",
+    "nmpc.swing_height_backoff": "the predicted swing height is held this far below h_m [m] (C17)",
+    "nmpc.torso_backoff": "the predicted torso angle is held this far inside its bound [rad]",
+    "nmpc.kernel": "`\"compiled\"` (C++ substep loop, C36) or `\"python\"` (its reference)",
+    "nmpc.post_touchdown_move": "after a predicted touchdown the torques get five decision variables of their own (C37)",
+    "nmpc.post_touchdown_torque_limit": "rows hold the post-touchdown knee and hip torques within `torque_limit` (C37)",
+    "nmpc.liftoff_offset": "dx: eq. 6's CoM target ahead of the stance ankle [m]",
+    "nmpc.friction_coefficient": "mu the controller plans with [-]",
+    "nmpc.impact_duration": "tau the controller assumes for an impact [s] (C25)",
+    "sqp.max_iterations": "SQP iterations per solve, at most",
+    "sqp.rti": "real-time iteration: one QP, full step, no line search (use with `max_iterations = 1`)",
+    "sqp.tolerance": "stop when the QP's predicted merit decrease is below tolerance (1 + |merit|) [-]",
+    "sqp.step_tolerance": "or when the accepted step is below this [N m]",
+    "sqp.proximal": "rho, the proximal weight on the step [1/(N m)^2]",
+    "sqp.trust_radius": "largest change of each torque per iteration [N m]",
+    "sqp.qp_eps_abs": "ProxQP's absolute tolerance, in the QP's scaled units (torques in 100 N m) [-] (C13)",
+    "sqp.armijo": "the line search's sufficient-decrease fraction [-]",
+    "sqp.qp_backend": "QP backend: `\"proxqp\"` (always installed), or `\"daqp\"`, `\"piqp\"` with `pip install \".[bench]\"`",
+    "sqp.working_rows": "constraint rows in each QP's working set (C18); not set: every row",
+    "sqp.full_step_derivatives": "evaluate the full step with derivatives while full steps are accepted (C38)",
+    "plant.step": "RK4 step [s]; the plant samples (and the log records) at 1/step",
+    "plant.liftoff_offset": "dx: the rear foot lifts off when x_CoM >= x_b + dx [m] (SPEC section 2); eq. 6's CoM target too",
+    "plant.event_tolerance": "impact and lift-off times located to this [s]",
+    "plant.fall_margin": "a fall when the CoM is this far outside the support area [m] (ideal contact's criterion)",
+    "plant.fall_hip_height": "a fall when the hip drops below this [m]",
+    "plant.end_dsp_on_pull": "end the double support when the rear foot would pull (always so in the physical mode)",
+    "plant.baumgarte.alpha": "DSP drift control, Baumgarte's alpha [1/s] (C4)",
+    "plant.baumgarte.beta": "DSP drift control, Baumgarte's beta [1/s] (C4)",
+    "plant.contact": "`\"physical\"` (a reaction outside a foot's wrench cone is a fall) or `\"ideal\"` (pinned ankles)",
+    "plant.friction_coefficient": "mu of the ground [-], which the controller plans with too (`--mu`)",
+    "plant.foot_length": "F_L, heel (at the ankle) to toe [m]: the support area and the CoP range",
+    "plant.stall_time": "no forward progress for this long is a fall, `stalled` [s]; inf: never",
+    "plant.impact_duration": "tau, how long an impact lasts [s]: the old stance foot keeps its load over it (C25)",
+}
+
+
+def _default_text(value) -> str:
+    """A default as a TOML value, floats to 6 digits."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, float):
+        text = format(value, ".6g")
+        return text if any(c in text for c in ".ein") else text + ".0"  # a float stays a float
+    return str(value)
+
+
+def _cell(text: str) -> str:
+    """Text for a markdown table cell (a '|' would end the cell)."""
+    return text.replace("|", "\\|")
+
+
+def _settings_rows(obj, prefix: str, owner: str, nested_tables: bool = True) -> list[tuple[str, str, str]]:
+    """(key, default, meaning) of a config dataclass, its nested dataclasses' keys after its
+    own (or none: ``nested_tables`` False)."""
+    rows, nested = [], []
+    for field in dataclasses.fields(obj):
+        value = getattr(obj, field.name)
+        if dataclasses.is_dataclass(value):
+            if nested_tables:
+                nested.append((field.name, value))
+            continue
+        key = f"{prefix}{field.name}"
+        meaning = _cell(SETTINGS.get(key, f"see the `{owner}` docstring"))
+        rows.append((key, "not set" if value is None else f"`{_default_text(value)}`", meaning))
+    for name, value in nested:
+        rows += _settings_rows(value, f"{prefix}{name}.", type(value).__name__)
+    return rows
+
+
+def render_settings(jobs: dict) -> str:
+    """docs/usage.md: every key of a config file, its default (the code's) and meaning."""
+    from biped5 import WalkConfig
+
+    config = WalkConfig()
+    tables = [("top level", "WalkConfig", config, ""), ("[nmpc]", "NmpcConfig", config.nmpc, "nmpc."),
+              ("[sqp]", "SqpSettings", config.sqp, "sqp."), ("[plant]", "PlantConfig", config.plant, "plant.")]
+    lines = []
+    for title, owner, obj, prefix in tables:
+        rows = _settings_rows(obj, prefix, owner, nested_tables=bool(prefix))
+        lines += [f"**{title}** (`{owner}`, `biped5/{_module_of(obj)}.py`)", "", "| key | default | meaning |",
+                  "|---|---|---|"]
+        lines += [f"| `{key.removeprefix(prefix)}` | {default} | {meaning} |" for key, default, meaning in rows]
+        lines.append("")
+    return "\n".join(lines).rstrip("\n")
+
+
+def _module_of(obj) -> str:
+    return type(obj).__module__.rsplit(".", 1)[-1]
+
+
+#: docs/usage.md's summary keys, in the order shown (a key a summary has and this lacks is
+#: listed last, with a pointer to ``scenario.summarize``).
+SUMMARY_KEYS = {
+    "fell": "whether the run ended in a fall",
+    "fall_time": "when [s] (null if none)",
+    "fall_reason": "why: a contact condition (`stance foot lifts`, `foot tips over the toe`, ... docs/contact.md), "
+                   "`stalled`, the CoM outside the support area, the hip too low",
+    "interrupted": "stopped by Ctrl-C or an error: the summary covers what was simulated",
+    "stop_time": "time of the last sample [s]",
+    "duration": "simulated time covered [s]",
+    "step_lengths": "every step, L = x_b(after) - x_b(before) [m]",
+    "step_times": "the impact time of each step [s]",
+    "single_supports": "per single support: `start`, `passed` (the swing ankle reaches the stance ankle: V = 1 -> 2), "
+                       "`end` [s]; `com` at each, from the stance ankle [m]; `swing_behind`, `swing_height_at_pass`, "
+                       "`swing_height_max` [m]",
+    "mean_speed": "CoM x travelled over the duration [m/s]",
+    "max_abs_torque": "largest |torque| applied [N m]",
+    "torque_at_limit": "`{ssp, dsp}`: per joint (stance ankle, stance knee, stance hip, swing hip, swing knee), the "
+                       "share of that phase's samples at the torque limit [-]",
+    "spec_limits": "per SPEC section 3 bound (torso, knee, com_speed, hip_height, com_support_margin, swing_height, "
+                   "torque): `bound`, `range` reached over every 1 ms sample, `excess`, `non_finite` (SI units; C40)",
+    "spec_limits_held": "every bound of `spec_limits` within 1e-4 of its unit, no non-finite sample",
+    "hip_height_min": "least hip height [m]",
+    "hip_height_max": "largest hip height [m]",
+    "torso_angle_min": "least torso angle [rad]",
+    "torso_angle_max": "largest torso angle [rad]",
+    "swing_height_max": "largest swing-ankle height in single support [m]",
+    "swing_height_min": "least swing-ankle height in single support [m] (negative: through the floor)",
+    "com_support_margin_min": "least signed distance of the CoM inside the support area [m]",
+    "dsp_constraint_error_max": "largest |Phi| of the rear-foot constraint in double support [m]",
+    "nmpc_ms": "NMPC wall time per control step: `median`, `p95`, `max` [ms]",
+    "nmpc_solves": "control steps solved",
+    "nmpc_status_counts": "solves by status: `converged`, `iteration_cap`, `failed`",
+    "qp_failures": "failed solves (the shifted previous plan was applied)",
+    "max_constraint_violation": "largest constraint violation of an applied plan (in the rows' units)",
+    "relaxed_push_margin_steps": "control steps whose applied plan held the relaxed push margin (C39)",
+    "contact": "the plant's contact model",
+    "normal_force_min": "`{stance, rear}`: least normal force of that foot in contact [N]",
+    "friction_ratio_max": "largest |Ft|/Fn of either foot [-] (loaded samples only: the 1 % rule, docs/contact.md)",
+    "friction_ratio_max_by_foot": "`{stance, rear}`: the same per foot [-]",
+    "cop_margin_min": "least distance of the stance foot's CoP inside the sole [m]",
+    "cop_margin_min_by_foot": "`{stance}`: the same [m]",
+    "landing_speed_max": "largest swing-ankle speed at an impact [m/s]",
+    "impact_friction_ratio_max": "largest |P_x|/P_z of a landing impulse [-]",
+    "impacts_to_ssp": "impacts that went straight to single support (rule (b), docs/contact.md)",
+    "versions": "biped5, pin, proxsuite and numpy versions of the run",
+    "platform": "the CPU and the numeric kernels the run used (C35)",
+}
+
+
+def render_summary_keys(jobs: dict) -> str:
+    """docs/usage.md: the keys of a walk's summary, as the paper walk's summary has them."""
+    keys = list(jobs["paper_walk"]["result"])
+    shown = [k for k in SUMMARY_KEYS if k in keys] + sorted(k for k in keys if k not in SUMMARY_KEYS)
+    lines = ["| key | meaning |", "|---|---|"]
+    lines += [f"| `{k}` | {_cell(SUMMARY_KEYS.get(k, 'see `summarize`'))} |" for k in shown]
+    return "\n".join(lines)
+
+
+#: docs/usage.md's log arrays (the units of ``biped5/log.py``).
+LOG_ARRAYS = {
+    "t": "time [s]",
+    "phase": "0 DSP, 1 SSP",
+    "stance_leg": "0: leg A is the stance leg, 1: leg B (physical legs keep their identity across relabellings)",
+    "q": "joint angles q1..q5 [rad] (SPEC section 1)",
+    "v": "joint velocities [rad/s]",
+    "torque": "the controller's torque held on each joint [N m]",
+    "disturbance": "external generalized torque T_ext [N m]",
+    "stance_ankle_x": "x_b [m]",
+    "points": "stance ankle, stance knee, hip, torso top, swing knee, swing ankle, world (x, height) [m]",
+    "com": "centre of mass [m]",
+    "com_velocity": "[m/s]",
+    "stance_force": "ground reaction on the stance foot (x, vertical) [N]",
+    "stance_cop_x": "the stance foot's centre of pressure [m]",
+    "rear_force": "ground reaction on the rear foot in DSP, 0 in SSP [N]",
+    "support_min": "support area's rear edge [m]",
+    "support_max": "support area's front edge [m]",
+    "support_margin": "signed distance of the CoM x to the nearest edge [m]",
+    "constraint_error": "|Phi| of the DSP rear-foot constraint, 0 in SSP [m]",
+    "event_time": "[s]",
+    "event_kind": "`liftoff`, `impact`, `push_start`, `push_end`, `fall`",
+    "impact_time": "[s]",
+    "impact_rule": "`dsp`: both feet stay (rule (a)); `ssp`: straight to single support (b)",
+    "impact_landing_speed": "|swing ankle velocity| just before [m/s]",
+    "impact_landing_velocity": "swing ankle velocity just before (x, vertical) [m/s]",
+    "impact_landing_impulse": "ground impulse on the landing foot (x, vertical) [N s]",
+    "impact_friction_ratio": "|P_x| / P_z of the landing impulse [-]",
+    "impact_rear_impulse": "ground impulse on the old stance foot [N s] (0 for `ssp`)",
+    "impact_rear_velocity": "old stance ankle velocity just after [m/s] (0 for `dsp`)",
+    "nmpc_time": "control instant [s]",
+    "nmpc_phase": "0 DSP, 1 SSP",
+    "nmpc_status": "0 converged, 1 iteration cap, 2 failed (the shifted previous plan applied)",
+    "nmpc_iterations": "SQP iterations",
+    "nmpc_cost": "cost of the applied plan",
+    "nmpc_violation": "largest constraint violation of the applied plan",
+    "nmpc_ms": "wall time of the solve [ms]",
+    "nmpc_push_estimate": "the push observer's torque on joint 1 [N m] (C33)",
+    "nmpc_push_margin": "the push margin the applied plan holds [N m] (C39)",
+}
+
+
+def render_log_arrays(jobs: dict) -> str:
+    """docs/usage.md: the arrays of a walk log (``biped5.log``), one row per sample, event,
+    impact or control step."""
+    from biped5 import log
+
+    groups = [("sample", {k: shape for k, (shape, _) in log.SAMPLE_FIELDS.items()}),
+              ("event", {k: () for k in log.EVENT_FIELDS}),
+              ("impact", {k: shape for k, (shape, _) in log.IMPACT_FIELDS.items()}),
+              ("control step", {k: () for k in log.NMPC_FIELDS})]
+    lines = ["| array | one row per | shape of a row | meaning |", "|---|---|---|---|"]
+    for per, fields in groups:
+        for name, shape in fields.items():
+            lines.append(f"| `{name}` | {per} | {'x'.join(map(str, shape)) or '-'} | "
+                         f"{_cell(LOG_ARRAYS.get(name, 'see `biped5/log.py`'))} |")
+    return "\n".join(lines)
+
+
+RENDERERS = {"summary": render_summary, "results": render_results, "runs": render_runs,
+             "benchmarks": render_benchmarks, "robustness": render_robustness, "ablations": render_ablations,
+             "settings": render_settings, "summary_keys": render_summary_keys, "log_arrays": render_log_arrays}
 
 
 def block_pattern(name: str) -> re.Pattern:

@@ -1,11 +1,16 @@
 """The docs' numbers come from docs/regenerate.py (issue #12): the marked blocks of the
-README and of docs/robustness.md are exactly the rendering of docs/results.json, and the
-golden paper walk stored there is what the code walks today."""
+README and of docs/ are exactly the rendering of docs/results.json (and of the code's
+defaults), and the golden paper walk stored there is what the code walks today. And the
+README reads in two minutes, the manual holds no lab notes, and its links resolve (issue 31).
+"""
 
 from __future__ import annotations
 
+import ast
+import importlib
 import importlib.util
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -77,3 +82,112 @@ def test_the_golden_paper_walk_is_what_the_code_walks(results):
     assert summary["step_lengths"] == pytest.approx(golden["step_lengths"], abs=1e-3)
     assert summary["mean_speed"] == pytest.approx(golden["mean_speed"], abs=1e-3)
     assert summary["normal_force_min"]["stance"] == pytest.approx(golden["normal_force_min"]["stance"], abs=1.0)
+
+
+# ------------------------------------------------------------------ the docs as a manual
+README = ROOT / "README.md"
+#: The two commands a new user needs (the README's first lines show them as they are).
+COMMANDS = (
+    "python3 -m venv .venv && .venv/bin/pip install . && .venv/bin/biped5 walk --record out/walk.html "
+    "--plots out/figs --summary-json out/summary.json --log out/walk.npz",
+    'python3 -m venv .venv && .venv/bin/pip install ".[test]" && .venv/bin/python -m pytest -q',
+)
+NOTES = ROOT / "docs" / "notes"
+LAB_WORDS = ("session", "throw-away")
+GENERATED = re.compile(r"<!-- generated: (\w+) [^>]*-->\n.*?<!-- end generated: \1 -->", re.S)
+
+
+def markdown_files(notes: bool = True) -> list[Path]:
+    """README.md and every markdown file under docs/ (without docs/notes/ unless ``notes``)."""
+    files = [README, *sorted((ROOT / "docs").rglob("*.md"))]
+    return [f for f in files if notes or NOTES not in f.parents]
+
+
+def table_cells(line: str) -> list[str]:
+    """The cells of a markdown table row (an escaped \\| stays inside its cell)."""
+    return [cell.strip() for cell in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
+
+
+def test_the_readme_fits_on_two_screens():
+    lines = README.read_text().splitlines()
+    assert len(lines) <= 150, f"README.md has {len(lines)} lines (at most 150)"
+    for number, line in enumerate(lines, 1):
+        assert len(line) <= 300, f"README.md line {number} has {len(line)} characters (at most 300)"
+        if line.startswith("|"):
+            for cell in table_cells(line):
+                assert len(cell) <= 300, f"README.md line {number}: a table cell of {len(cell)} characters"
+
+
+def test_the_readme_shows_the_two_commands_first():
+    first = README.read_text().splitlines()[:20]
+    for command in COMMANDS:
+        assert command in first, f"the README's first 20 lines lack: {command}"
+
+
+def test_the_model_choices_are_one_line_each():
+    text = GENERATED.sub("", (ROOT / "docs" / "model_choices.md").read_text())
+    for line in text.splitlines():
+        if line.startswith("| C") or line.startswith("| D"):
+            assert len(line) <= 300, f"docs/model_choices.md: {line[:12]}... has {len(line)} characters"
+
+
+def test_no_lab_notes_outside_docs_notes():
+    """The manual and the README hold no history: grep -ril session / throw-away finds
+    nothing in README.md or docs/ outside docs/notes/ (the renderer's wording included)."""
+    files = [README, *(f for f in (ROOT / "docs").rglob("*") if f.is_file() and NOTES not in f.parents
+                       and f.suffix not in (".png",))]
+    for path in files:
+        text = path.read_bytes().decode("utf-8", errors="replace").lower()
+        for word in LAB_WORDS:
+            assert word not in text, f"{path.relative_to(ROOT)} says '{word}': lab notes go to docs/notes/"
+
+
+LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
+
+
+def relative_links(path: Path) -> list[str]:
+    """The relative link targets of a markdown file (no web links, no code spans or blocks)."""
+    text = re.sub(r"```.*?```", "", path.read_text(), flags=re.S)
+    text = re.sub(r"`[^`\n]*`", "", text)
+    return [t for t in LINK.findall(text) if not re.match(r"[a-z]+:", t) and not t.startswith("#")]
+
+
+def test_the_links_between_docs_resolve():
+    for path in markdown_files():
+        for target in relative_links(path):
+            resolved = (path.parent / target.split("#")[0]).resolve()
+            assert resolved.exists(), f"{path.relative_to(ROOT)} links to {target}, which does not exist"
+
+
+def test_only_the_docs_index_links_into_the_lab_notes():
+    index = ROOT / "docs" / "README.md"
+    for path in markdown_files(notes=False):
+        if path == index:
+            continue
+        for target in relative_links(path):
+            resolved = (path.parent / target.split("#")[0]).resolve()
+            assert NOTES != resolved and NOTES not in resolved.parents, (
+                f"{path.relative_to(ROOT)} links to the lab notes ({target}): the manual must not rest on them")
+
+
+def test_every_generated_block_is_rendered(regenerate):
+    """A marked block that no DOCUMENTS entry names would never be filled."""
+    for path in markdown_files(notes=False):
+        names = set(re.findall(r"<!-- generated: (\w+) ", path.read_text()))
+        shown = str(path.relative_to(ROOT))
+        assert names <= set(regenerate.DOCUMENTS.get(shown, ())), f"{shown}: blocks {names} not all in DOCUMENTS"
+
+
+def test_the_readme_quickstart_names_what_biped5_has():
+    """The Python quickstart compiles, and every biped5 name it uses exists (running it is a
+    walk: the notebooks and tests/test_walk.py run those)."""
+    text = README.read_text()
+    code = re.search(r"## Quickstart \(Python\)\n\n```python\n(.*?)```", text, re.S).group(1)
+    tree = ast.parse(code)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module.startswith("biped5"):
+            module = importlib.import_module(node.module)
+            for alias in node.names:
+                assert hasattr(module, alias.name), f"{node.module} has no {alias.name}"
+        elif isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "biped5":
+            assert hasattr(biped5, node.attr), f"biped5 has no {node.attr}"
