@@ -1,6 +1,6 @@
 """Closed-form kinematics of a planar chain of parallel revolute joints, vectorised over
 many states at once (the horizon kernel's outputs; ``Biped.kinematics`` on Pinocchio is
-the reference the tests hold it to, to ~1e-15).
+the reference the tests hold it to, to round-off: tests/test_chain.py).
 
 Every joint of the chain turns about +y and every joint placement is a pure translation
 in the x-z plane, so the absolute angle of link k is theta_k = q_1 + ... + q_k and a point

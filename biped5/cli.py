@@ -154,7 +154,7 @@ def _warn_versions(args, config) -> None:
         print(f"biped5: note: the log was made with {logged}, this run uses {now}: the walk may differ",
               file=sys.stderr)
     made_on, here = meta.get("platform"), numeric_platform()
-    if isinstance(made_on, dict):  # (logs before session 9 record none: no note)
+    if isinstance(made_on, dict):  # (logs made before the platform was recorded have none: no note)
         differs = [f"{key} {made_on.get(key)!r} there, {here[key]!r} here" for key in KERNEL_KEYS
                    if made_on.get(key) != here[key]]
         if differs:

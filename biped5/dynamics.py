@@ -77,7 +77,7 @@ class _RearFootConstraint:
 
     A 3-D point contact on a planar chain: its lateral row is identically zero, which
     Pinocchio's proximal Cholesky (mu = 1e-8, a few iterations) handles exactly (the result
-    equals the reduced 2-row KKT system to ~1e-13, tested). Baumgarte's law
+    equals the reduced 2-row KKT system to round-off: tests/test_dynamics.py). Baumgarte's law
     Phi'' + 2 alpha Phi' + beta^2 Phi = 0 is Pinocchio's corrector with Kd = 2 alpha,
     Kp = beta^2.
     """
@@ -119,8 +119,8 @@ def _rear_foot_constraint(biped: Biped, baumgarte: Baumgarte) -> _RearFootConstr
     return contact
 
 
-#: Rows x, vertical of a 3-D contact quantity (a slice: fancy indexing of Pinocchio's
-#: arrays costs several microseconds each, and the rollout does it every substep).
+#: Rows x, vertical of a 3-D contact quantity (a slice, a view: fancy indexing of Pinocchio's
+#: arrays copies them, and the rollout does it every substep).
 _XZ = slice(0, 3, 2)
 
 
@@ -303,7 +303,7 @@ class ImpactMap:
     impulse_dv: np.ndarray | None = None
 
 
-_IMPULSE_SETTINGS = pin.ProximalSettings(1e-14, 1e-12, 1)  # mu: exact to ~1e-11 (tested)
+_IMPULSE_SETTINGS = pin.ProximalSettings(1e-14, 1e-12, 1)  # mu: exact to the tests' tolerance
 
 
 def impact_map(biped: Biped, q, v, derivatives: bool = False) -> ImpactMap:

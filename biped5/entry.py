@@ -1,5 +1,5 @@
 """The ``biped5`` command's entry point: imports the command line (and with it Pinocchio,
-~0.4 s) inside the Ctrl-C handler, so an interrupt during start-up is one line and exit
+slow to load) inside the Ctrl-C handler, so an interrupt during start-up is one line and exit
 130 like one during a run (``cli.main``), never a traceback."""
 
 import sys

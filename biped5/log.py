@@ -160,7 +160,7 @@ class WalkLog:
         where the instant is); ``swing_behind`` the swing ankle's x from the stance ankle at
         the start [m] (negative: behind); ``swing_height_at_pass`` and ``swing_height_max``
         [m] (world heights of the swing ankle). What sets the step length is read off
-        these (docs/gait_traces.md).
+        these.
         """
         t, ssp = self.t, self.phase == Phase.SSP
         stance_x = self.points[:, POINT_NAMES.index("stance_ankle"), 0]

@@ -5,10 +5,9 @@ A walk is a chaotic closed loop: a difference in the last bit of one matrix prod
 into another gait within seconds. Pinocchio and ProxSuite (its portable build, choice C19)
 run the same machine code on every x86-64 CPU, but numpy picks its SIMD loops (AVX2,
 AVX-512) and OpenBLAS its matrix kernels (Haswell, SkylakeX, ...) from the CPU at import.
-So the same code and versions walked differently on two machines (measured: ``biped5 walk
---duration 10 --speed 0.45 --push-margin 0`` walked 10 s on session 7's machine and falls
-at 1.24 s on an AVX2-only AMD EPYC; here, OpenBLAS's Sandybridge kernels instead of its
-Haswell ones change the 3 s walk's steps in the sixth decimal).
+So the same code and versions can walk differently on two machines: other kernels round
+other last bits, which move the steps and can turn a walk into a fall (choice C35 in
+docs/model_choices.md).
 
 ``pin_kernels`` (called by ``import biped5``, before biped5 imports numpy) asks both for
 the x86-64-v3 level (AVX2, FMA and the rest of that level) that every such CPU of the last

@@ -47,10 +47,10 @@ class DaqpBackend:
     """DAQP (dual active set), one ``daqp.Model`` per QP size, reused.
 
     DAQP wants a well-conditioned positive definite H. The SQP's elastic QPs have one
-    eigenvalue of 1e-6 (the slack's weight), on which plain DAQP cycles (exit -2 on 7 of
-    206 recorded QPs); with ``eps_prox`` > 0 it solves a short sequence of proximal
-    problems instead, which never failed there but leaves a stationarity residual of
-    ~eps_prox. So a solve runs plain DAQP (``eps_prox``, default 0) and, if that fails,
+    eigenvalue of 1e-6 (the slack's weight), on which plain DAQP can cycle (exit -2);
+    with ``eps_prox`` > 0 it solves a short sequence of proximal problems instead, which
+    avoids that but leaves a stationarity residual of ~eps_prox (``biped5 bench --qp daqp``
+    counts the failures). So a solve runs plain DAQP (``eps_prox``, default 0) and, if that fails,
     once more on a second Model with ``fallback_eps_prox``.
 
     Args:
@@ -114,8 +114,9 @@ class PiqpBackend:
     updated (an interior-point method does not warm-start; ``warm_start`` is ignored).
 
     PIQP also stops on the duality gap, by default at 1e-8: on the SQP's QPs, whose cost
-    is flat in some torque directions, that left one elastic QP 0.058 N m from ProxQP
-    (objective 3e-9 above its optimum); a gap of eps_abs / 100 brings it to 2e-4 N m.
+    is flat in some torque directions, a small gap in the objective can still leave the
+    torques visibly off ProxQP's answer, so the gap here defaults to eps_abs / 100
+    (``biped5 bench --qp piqp`` reports the torque difference).
 
     Args:
         n, n_in: variables, inequality rows. eps_abs: PIQP's absolute tolerance on the

@@ -7,8 +7,9 @@ rows (the l-infinity penalty):
     min_{U, t}  f(U) + mu t   s.t.  c(U) <= t,  t >= 0,  |U| <= torque_limit.
 
 Where the constraints can be met, the l1 penalty of the SQP and this one share their
-minimiser (both are exact); SLSQP is given this form because with one slack per row
-(~300 variables) it stopped on "Positive directional derivative for linesearch".
+minimiser (both are exact); SLSQP is given this form because with one slack per row (a
+variable per constraint row) its line search fails ("Positive directional derivative for
+linesearch").
 
 with the analytical derivatives of ``HorizonProblem.evaluate``. The number of rows depends
 on U (a predicted touchdown changes which phase each sample is in), so the rows are padded

@@ -29,7 +29,7 @@ def _percentiles(values: np.ndarray) -> dict:
 
 
 def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
-    """The figures of a run (issue #3's summary keys); units in the key docs of the README."""
+    """The figures of a run (issue #3's summary keys); units in docs/usage.md (Outputs)."""
     a = log.arrays
     run = {"fell": bool(log.meta.get("fell", False)), "fall_time": log.meta.get("fall_time"),
            "fall_reason": log.meta.get("fall_reason"),
@@ -104,7 +104,8 @@ def _torque_at_limit(log: WalkLog) -> dict[str, list[float] | None]:
 
 
 #: A SPEC bound counts as held within this much of it, in the bound's SI unit (m, rad, m/s,
-#: N m): the plant's 1 ms samples see excursions of ~1e-5 between the NMPC's 20 ms samples.
+#: N m): the NMPC holds the bounds at its 20 ms samples, and the plant's 1 ms samples see
+#: small excursions between them (choice C40).
 SPEC_LIMIT_TOLERANCE = 1e-4
 
 

@@ -30,7 +30,7 @@ def needs_backend(name: str) -> None:
 def quick(tmp_path_factory):
     """One quick run through the CLI, replaying the QPs on proxqp and every installed
     optional backend; the dict run_benchmark(quick=True) returned and the JSON the CLI
-    wrote (a spy on run_benchmark keeps it to one run of a few seconds)."""
+    wrote (a spy on run_benchmark keeps it to one quick run)."""
     path = tmp_path_factory.mktemp("bench") / "out" / "bench.json"
     calls = []
     original = bench.run_benchmark

@@ -299,7 +299,7 @@ def test_import_biped5_leaves_pinocchio_unloaded_until_a_name_is_used():
 
 def test_a_ctrl_c_while_the_command_starts_up_is_one_line_and_exit_130(monkeypatch, capsys):
     """A KeyboardInterrupt raised while ``biped5.entry`` imports the command line (what a
-    Ctrl-C in the first ~0.4 s does) is caught there, as ``cli.main`` catches one in a run."""
+    Ctrl-C while Pinocchio loads does) is caught there, as ``cli.main`` catches one in a run."""
     import builtins
 
     import biped5.entry

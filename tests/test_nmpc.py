@@ -390,7 +390,7 @@ def check_report(report: SolveReport, problem: HorizonProblem) -> None:
 
 
 #: States for the SLSQP cross-check. Not the one right before the landing: its horizon
-#: crosses the touchdown and cannot be met (violation ~0.2), where SLSQP's line search stops
+#: crosses the touchdown and cannot be met, where SLSQP's line search stops
 #: ("Positive directional derivative"); its derivatives are checked above.
 SLSQP_STATES = ("dsp", "ssp_behind", "ssp_passed")
 
@@ -417,8 +417,7 @@ def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, setting
     check_report(reference, problem)
     if name == "dsp":  # no touchdown in the horizon: a smooth NLP, SLSQP must converge, or
         # stop where its own line search cannot go on ("Positive directional derivative",
-        # its mode 8) at a feasible point (measured with the push-robust rows: violation
-        # 5e-8, merit 1.2e-5 above SQP's)
+        # its mode 8) at a feasible point (violation <= 1e-6)
         assert (reference.status == SolveStatus.CONVERGED
                 or ("directional derivative" in reference.message and reference.violation <= 1e-6)), reference.message
     assert report.status != SolveStatus.FAILED, report.message
@@ -604,10 +603,10 @@ def test_stance_foot_floor_is_its_own(biped, states):
 
 
 def test_sqp_step_never_raises_the_l1_model(biped, states):
-    """With more rows violated than the working set holds (here 54 of them against 30), the
-    l1 model rose on the rows left out (measured: a predicted decrease of -7.5e5, taken as
+    """With more rows violated than the working set holds (``working_rows``, 30), the l1
+    model can rise on the rows left out (a negative predicted decrease, once taken as
     convergence with the violation standing, at a lift-off): the step is then recomputed on
-    every row, so the predicted decrease is >= 0."""
+    every row, so the predicted decrease is >= 0 (choice C30)."""
     state = states["ssp_passed"]
     problem = problem_at(biped, state)
     U = gravity_guess(biped, state) + np.random.default_rng(4).normal(0.0, 15.0, problem.n_u)

@@ -1,6 +1,6 @@
 """The paper's scenario (SPEC section 4) in closed loop, on the physical contact model:
-slow, marked, run by CI. The figures asserted are the measured ones (README), not the
-paper's where they differ (the README says by how much and why)."""
+slow, marked, run by CI. The figures asserted are biped5's (docs/results.md), not the
+paper's where they differ (docs/results.md says how, docs/model_choices.md why)."""
 
 import math
 
@@ -60,8 +60,8 @@ def test_ten_steps_undisturbed_within_every_limit(long_walk):
 
 def test_fixed_baseline_walks_undisturbed_at_its_step_length():
     """SPEC: the baseline must walk undisturbed. Fixed mode lands at L_fix and keeps the CoM
-    inside the support area (measured with w22 at h e, C16's old constant: the CoM ran
-    10 mm past the toe at the fourth touchdown and the run fell at 3.14 s)."""
+    inside the support area (C16: w22 is eq. 8's at the toe, the urgency eq. 8 has at the
+    edge of the support; at w22 = h e the CoM runs past the toe)."""
     config = NmpcConfig(mode="fixed")
     s = run_walk(WalkConfig(duration=5.0, nmpc=config)).summary
     assert not s["fell"], s["fall_reason"]
@@ -94,8 +94,8 @@ def test_paper_push_is_beyond_the_contact_cone(pushed):
 
 def test_paper_push_on_the_ideal_plant_reports_the_cone_it_needs(pushed):
     """On the ideal (pinned-ankle) plant the run goes on past the onset, and what the push
-    takes from the feet is reported: reactions outside the cone (measured: the stance foot
-    pulls ~100 N, friction ratio 1.7-3.2), which the physical plant would not allow."""
+    takes from the feet is reported: reactions outside the cone (a pulling stance foot, a
+    CoP off the sole or a friction ratio over mu), which the physical plant would not allow."""
     for mode in ("adaptive", "fixed"):
         s = pushed[(mode, "ideal")].summary
         assert s["contact"] == "ideal"

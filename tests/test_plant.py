@@ -54,8 +54,9 @@ def swinging_leg_state():
     oscillatory modes (the swing leg bending at the knee) and three unstable ones (the
     stance leg and torso toppling). Exciting only the two oscillatory modes keeps the
     body up and the swing foot just above the ground (and never descending ahead of the
-    stance foot, so no impact) for 1 s, while the leg swings at 0.5-0.7 Hz (the foot
-    sweeps 0.22 m, joint speeds reach 2.4 rad/s, the stance side starts to topple).
+    stance foot, so no impact) for 1 s, while the leg swings at the two modes' frequencies
+    (omega = sqrt(-w) of the generalized eigenproblem below) and the stance side starts to
+    topple.
     """
     q0 = np.zeros(5)
     w, vectors = scipy.linalg.eigh(-ref.gravity_stiffness_q(q0), ref.mass_matrix_q(q0))

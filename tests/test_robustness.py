@@ -1,7 +1,7 @@
 """Robustness (issue #6): bit-identical reruns, injected solver faults, interrupted runs and
 bad input at every public entry.
 
-Closed-loop runs are short (0.2 s of walking, ~1 s of wall time) except the determinism
+Closed-loop runs are short (0.2 s of walking) except the determinism
 checks (0.5 s, in this process and in a fresh one).
 """
 
@@ -40,8 +40,8 @@ from biped5.state import Phase, PlantState
 TIMINGS = {"nmpc_ms"}
 SHORT = 0.2  # [s] of walking for the fault-injection runs
 # The fallback (the shifted previous plan) is not contact-aware: with every 4th QP made to
-# fail, the physical plant may end the run by a cone violation ("rear foot slips",
-# measured), which would hide what these tests check, the accounting of the failures. They
+# fail, the physical plant may end the run by a cone violation (e.g. the rear foot
+# slipping), which would hide what these tests check, the accounting of the failures. They
 # run on the ideal plant.
 FAULT_RUN = dict(duration=SHORT, plant=PlantConfig(contact="ideal"))
 
@@ -63,7 +63,7 @@ def twice():
     controller is dropped before the second starts, as in a script: freeing its QP
     workspaces raises glibc's mmap threshold, so the second run's large blocks (ProxQP's
     LDLT storage) come from the heap at other alignments. That is what made the second
-    of two runs differ (torques by up to 300 N m) before biped5.qp loaded the portable build."""
+    of two runs differ before biped5.qp loaded the portable build (choice C19)."""
     runs = []
     for _ in range(2):
         result = run_walk(WalkConfig(duration=0.5))
@@ -219,7 +219,7 @@ def nan_rollout_sensitivities(monkeypatch):
 @pytest.mark.slow
 @pytest.mark.parametrize("inject", [nan_problem_jacobians, nan_rollout_sensitivities])
 def test_nan_sensitivities_fall_back_quickly(monkeypatch, inject):
-    """NaN never reaches ProxQP (which would spin for 1.5 million inner iterations)."""
+    """NaN never reaches ProxQP (which would spin on it for a long time instead of failing)."""
     inject(monkeypatch)
     original = QpWorkspace.solve
     proxqp_inputs = []

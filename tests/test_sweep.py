@@ -125,8 +125,8 @@ def test_nominal_models_reproduce_run_walk_and_a_mismatch_changes_the_plant():
     assert np.abs(heavy.q - direct.q).max() > 1e-6
 
 
-# In the physical plant any push in the first DSP, where the front foot carries ~20 N,
-# lifts it at once (measured down to +-20 N m), so the recovering case runs on the ideal plant.
+# In the physical plant any push in the first DSP, where the front foot carries little load,
+# lifts it at once, small pushes too, so the recovering case runs on the ideal plant.
 TINY = [PushCase("adaptive", 600.0, 0.05, 0.3, phase=0.0, support="DSP"),
         PushCase("fixed", 100.0, 0.05, 0.3, phase=0.0, support="DSP", contact="ideal")]
 

@@ -146,10 +146,10 @@ def test_the_single_support_splits_at_the_pass(one_step):
 
 @pytest.mark.slow
 def test_the_slow_end_of_the_speed_range_walks_through_its_double_supports():
-    """--speed 0.15 (issue 11's low end) for 5 s: before C39 it stalled in its first double
-    support at 1.5 s (the full push margin forbade accelerating the slow CoM far behind the
-    front ankle). It walks, at the command within 0.03 m/s from the first lift-off on, and
-    some of its solves held the relaxed margin."""
+    """--speed 0.15 (issue 11's low end) for 5 s: without C39 it stalls in its first double
+    support (the full push margin forbids accelerating the slow CoM far behind the front
+    ankle; C39's ablation in docs/model_choices.md). It walks, at the command within
+    0.03 m/s from the first lift-off on, and some of its solves held the relaxed margin."""
     result = run_walk(WalkConfig(duration=5.0, nmpc=NmpcConfig(desired_speed=0.15)))
     s, a = result.summary, result.log.arrays
     assert not s["fell"] and len(s["step_lengths"]) >= 2

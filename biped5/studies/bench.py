@@ -7,7 +7,7 @@
    previous plan shifted by one move): full-convergence SQP on ProxQP, real-time
    iteration (one QP, full step) and SciPy SLSQP on the same penalty NLP with the same
    analytical derivatives and the same termination tolerance (SQP's relative merit
-   tolerance mapped into SLSQP's objective units at the warm start); the optima are
+   tolerance mapped into SLSQP's objective units at the SQP's optimum); the optima are
    compared on the exact l-infinity merit;
 2. the QPs of every SQP iteration of those solves (``SqpSolver.last_qp``), replayed on
    ProxQP cold (a new workspace per QP), ProxQP warm (one workspace per QP size reused
@@ -47,9 +47,10 @@ from ..state import Phase, PlantState
 from .writers import write_json
 
 HORIZONS = (5, 10, 20, 40)
-#: Largest n_p measured with n_c = n_p.
+#: Largest n_p the bench runs with n_c = n_p.
 FULL_HORIZON_MAX = 20
-#: SQP iteration cap for n_p >= 20 in the full run (an elastic QP there can take seconds).
+#: SQP iteration cap for n_p >= 20 in the full run (there the QPs are elastic, with many slacks,
+#: and slow: see ``measure_horizon``).
 LONG_HORIZON_ITERATIONS = 5
 
 
@@ -165,9 +166,9 @@ def stats_ms(values) -> dict[str, float]:
 def slsqp_tolerance(solver: SqpSolver, phi: float) -> float:
     """SQP's stopping tolerance (predicted merit decrease <= tol (1 + |phi|)) expressed in
     the units of SLSQP's ftol (its objective is the merit times ``objective_scale(mu)``),
-    phi the merit where the SQP stopped: the same test at the optimum (from the warm
-    start's merit, which holds mu times its violation, SLSQP's ftol was up to 1e3 times
-    looser and it stopped at merits 2-10 times the SQP's, measured)."""
+    phi the merit where the SQP stopped: the same test at the optimum (an ftol taken from
+    the warm start's merit, which holds mu times its violation, would be far looser, and
+    SLSQP would stop well above the SQP's merit; the bench reports both merits)."""
     mu = solver.problem.config.constraint_penalty
     return solver.settings.tolerance * (1.0 + abs(phi)) * objective_scale(mu)
 
@@ -566,8 +567,8 @@ def _qp_solve_calls(stats: pstats.Stats) -> int:
 
 # ------------------------------------------------------------------ 4. horizon
 def horizon_configs(quick: bool) -> list[tuple[int, int]]:
-    # n_c = n_p only up to FULL_HORIZON_MAX: at 40 x 40 (201 torques) one 5-iteration SQP solve
-    # ran over 8 min (every QP elastic, hundreds of slacks; measured) and the bench never ended
+    # n_c = n_p only up to FULL_HORIZON_MAX: at 40 x 40 (5 n_c = 200 torque moves) every QP is
+    # elastic with a slack per violated row, and the solves are too slow for the bench to end
     configs = [(n_p, min(3, n_p)) for n_p in HORIZONS]
     configs += [(n_p, n_p) for n_p in HORIZONS if 3 < n_p <= FULL_HORIZON_MAX]
     if quick:  # skip n_p = 40 and n_c = n_p beyond 10
@@ -582,9 +583,10 @@ def measure_horizon(biped, states: list[RecordedState], quick: bool = False, per
 
     Every configuration solves the same ``per_config`` states (both phases); the long
     horizons (n_p >= 20) only the first ``long_horizon_states`` of them, and with
-    ``long_horizon_iterations`` as SQP iteration cap if given: there hundreds of predicted
-    rows are violated at the warm start, so every QP is elastic with 150-600 slacks (at
-    n_p = 40, n_c = 3 one uncapped solve took 100-230 s, 17-20 iterations, measured).
+    ``long_horizon_iterations`` as SQP iteration cap if given: there many predicted
+    rows are violated at the warm start, so every QP is elastic with a slack per violated
+    row (C34), and an uncapped solve is slow and takes many iterations (the bench reports
+    its times and iteration counts).
     The times come from a plain pass; the split (``profile_split`` groups, and its old
     evaluate / qp_assembly / qp_solve / rest view) and the QP counts from a second,
     profiled pass of the same solves.
