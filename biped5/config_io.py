@@ -83,27 +83,15 @@ def load_config(path: str | Path, **overrides) -> WalkConfig:
 
 
 def config_from_log(path: str | Path) -> WalkConfig:
-    """The WalkConfig a saved log (NPZ) was made with."""
+    """The WalkConfig a saved log (NPZ) was made with. A key the log does not record (added
+    since) takes today's default; the log's ``versions`` name the code that made it
+    (``versions.source_digest``), on which it reruns bit for bit."""
     from .log import WalkLog
 
     meta = WalkLog.read_meta(path)
     if "config" not in meta:
         raise ConfigError(f"{path} records no config (a log from before biped5 stored it?)")
-    config = dict(meta["config"])
-    for table, legacy in LEGACY_VALUES.items():
-        given = config.get(table)
-        if isinstance(given, dict):
-            config[table] = {**{k: v for k, v in legacy.items() if k not in given}, **given}
-    return config_from_dict(config, f"the config of {path}")
-
-
-#: Keys added to a config table since logs recorded it, and the values that made a log
-#: lacking them (so it reruns bit for bit): the Python kernel (C36), no post-touchdown
-#: move and no bound on its torques (C37), every line-search trial without derivatives (C38),
-#: the full push margin always (C39).
-LEGACY_VALUES = {"nmpc": {"kernel": "python", "post_touchdown_move": False, "post_touchdown_torque_limit": False,
-                          "push_margin_price": 0.0},
-                 "sqp": {"full_step_derivatives": False}}
+    return config_from_dict(dict(meta["config"]), f"the config of {path}")
 
 
 def _toml_value(value: Any, default: Any, where: str) -> str:

@@ -96,6 +96,7 @@ class NmpcController:
             self.recorder.nmpc(nmpc_time=t, nmpc_phase=state.phase, nmpc_status=report.status,
                                nmpc_iterations=report.iterations, nmpc_cost=report.cost,
                                nmpc_violation=report.violation, nmpc_ms=report.wall_ms,
+                               nmpc_qp_solves=report.qp_solves,
                                nmpc_push_estimate=self.observer.value, nmpc_push_margin=self.push_margin)
         return self.plan[:5].copy()
 
@@ -130,4 +131,5 @@ class NmpcController:
         return dataclasses.replace(relaxed if better else full, wall_ms=wall_ms,
                                    iterations=full.iterations + relaxed.iterations,
                                    qp_iterations=full.qp_iterations + relaxed.qp_iterations,
+                                   qp_solves=full.qp_solves + relaxed.qp_solves,
                                    evaluations=full.evaluations + relaxed.evaluations)

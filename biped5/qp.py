@@ -167,6 +167,7 @@ class QpSolution:
     solved: bool
     status: str
     iterations: int
+    solves: int = 1  # engine solves it took (a failed warm start is solved again cold)
 
 
 class QpWorkspace:
@@ -231,6 +232,7 @@ class QpWorkspace:
                                                  else guess.NO_INITIAL_GUESS)
                     qp.update(H, g, None, None, C, l, u, l_box, u_box, update_preconditioner=True)
                 qp.solve()
+                solves = 1
                 # One cold retry when a warm start fails, or "succeeds" off the optimum:
                 # warm-started from a neighbouring QP's primal-dual point, ProxQP (0.8) can
                 # stop with stationarity met but complementarity at 1e-2 (measured on
@@ -245,13 +247,14 @@ class QpWorkspace:
                     qp.settings.initial_guess = guess.NO_INITIAL_GUESS
                     qp.init(H, g, None, None, C, l, u, l_box, u_box)
                     qp.solve()
+                    solves = 2
             except Exception as error:
                 raise SolverError(f"ProxQP raised: {error}") from None
         results = qp.results
         info, x, z = results.info, results.x.copy(), results.z
         solved = info.status == proxsuite.proxqp.PROXQP_SOLVED and np.isfinite(x).all()
         return QpSolution(x, z[: self.n_in].copy(), z[self.n_in:].copy(), bool(solved), info.status.name,
-                          int(info.iter))
+                          int(info.iter), solves)
 
 
 #: QP backends by name; ``biped5.qp_backends`` adds the optional ones it can import.

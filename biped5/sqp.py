@@ -135,6 +135,7 @@ class SolveReport:
     qp_iterations: int
     message: str = ""
     evaluations: int = 0
+    qp_solves: int = 0  # QPs solved (several per iteration while the chain of C18/C30/C34 runs)
 
 
 def objective_scale(mu: float) -> float:
@@ -231,6 +232,7 @@ class SqpSolver:
         self.last_qp: QpProblem | None = None  # the latest QP (benchmarks replay them)
         self.last_evaluation: Evaluation | None = None  # at the latest report's U
         self._elastic = False  # this solve's QPs go straight to the elastic form
+        self._qp_solves = 0  # QP solves of this solve (hard, working-set, elastic rounds, cold retries)
 
     def merit(self, ev: Evaluation) -> float:
         """Exact l1 merit [-]: cost plus mu times the summed constraint violation."""
@@ -265,6 +267,7 @@ class SqpSolver:
             qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows)
             self.last_qp = qp
             solution = self._workspace(qp.n, qp.n_in, False).solve_problem(qp)
+            self._qp_solves += solution.solves
             dU = TORQUE_SCALE * solution.x[:ev.U.size]
             if not solution.solved or rows.size == ev.constraint.size:
                 break
@@ -291,6 +294,7 @@ class SqpSolver:
             qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, soft)
             self.last_qp = qp
             solution = self._workspace(qp.n, qp.n_in, True).solve_problem(qp, warm_start=False)
+            self._qp_solves += solution.solves
             dU = TORQUE_SCALE * solution.x[:n_u]
             if not solution.solved:
                 break
@@ -350,6 +354,7 @@ class SqpSolver:
         start = time.perf_counter()
         s = self.settings
         self._elastic = False
+        self._qp_solves = 0
         limit = self.problem.config.torque_limit
         U = np.clip(np.asarray(U0, float), -limit, limit)
         ev = self.problem.evaluate(U)
@@ -419,4 +424,5 @@ class SqpSolver:
     def _report(self, ev, status, iterations, start, qp_iterations, message, evaluations) -> SolveReport:
         self.last_evaluation = ev
         return SolveReport(ev.U.copy(), status, iterations, ev.cost(), ev.violation(),
-                           1e3 * (time.perf_counter() - start), qp_iterations, message, evaluations)
+                           1e3 * (time.perf_counter() - start), qp_iterations, message, evaluations,
+                           self._qp_solves)

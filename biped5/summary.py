@@ -22,10 +22,23 @@ from .sqp import SolveStatus
 from .state import Phase
 
 
+#: A solve whose applied plan has a constraint row above this, in the row's own unit (m, rad,
+#: m/s, N m; contact rows in 1 % of the weight), is counted in ``violated_solves``.
+VIOLATION_TOLERANCE = 1e-6
+
+
 def _percentiles(values: np.ndarray) -> dict:
     if values.size == 0:
-        return {"median": None, "p95": None, "max": None}
-    return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95)), "max": float(values.max())}
+        return {"median": None, "p95": None, "p99": None, "max": None}
+    return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95)),
+            "p99": float(np.percentile(values, 99)), "max": float(values.max())}
+
+
+def _qp_solves_per_iteration(arrays) -> float | None:
+    """QPs solved per SQP iteration over the run (None: a log without the count, or no iteration)."""
+    if "nmpc_qp_solves" not in arrays or arrays["nmpc_iterations"].sum() == 0:
+        return None
+    return float(arrays["nmpc_qp_solves"].sum() / arrays["nmpc_iterations"].sum())
 
 
 def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
@@ -72,6 +85,8 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "nmpc_status_counts": {s.name.lower(): int(np.sum(a["nmpc_status"] == s)) for s in SolveStatus},
         "qp_failures": int(qp_failures if qp_failures is not None else np.sum(a["nmpc_status"] == SolveStatus.FAILED)),
         "max_constraint_violation": extreme(np.max, a["nmpc_violation"]),
+        "violated_solves": int(np.sum(a["nmpc_violation"] > VIOLATION_TOLERANCE)),
+        "qp_solves_per_iteration": _qp_solves_per_iteration(a),
         # C39: control steps whose applied plan held the relaxed push margin (None: a log
         # from before C39)
         "relaxed_push_margin_steps": (int(np.sum(a["nmpc_push_margin"] < _push_margin(log)))

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 import biped5
-from biped5 import NmpcConfig, PlantConfig, SqpSettings, WalkConfig, WalkLog, config_to_toml, load_config
+from biped5 import (NmpcConfig, PlantConfig, SqpSettings, WalkConfig, WalkLog, config_from_log, config_to_toml,
+                    load_config, run_walk)
 from biped5 import cli, scenario
 from biped5.cli import main
 from biped5.dynamics import Baumgarte
@@ -221,6 +222,21 @@ def test_config_and_config_from_rerun_a_walk_bit_for_bit(tmp_path, capsys):
     # and the comparison can fail: another speed gives another walk
     assert main(["walk", "--quiet", "--config-from", str(original), "--speed", "0.3", "--log", str(from_log)]) == 0
     assert not same_log(logs[0], WalkLog.load(from_log))
+
+
+def test_a_log_made_by_other_code_reruns_with_a_note(tmp_path, capsys):
+    """A log records the source digest of the code that made it; --config-from a log made by
+    other code (another digest, a key it lacks taking today's default) says the walk may differ."""
+    from biped5.versions import source_digest
+
+    log = run_walk(WalkConfig(duration=0.04)).log
+    assert log.meta["versions"]["biped5_source"] == source_digest() and len(source_digest()) == 16
+    del log.meta["config"]["nmpc"]["push_margin_price"]  # a key added since
+    log.meta["versions"]["biped5_source"] = "0" * 16
+    log.save(tmp_path / "old.npz")
+    assert config_from_log(tmp_path / "old.npz").nmpc.push_margin_price == NmpcConfig().push_margin_price
+    assert main(["walk", "--quiet", "--duration", "0.02", "--config-from", str(tmp_path / "old.npz")]) == 0
+    assert "the walk may differ" in capsys.readouterr().err
 
 
 def test_walk_config_from_a_pipe_works(tmp_path):

@@ -126,26 +126,3 @@ def test_the_compiled_kernel_refuses_inconsistent_arrays(biped):
 def test_an_unknown_kernel_is_refused_by_name():
     with pytest.raises(ConfigError, match="kernel must be one of python, compiled"):
         NmpcConfig(kernel="fortran")
-
-
-@pytest.mark.parametrize("table, key, now, before", [("nmpc", "kernel", "compiled", "python"),
-                                                     ("nmpc", "post_touchdown_move", True, False),
-                                                     ("nmpc", "post_touchdown_torque_limit", True, False),
-                                                     ("nmpc", "push_margin_price", 2.0, 0.0),
-                                                     ("sqp", "full_step_derivatives", True, False)])
-def test_a_log_from_before_a_key_reruns_on_the_model_that_made_it(tmp_path, table, key, now, before):
-    """Logs that record no kernel were made by the Python loop, logs that record no
-    post_touchdown_move without C37's move, those without post_touchdown_torque_limit without
-    its torque rows, logs without push_margin_price with the full push margin always (C39),
-    logs without full_step_derivatives with every line-search trial evaluated without derivatives: --config-from reruns them so (bit
-    for bit, as before); a log that records the key keeps it."""
-    from biped5.config_io import config_from_log
-    from biped5.scenario import WalkConfig, run_walk
-
-    log = run_walk(WalkConfig(duration=0.04)).log
-    assert log.meta["config"][table][key] == now  # the default, recorded
-    log.save(tmp_path / "new.npz")
-    assert getattr(getattr(config_from_log(tmp_path / "new.npz"), table), key) == now
-    del log.meta["config"][table][key]
-    log.save(tmp_path / "old.npz")
-    assert getattr(getattr(config_from_log(tmp_path / "old.npz"), table), key) == before

@@ -70,6 +70,19 @@ def test_logged_phase_and_status_are_the_enums_values(one_step):
 
 
 @pytest.mark.slow
+def test_solve_figures_are_the_reports(one_step):
+    """violated_solves, qp_solves_per_iteration and nmpc_ms's p99 are the controller's reports,
+    as logged: the solves whose plan breaks a row by more than 1e-6, the QPs per SQP iteration."""
+    s, reports = one_step.summary, one_step.controller.reports
+    assert s["violated_solves"] == sum(r.violation > 1e-6 for r in reports)
+    assert s["qp_solves_per_iteration"] == pytest.approx(sum(r.qp_solves for r in reports)
+                                                         / sum(r.iterations for r in reports))
+    assert all(r.qp_solves >= r.iterations for r in reports if r.status != SolveStatus.FAILED)
+    t = s["nmpc_ms"]
+    assert t["median"] <= t["p95"] <= t["p99"] <= t["max"]
+
+
+@pytest.mark.slow
 def test_one_step_moves_forward_at_about_the_desired_speed(one_step):
     com_vx = one_step.log.com_velocity[:, 0]
     assert np.all(com_vx > -0.05)  # xd_CoM >= 0 (soft)
