@@ -12,6 +12,7 @@ from pathlib import Path
 from . import __version__
 from .cli_options import add_study_settings_options, build_from_options, finite_positive, study_base
 from .contact import CONTACT_MODES
+from .model import BODY_PUSH_POINTS
 from .errors import EXIT_INTERRUPTED, EXIT_USAGE, Biped5Error, ConfigError
 from .nmpc import MAX_DESIRED_SPEED, MODES
 
@@ -39,6 +40,9 @@ WALK_OPTIONS = (
     WalkOption("--push-torque", None, "push_torque", "push on joint 1, the stance ankle [N m] (0: none)", "NM"),
     WalkOption("--push-start", None, "push_start", "push onset [s]", "S"),
     WalkOption("--push-duration", None, "push_duration", "push length [s]", "S"),
+    WalkOption("--push-force", None, "push_force",
+               "body push: a horizontal force at --push-point [N] (+ forward; 0: none)", "N"),
+    WalkOption("--push-point", None, "push_point", "where the body push acts", type=str, choices=BODY_PUSH_POINTS),
     WalkOption("--push-margin", "nmpc", "push_margin",
                "unforeseen push on joint 1 the held torque keeps the feet in their cones under [N m] (0: off)", "NM"),
     WalkOption("--contact", "plant", "contact",

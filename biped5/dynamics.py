@@ -232,11 +232,13 @@ def impact_velocity(biped: Biped, q, v) -> tuple[np.ndarray, np.ndarray]:
     return plastic_impulse(mass_matrix(biped.model, biped.data, q), J, v)
 
 
-def stance_foot_reaction(biped: Biped, q, v, qdd, ankle_torque: float, rear_force=(0.0, 0.0)):
+def stance_foot_reaction(biped: Biped, q, v, qdd, ankle_torque: float, rear_force=(0.0, 0.0),
+                         external_force=(0.0, 0.0)):
     """Ground reaction on the stance foot from the momentum balance [N], and its CoP.
 
-    m a_com = F_stance + F_rear + m g; the massless foot transmits the ankle torque T1, so the
-    CoP sits at x = -T1 / F_z from the ankle (SPEC's flat sole, heel at the ankle).
+    m a_com = F_stance + F_rear + F_ext + m g (F_ext: a body push, (x, vertical) [N]); the
+    massless foot transmits the ankle torque T1, so the CoP sits at x = -T1 / F_z from the
+    ankle (SPEC's flat sole, heel at the ankle).
 
     Returns:
         (force (x, vertical) [N], cop_x relative to the stance ankle [m]).
@@ -244,7 +246,8 @@ def stance_foot_reaction(biped: Biped, q, v, qdd, ankle_torque: float, rear_forc
     model, data = biped.model, biped.data
     pin.centerOfMass(model, data, q, v, qdd)
     com_acceleration = data.acom[0][[0, 2]]
-    force = biped.total_mass * (com_acceleration + np.array([0.0, GRAVITY])) - np.asarray(rear_force)
+    force = (biped.total_mass * (com_acceleration + np.array([0.0, GRAVITY])) - np.asarray(rear_force)
+             - np.asarray(external_force))
     cop_x = -ankle_torque / force[1] if abs(force[1]) > 1e-9 else np.nan
     return force, cop_x
 

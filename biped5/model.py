@@ -21,6 +21,8 @@ from .errors import ConfigError, ModelError, StateError
 JOINT_NAMES = ("stance_ankle", "stance_knee", "stance_hip", "swing_hip", "swing_knee")
 FRAME_NAMES = ("hip", "swing_ankle")
 PLANE_ROWS = (0, 2)  # x and z rows of a 3-D vector: the walking plane
+#: Points where a body push can act (``Biped.body_point``).
+BODY_PUSH_POINTS = ("torso", "hip")
 FOOT_LENGTH = 0.15  # F_L [m]: sole from the heel (at the ankle) to the toe, SPEC section 1
 GRAVITY = 9.81  # [m/s^2]
 
@@ -194,6 +196,24 @@ class Biped:
             com_velocity_dq=com_velocity_dq,
             swing_ankle_velocity_dq=tip_velocity_dq,
         )
+
+    def body_point(self, q: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """A point of the torso where a body push acts (``BODY_PUSH_POINTS``): "torso", the
+        torso link's centre of mass, or "hip", the hip joint. Returns its position (x, z)
+        relative to the stance ankle [m] and its Jacobian (2, 5) [m/rad], so that a force F
+        (x, z) [N] there acts on the joints as J^T F [N m]."""
+        if name not in BODY_PUSH_POINTS:
+            raise ValueError(f"push point must be one of {', '.join(BODY_PUSH_POINTS)}, got {name!r}")
+        model, data = self.model, self.data
+        joint = model.getJointId("stance_hip")  # the torso's joint, at the hip
+        offset = model.inertias[joint].lever if name == "torso" else np.zeros(3)  # in the joint's frame
+        pin.forwardKinematics(model, data, q)
+        pin.computeJointJacobians(model, data, q)
+        jacobian = pin.getJointJacobian(model, data, joint, pin.LOCAL_WORLD_ALIGNED)  # at the joint origin
+        arm = data.oMi[joint].rotation @ offset
+        linear = jacobian[:3] + np.cross(jacobian[3:].T, arm).T  # v_p = v_o + omega x arm
+        rows = list(PLANE_ROWS)
+        return (data.oMi[joint].translation + arm)[rows], linear[rows]
 
     def swing_ankle_force_hessian(self, q: np.ndarray, force: np.ndarray) -> np.ndarray:
         """d(J^T f)/dq [N m/rad] for a world-fixed force f (x, z) [N] at the swing ankle.

@@ -25,8 +25,8 @@ import numpy as np
 
 from . import contact, dynamics
 from .errors import StateError, is_finite_number, require
-from .log import LogRecorder
-from .model import FOOT_LENGTH, Biped, relabel
+from .log import POINT_NAMES, LogRecorder
+from .model import BODY_PUSH_POINTS, FOOT_LENGTH, Biped, relabel
 from .state import Phase, PlantState
 
 #: A swing ankle (SSP) or CoM (DSP) that gains less than this in world x over
@@ -38,6 +38,9 @@ STALLED_IN_DSP = "stalled in double support"
 #: a located impact) has gone through the floor [m]; a fall, never silent.
 GROUND_PENETRATION = 1e-3
 BELOW_GROUND = "swing foot below the ground"
+#: Chain points that are not a sole (``log.POINT_NAMES``): one at or below the ground is a
+#: fall in the physical mode.
+BODY_POINTS = ("stance_knee", "hip", "torso_top", "swing_knee")
 
 
 def require_finite_positive(name: str, value: float, upper: float = math.inf) -> None:
@@ -48,16 +51,23 @@ def require_finite_positive(name: str, value: float, upper: float = math.inf) ->
 
 @dataclasses.dataclass(frozen=True)
 class Push:
-    """A generalized torque on the joints over a time window (the paper's push).
+    """An external push over a time window, in the plant only (SPEC sections 4 and 5): a
+    generalized torque on the joints (the paper's push) and/or a horizontal body push, a force
+    at a point of the torso entering the dynamics through that point's Jacobian (J^T F).
 
     Attributes:
         start: onset [s]. duration: length [s] (> 0).
         torque: generalized torque on q1..q5 while it acts [N m] (SPEC: 400 on joint 1).
+        force: horizontal force [N] (+ forward) at ``point`` while it acts (0: none).
+        point: where the force acts, one of ``model.BODY_PUSH_POINTS`` ("torso": the torso's
+            centre of mass, "hip": the hip joint).
     """
 
     start: float
     duration: float
     torque: tuple[float, ...] = (400.0, 0.0, 0.0, 0.0, 0.0)
+    force: float = 0.0
+    point: str = "torso"
 
     def __post_init__(self) -> None:
         require(math.isfinite(self.start) and self.start >= 0, f"push start must be finite and >= 0 s, got {self.start}")
@@ -65,13 +75,35 @@ class Push:
         torque = np.asarray(self.torque, dtype=float)
         require(torque.shape == (5,) and np.all(np.isfinite(torque)),
                  f"push torque must be 5 finite values [N m], got {self.torque}")
+        require(is_finite_number(self.force), f"push force must be a finite number [N], got {self.force!r}")
+        require(self.point in BODY_PUSH_POINTS,
+                f"push point must be one of {', '.join(BODY_PUSH_POINTS)}, got {self.point!r}")
 
     @property
     def end(self) -> float:
         return self.start + self.duration
 
+    @property
+    def impulse(self) -> float:
+        """The body push's impulse F D [N s]."""
+        return self.force * self.duration
+
     def torque_at(self, t: float) -> np.ndarray:
+        """The joint-torque part at time t [N m]."""
         return np.asarray(self.torque, float) if self.start <= t < self.end else np.zeros(5)
+
+    def force_at(self, t: float) -> np.ndarray:
+        """The body push's force (x, vertical) at time t [N]."""
+        return np.array([self.force, 0.0]) if self.start <= t < self.end else np.zeros(2)
+
+    def generalized_force(self, t: float, biped: Biped, q: np.ndarray) -> np.ndarray:
+        """Everything the push puts on q at time t and configuration q [N m]: the torque and
+        J(q)^T (F, 0) of the body push (held over a plant step, like the controller's torque)."""
+        tau = self.torque_at(t)
+        if self.force != 0 and self.start <= t < self.end:
+            _, jacobian = biped.body_point(q, self.point)
+            tau = tau + jacobian[0] * self.force
+        return tau
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,7 +114,8 @@ class PlantConfig:
         step: RK4 step [s] (the plant samples at 1/step).
         liftoff_offset: dx, lift-off when x_CoM >= x_b + dx [m] (SPEC section 2).
         event_tolerance: bisection tolerance on event times [s].
-        fall_margin: a fall when the CoM projection is this far outside support [m].
+        fall_margin: ideal contact only (the paper's rule): a fall when the CoM projection is
+            this far outside support [m].
         fall_hip_height: a fall when the hip drops below this [m].
         end_dsp_on_pull: lift the rear foot off early if it would pull (lambda_z < 0);
             always so in the physical contact mode.
@@ -262,7 +295,8 @@ class Plant:
                 low = middle
         return high
 
-    def impact(self, state: PlantState, q, v, t, tau=np.zeros(5)) -> tuple[PlantState, contact.ImpactOutcome]:
+    def impact(self, state: PlantState, q, v, t, tau=np.zeros(5), external_force=np.zeros(2),
+               ) -> tuple[PlantState, contact.ImpactOutcome]:
         """The impact rules of ``biped5.contact`` then relabelling (new stance = old swing).
 
         Rule (a) (always in the ideal mode) leads to DSP with the old stance ankle as the
@@ -271,7 +305,7 @@ class Plant:
         """
         # the stance foot's finite reaction just before the impact acts over impact_duration
         preload = self.config.impact_duration * self.measure(dataclasses.replace(state, q=q, v=v), tau,
-                                                             np.zeros(5))["stance_force"]
+                                                             np.zeros(5), external_force)["stance_force"]
         outcome = contact.resolve_impact(self.biped, self.floating if self.physical else None, q, v,
                                          self.config.friction_coefficient, self.physical, preload)
         landing = self.biped.kinematics(q, v).swing_ankle
@@ -289,7 +323,7 @@ class Plant:
         rear = x_b + state.rear_anchor[0] if state.phase == Phase.DSP else x_b
         return rear, x_b + self.config.foot_length
 
-    def measure(self, state: PlantState, tau, disturbance) -> dict:
+    def measure(self, state: PlantState, tau, disturbance, external_force=np.zeros(2)) -> dict:
         """Acceleration, ground reactions and the fall measurements at a state.
 
         Returns a dict: qdd [rad/s^2], stance_force and rear_force (x, vertical) [N] (their
@@ -299,20 +333,22 @@ class Plant:
         """
         qdd, rear_force = self.acceleration(state, state.q, state.v, tau + disturbance)
         kin = self.biped.kinematics(state.q, state.v)
-        force, cop = dynamics.stance_foot_reaction(self.biped, state.q, state.v, qdd, tau[0], rear_force)
+        force, cop = dynamics.stance_foot_reaction(self.biped, state.q, state.v, qdd, tau[0], rear_force,
+                                                   external_force)
         low, high = self.support_area(state)
         com_x = kin.com[0] + state.stance_ankle_x
         progress_x = com_x if state.phase == Phase.DSP else kin.swing_ankle[0] + state.stance_ankle_x
+        heights = self.biped.points(state.q)[[POINT_NAMES.index(name) for name in BODY_POINTS], 1]
         return {"qdd": qdd, "stance_force": force, "rear_force": rear_force, "cop": cop,
                 "ankle_torque": float(tau[0]), "kinematics": kin, "margin": min(com_x - low, high - com_x),
-                "hip_height": kin.hip[1], "progress_x": progress_x}
+                "hip_height": kin.hip[1], "progress_x": progress_x, "body_point_heights": heights}
 
     def record(self, recorder: LogRecorder, state: PlantState, tau, disturbance,
-               measured: dict | None = None) -> dict:
+               measured: dict | None = None, external_force=np.zeros(2)) -> dict:
         """Append one sample (``measured``: from ``measure`` at this state, if at hand);
         returns the measurements."""
         biped = self.biped
-        measured = measured if measured is not None else self.measure(state, tau, disturbance)
+        measured = measured if measured is not None else self.measure(state, tau, disturbance, external_force)
         kin = measured["kinematics"]
         x_b = state.stance_ankle_x
         offset = np.array([x_b, 0.0])
@@ -328,8 +364,13 @@ class Plant:
         return measured
 
     def fall_reason(self, state: PlantState, measured: dict) -> str | None:
-        """Why the state is a fall (SPEC section 5, and the contact cone in the physical
-        mode), or None."""
+        """Why the state is a fall (SPEC section 5), or None: a non-finite state, the hip
+        below ``fall_hip_height``, and in the physical mode a physical event (a reaction
+        outside its contact cone: lift, tip, slip; the swing foot through the ground; a knee,
+        the hip or the torso top on the ground); in the ideal mode (pinned ankles, which carry
+        any reaction) the paper's rule instead, the CoM projection ``fall_margin`` outside
+        the support area. In the physical mode a CoM outside the support area is the static
+        walk's constraint 4 left, the controller's business: the log records the margin."""
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
             return "non-finite state"
         if self.physical:
@@ -342,7 +383,10 @@ class Plant:
             if (state.phase == Phase.SSP and contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
                     < -GROUND_PENETRATION):
                 return BELOW_GROUND
-        if measured["margin"] < -self.config.fall_margin:
+            for name, height in zip(BODY_POINTS, measured["body_point_heights"]):
+                if height <= 0:  # (flat ground: its height is 0)
+                    return f"{name.replace('_', ' ')} on the ground"
+        elif measured["margin"] < -self.config.fall_margin:  # the paper's rule, for pinned ankles
             return f"CoM projection {-measured['margin']:.3f} m outside the support area"
         if measured["hip_height"] < self.config.fall_hip_height:
             return f"hip height {measured['hip_height']:.3f} m below {self.config.fall_hip_height} m"
@@ -386,8 +430,9 @@ class Plant:
             # the controller is asked again at once.
             if step_index % steps_per_control == 0 or event_happened:
                 tau = _ask(controller, state)
-            disturbance = sum((p.torque_at(state.t) for p in pushes), np.zeros(5))
-            measured = self.measure(state, tau, disturbance)
+            disturbance = sum((p.generalized_force(state.t, self.biped, state.q) for p in pushes), np.zeros(5))
+            external = sum((p.force_at(state.t) for p in pushes), np.zeros(2))  # the body pushes' net force
+            measured = self.measure(state, tau, disturbance, external)
             if (state.phase == Phase.DSP and measured["rear_force"][1] < 0
                     and (self.physical or self.config.end_dsp_on_pull)):
                 # the rear foot would pull: it lifts off now (the sample shows the SSP), and,
@@ -395,7 +440,7 @@ class Plant:
                 recorder.event(state.t, "liftoff")
                 state = dataclasses.replace(state, phase=Phase.SSP, rear_anchor=None)
                 tau = _ask(controller, state)
-                measured = self.measure(state, tau, disturbance)
+                measured = self.measure(state, tau, disturbance, external)
             self.record(recorder, state, tau, disturbance, measured)
             reason = self.fall_reason(state, measured)
             if reason is None and watch.stalled(state.t, (state.phase, state.stance_leg), measured["progress_x"]):
@@ -406,9 +451,9 @@ class Plant:
             phase_before = (state.phase, state.stance_leg)
             next_grid = t0 + (step_index + 1) * h
             state, reason = self.advance(state, tau + disturbance, next_grid - state.t, push_edges, recorder,
-                                         measured["qdd"])
+                                         measured["qdd"], external)
             if reason is not None:  # an impact outside the cone: the state is the pre-impact one
-                self.record(recorder, state, tau, disturbance)
+                self.record(recorder, state, tau, disturbance, external_force=external)
                 recorder.event(state.t, "fall")
                 return SimulationResult(state, True, state.t, reason)
             event_happened = (state.phase, state.stance_leg) != phase_before
@@ -419,11 +464,13 @@ class Plant:
                 progress(state.t)
         return SimulationResult(state, False, None, None)
 
-    def advance(self, state: PlantState, tau, h, push_edges, recorder, qdd=None,
+    def advance(self, state: PlantState, tau, h, push_edges, recorder, qdd=None, external_force=np.zeros(2),
                 ) -> tuple[PlantState, str | None]:
         """One plant step of length h, split at a push edge or a phase event.
 
-        ``qdd`` is the acceleration at ``state`` (RK4's first stage), if known. Returns the
+        ``qdd`` is the acceleration at ``state`` (RK4's first stage), if known; tau includes
+        every push's generalized force, ``external_force`` is the body pushes' net force
+        (x, vertical) [N] (the ground reactions exclude it). Returns the
         new state and None, or, when an impact leaves the cone in the physical mode, the
         pre-impact state at the impact time and the fall reason.
         """
@@ -440,7 +487,7 @@ class Plant:
             recorder.event(t, "liftoff")
             return PlantState(t, Phase.SSP, q, v, state.stance_ankle_x, None, state.stance_leg), None
         recorder.event(t, "impact")
-        new_state, outcome = self.impact(state, q, v, t, tau)
+        new_state, outcome = self.impact(state, q, v, t, tau, external_force)
         recorder.impact(impact_time=t, impact_rule=outcome.rule, impact_landing_speed=outcome.landing_speed,
                         impact_landing_velocity=outcome.landing_velocity, impact_landing_impulse=outcome.landing_impulse,
                         impact_friction_ratio=outcome.friction_ratio, impact_rear_impulse=outcome.rear_impulse,

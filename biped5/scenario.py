@@ -12,7 +12,7 @@ import numpy as np
 from .controller import NmpcController
 from .errors import ConfigError, is_finite_number
 from .log import LogRecorder, WalkLog
-from .model import Biped, double_support_posture, load_model
+from .model import BODY_PUSH_POINTS, Biped, double_support_posture, load_model
 from .nmpc import NmpcConfig
 from .plant import Plant, PlantConfig, Push, require_finite_positive
 from .outputs import write_text
@@ -23,6 +23,10 @@ from .numerics import numeric_platform
 from .versions import file_sha256, software_versions
 
 
+#: Largest body-push force accepted [N]: 25 times the robot's weight.
+MAX_PUSH_FORCE = 20000.0
+
+
 @dataclasses.dataclass(frozen=True)
 class WalkConfig:
     """One closed-loop run.
@@ -31,6 +35,9 @@ class WalkConfig:
         duration: simulated time [s].
         push_torque: push on joint 1 (stance ankle) [N m]; 0 for none (SPEC section 4: 400).
         push_start [s], push_duration [s]: the push window (paper: 1.46 s, 0.2 s).
+        push_force: body push, a horizontal force at ``push_point`` [N] (+ forward; 0 for none):
+            its impulse is push_force x push_duration [N s] (SPEC section 5).
+        push_point: where the body push acts: "torso" (the torso's centre of mass) or "hip".
         hip_x [m], hip_height [m], feet_apart [m]: the initial DSP posture at rest, relative
             to the front (stance) ankle; torso upright.
         nmpc, sqp, plant: the controller, solver and plant settings.
@@ -41,6 +48,8 @@ class WalkConfig:
     push_torque: float = 0.0
     push_start: float = 1.46
     push_duration: float = 0.2
+    push_force: float = 0.0
+    push_point: str = "torso"
     hip_x: float = -0.10
     hip_height: float = 0.70
     feet_apart: float = 0.30
@@ -59,6 +68,11 @@ class WalkConfig:
         if not self.push_start >= 0:
             raise ConfigError(f"push_start must be >= 0 s, got {self.push_start!r}")
         require_finite_positive("push_duration [s]", self.push_duration)
+        if not (is_finite_number(self.push_force) and abs(self.push_force) <= MAX_PUSH_FORCE):
+            raise ConfigError(f"push_force must be finite in [-{MAX_PUSH_FORCE:g}, {MAX_PUSH_FORCE:g}] N, "
+                              f"got {self.push_force!r}")
+        if self.push_point not in BODY_PUSH_POINTS:
+            raise ConfigError(f"push_point must be one of {', '.join(BODY_PUSH_POINTS)}, got {self.push_point!r}")
         for name, low, high in (("hip_height", 0.3, 0.82), ("feet_apart", 0.0, 0.8), ("hip_x", -0.8, 0.4)):
             value = getattr(self, name)
             if not (is_finite_number(value) and low <= value <= high):
@@ -72,9 +86,10 @@ class WalkConfig:
 
     @property
     def pushes(self) -> tuple[Push, ...]:
-        if self.push_torque == 0:
+        if self.push_torque == 0 and self.push_force == 0:
             return ()
-        return (Push(self.push_start, self.push_duration, (self.push_torque, 0, 0, 0, 0)),)
+        return (Push(self.push_start, self.push_duration, (self.push_torque, 0, 0, 0, 0), self.push_force,
+                     self.push_point),)
 
 
 def paper_scenario(mode: str = "adaptive", push: bool = True, **overrides) -> WalkConfig:

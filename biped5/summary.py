@@ -34,6 +34,14 @@ def _percentiles(values: np.ndarray) -> dict:
             "p99": float(np.percentile(values, 99)), "max": float(values.max())}
 
 
+def _push_impulse(log: WalkLog) -> float | None:
+    """The body push's impulse F D [N s] (0 without one; None: a log that records no config)."""
+    config = log.meta.get("config")
+    if not isinstance(config, dict):
+        return None
+    return float(config.get("push_force", 0.0)) * float(config.get("push_duration", 0.0))
+
+
 def _qp_solves_per_iteration(arrays) -> float | None:
     """QPs solved per SQP iteration over the run (None: a log without the count, or no iteration)."""
     if "nmpc_qp_solves" not in arrays or arrays["nmpc_iterations"].sum() == 0:
@@ -79,6 +87,9 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "swing_height_max": extreme(np.max, a["points"][ssp, 5, 1]),
         "swing_height_min": extreme(np.min, a["points"][ssp, 5, 1]),
         "com_support_margin_min": float(a["support_margin"].min()),
+        "push_impulse": _push_impulse(log),
+        # constraint 4 (the static walk) left: for how long the CoM projection was outside [s]
+        "com_outside_support_time": float(np.sum(np.diff(t)[a["support_margin"][:-1] < 0])),
         "dsp_constraint_error_max": float(a["constraint_error"].max()),
         "nmpc_ms": _percentiles(a["nmpc_ms"]),
         "nmpc_solves": int(a["nmpc_ms"].size),

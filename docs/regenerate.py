@@ -897,6 +897,8 @@ SUMMARY_KEYS = {
     "swing_height_max": "largest swing-ankle height in single support [m]",
     "swing_height_min": "least swing-ankle height in single support [m] (negative: through the floor)",
     "com_support_margin_min": "least signed distance of the CoM inside the support area [m]",
+    "push_impulse": "the body push's impulse, push_force x push_duration [N s] (0: none)",
+    "com_outside_support_time": "time the CoM projection spent outside the support area (constraint 4 left) [s]",
     "dsp_constraint_error_max": "largest |Phi| of the rear-foot constraint in double support [m]",
     "nmpc_ms": "NMPC wall time per control step: `median`, `p95`, `p99`, `max` [ms]",
     "nmpc_solves": "control steps solved",

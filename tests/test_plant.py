@@ -339,7 +339,7 @@ def test_log_save_load_round_trip(biped, tmp_path):
                           pushes=[Push(0.01, 0.01, (50.0, 0, 0, 0, 0))], recorder=recorder)
     recorder.nmpc(nmpc_time=0.0, nmpc_phase=0, nmpc_status=0, nmpc_iterations=3, nmpc_cost=1.5, nmpc_push_estimate=0.0,
                   nmpc_push_margin=100.0,
-                  nmpc_violation=0.0, nmpc_ms=12.0)
+                  nmpc_violation=0.0, nmpc_ms=12.0, nmpc_qp_solves=4)
     meta = {"scenario": "round trip", "fall_time": None, "gains": [800.0, 80.0], "nested": {"dx": 0.02}}
     log = recorder.finish(meta)
     path = log.save(tmp_path / "sub" / "walk.npz")
@@ -354,3 +354,56 @@ def test_log_save_load_round_trip(biped, tmp_path):
     assert loaded.n_samples == 50
     np.testing.assert_array_equal(loaded.events("push_start"), [0.01])
     assert loaded.q.shape == (50, 5) and loaded.points.shape == (50, 6, 2)
+
+
+def _ssp_state(q):
+    return PlantState(0.0, Phase.SSP, np.asarray(q, float), np.zeros(5), 0.0, None, 0)
+
+
+def test_physical_falls_are_physical_events_and_the_com_rule_is_the_ideal_plants(biped):
+    """SPEC section 5: in the physical mode a CoM outside the support area is no fall (the
+    margin is recorded), a knee, the hip or the torso top on the ground is; with pinned ankles
+    (ideal) the paper's rule stands."""
+    physical, ideal = Plant(biped), Plant(biped, PlantConfig(contact="ideal"))
+    state = _ssp_state(bm.q_from_theta(np.array([0.05, -0.05, 0.0, -0.2, -0.1])))
+    weight = biped.total_mass * 9.81
+    measured = physical.measure(state, np.zeros(5), np.zeros(5))
+    assert physical.fall_reason(state, measured) is None and ideal.fall_reason(state, measured) is None
+    # the same reactions (inside the cone) with the CoM projection 5 cm ahead of the toe
+    outside = {**measured, "margin": -0.05, "stance_force": np.array([0.0, weight]), "ankle_torque": -0.5 * weight * 0.15}
+    assert physical.fall_reason(state, outside) is None
+    assert "CoM projection 0.050 m outside" in ideal.fall_reason(state, outside)
+    # a knee on the ground: the stance shank tipped 95 deg forward (the swing leg up, clear)
+    kneeling = _ssp_state(bm.q_from_theta(np.array([math.radians(95), 0.3, 0.0, 3.0, 3.0])))
+    on_ground = {**physical.measure(kneeling, np.zeros(5), np.zeros(5)),
+                 "stance_force": np.array([0.0, weight]), "ankle_torque": -0.5 * weight * 0.15}
+    assert on_ground["body_point_heights"][0] < 0
+    assert physical.fall_reason(kneeling, on_ground) == "stance knee on the ground"
+
+
+@pytest.mark.parametrize("point", ["torso", "hip"])
+def test_a_body_push_adds_its_impulse_to_the_robots_momentum(biped, point):
+    """A horizontal force F at a torso point for D, through that point's Jacobian (J^T F):
+    over the push the robot's horizontal momentum changes by the ground's impulse plus F D
+    (the momentum balance m dv_CoM = (F_ground + F) dt, with the logged reactions)."""
+    q = bm.double_support_posture(-0.05, 0.70, 0.3)
+    state = dsp_state(biped, q)
+    force, start, duration = 60.0, 0.03, 0.05
+    push = Push(start, duration, (0.0,) * 5, force, point)
+    _, jacobian = biped.body_point(q, point)
+    np.testing.assert_allclose(push.generalized_force(0.04, biped, q), jacobian[0] * force, rtol=1e-12)
+    assert np.all(push.generalized_force(0.09, biped, q) == 0) and push.impulse == pytest.approx(3.0)
+    recorder = LogRecorder()
+    Plant(biped, PlantConfig(contact="ideal")).simulate(pd_controller(biped, lambda t: q), state, 0.1,
+                                                        pushes=[push], recorder=recorder)
+    log = recorder.finish()
+    mass = biped.total_mass
+
+    def momentum_change_minus_ground_impulse(t0, t1):
+        k = (log.t >= t0 - 1e-9) & (log.t <= t1 + 1e-9)
+        t, ground = log.t[k], (log.stance_force + log.rear_force)[k, 0]
+        return mass * (log.com_velocity[k][-1, 0] - log.com_velocity[k][0, 0]) - np.trapezoid(ground, t)
+
+    # (1 %: the reactions jump where the push starts and ends, which the trapezoid rule halves)
+    assert momentum_change_minus_ground_impulse(start, start + duration) == pytest.approx(force * duration, rel=1e-2)
+    assert abs(momentum_change_minus_ground_impulse(0.0, start - 1e-3)) < 1e-3 * force * duration

@@ -30,7 +30,7 @@ from biped5.errors import ConfigError, ModelError, SolverError
 from biped5.log import LogRecorder, WalkLog
 from biped5.model import default_urdf_path, double_support_posture, load_model
 from biped5.nmpc import HorizonProblem
-from biped5.plant import Plant, PlantConfig
+from biped5.plant import Plant, PlantConfig, Push
 from biped5.prediction import Predictor
 from biped5.qp import QpSolution, QpWorkspace
 from biped5.sqp import SolveStatus, SqpSettings
@@ -419,6 +419,9 @@ def test_cli_ctrl_c_saves_partial_outputs_in_one_line_and_exits_130(monkeypatch,
     (lambda: WalkConfig(duration=7200.0), r"duration \[s\] must be a finite number in \(0, 3600.0\]"),
     (lambda: WalkConfig(push_torque=math.nan), r"push_torque must be finite in \[-5000, 5000\] N m"),
     (lambda: WalkConfig(push_torque=1e4), r"push_torque must be finite in \[-5000, 5000\] N m"),
+    (lambda: WalkConfig(push_force=math.inf), r"push_force must be finite in \[-20000, 20000\] N"),
+    (lambda: WalkConfig(push_point="head"), r"push_point must be one of torso, hip, got 'head'"),
+    (lambda: Push(0.0, 0.1, force=math.nan), r"push force must be a finite number"),
     (lambda: WalkConfig(push_torque=400.0, push_duration=-0.2), r"push_duration \[s\] must be a finite number in \(0"),
     (lambda: WalkConfig(push_torque=400.0, push_duration=0.0), r"push_duration \[s\] must be a finite number in \(0"),
     (lambda: WalkConfig(push_torque=400.0, push_start=-1.0), r"push_start must be >= 0 s"),
