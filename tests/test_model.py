@@ -320,3 +320,22 @@ def test_wheel_force_include_matches_lookup():
     config = tomllib.loads((REPO / "pyproject.toml").read_text())
     include = config["tool"]["hatch"]["build"]["targets"]["wheel"]["force-include"]
     assert include["models/urdf/biped5.urdf"] == "biped5/data/biped5.urdf"
+
+
+@pytest.mark.parametrize("name", ["torso", "hip"])
+def test_body_push_points_and_their_jacobians(name):
+    """The torso CoM sits d3 = 0.391 m up the torso from the hip; each point's Jacobian is the
+    derivative of its position (central finite differences)."""
+    biped = bm.load_model()
+    q = bm.q_from_theta(np.array([0.1, -0.05, 0.02, -0.2, -0.1]))
+    position, jacobian = biped.body_point(q, name)
+    hip = biped.kinematics(q, np.zeros(5)).hip
+    theta3 = bm.theta_from_q(q)[2]
+    lever = 0.391 if name == "torso" else 0.0
+    np.testing.assert_allclose(position, hip + lever * np.array([np.sin(theta3), np.cos(theta3)]), atol=1e-12)
+    h = 1e-6
+    numeric = np.column_stack([(biped.body_point(q + h * e, name)[0] - biped.body_point(q - h * e, name)[0]) / (2 * h)
+                               for e in np.eye(5)])
+    np.testing.assert_allclose(jacobian, numeric, atol=1e-8)
+    with pytest.raises(ValueError, match="push point must be one of torso, hip"):
+        biped.body_point(q, "head")
