@@ -874,7 +874,8 @@ SUMMARY_KEYS = {
     "fell": "whether the run ended in a fall",
     "fall_time": "when [s] (null if none)",
     "fall_reason": "why: a contact condition (`stance foot lifts`, `foot tips over the toe`, ... docs/contact.md), "
-                   "`stalled`, the CoM outside the support area, the hip too low",
+                   "a knee, the hip or the torso top on the ground, `stalled`, the hip too low; with ideal contact "
+                   "the CoM outside the support area",
     "interrupted": "stopped by Ctrl-C or an error: the summary covers what was simulated",
     "stop_time": "time of the last sample [s]",
     "duration": "simulated time covered [s]",
