@@ -9,7 +9,9 @@
 // the interval arrays, in place (numpy arrays from Python, row-major).
 //
 // The model is rebuilt here from the numbers of the Python one (joints revolute about +y,
-// placements, inertias, the swing ankle's placement): header-only Pinocchio, nothing linked.
+// placements, inertias, the swing ankle's placement). The dynamics are libpinocchio_default's
+// (hatch_build.py), of the Pinocchio version ``pinocchio_version`` names: biped5.kernel refuses
+// the kernel under another one.
 
 #include "_kernel.hpp"
 
@@ -228,6 +230,7 @@ private:
 PYBIND11_MODULE(_kernel, m)
 {
   m.doc() = "The prediction's substep loop in C++ (see biped5.kernel).";
+  m.attr("pinocchio_version") = PINOCCHIO_VERSION;  // of the headers and library it was built on
   py::class_<Kernel>(m, "Kernel")
     .def(
       py::init<

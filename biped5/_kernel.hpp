@@ -1,6 +1,5 @@
 // Shared by the compiled kernel's three translation units (compiled side by side by
-// hatch_build.py: Pinocchio's templates take minutes per unit): the types, and the two
-// dynamics calls each defined in a unit of its own.
+// hatch_build.py): the types, and the two dynamics calls each defined in a unit of its own.
 #pragma once
 
 #include <pinocchio/multibody.hpp>

@@ -1,20 +1,30 @@
 """The compiled substep loop of the prediction (``[nmpc] kernel = "compiled"``).
 
-``_kernel`` (``_kernel.cpp``, ``_kernel_ssp.cpp``, ``_kernel_dsp.cpp``; built at install
-against the Pinocchio headers the ``pin`` wheel ships) runs one phase of ``Predictor._integrate`` in C++: the Pinocchio call, the
-sensitivity recursion and the semi-implicit Euler update of every substep, writing into
-the rollout's arrays. ``Predictor._integrate``'s Python loop is its reference (the tests
-hold the two together to 1e-9). The C++ model is rebuilt from the Python one's numbers,
-so a robot file loaded in Python is the robot the kernel runs.
+``_kernel`` (``_kernel.cpp``, ``_kernel_ssp.cpp``, ``_kernel_dsp.cpp``; built at install by
+``hatch_build.py`` against the Pinocchio headers and library the ``pin`` wheel ships) runs one
+phase of ``Predictor._integrate`` in C++: the Pinocchio call, the sensitivity recursion and the
+semi-implicit Euler update of every substep, writing into the rollout's arrays.
+``Predictor._integrate``'s Python loop is its reference (the tests hold the two together to
+1e-9). The C++ model is rebuilt from the Python one's numbers, so a robot file loaded in Python
+is the robot the kernel runs.
+
+An install without a C++17 compiler has no ``_kernel``. The default ``kernel = "auto"`` then
+runs the Python reference, with a one-line warning; ``"compiled"`` asked for explicitly is an
+error that says how to get it.
 """
 
 from __future__ import annotations
+
+import functools
+import warnings
 
 import numpy as np
 
 from .errors import ConfigError, ModelError, require
 
 KERNELS = ("python", "compiled")
+#: how to get the compiled kernel where the install skipped it
+INSTALL_HINT = "install a C++17 compiler (e.g. apt install g++) and reinstall biped5"
 
 
 def require_known(kernel) -> None:
@@ -22,23 +32,55 @@ def require_known(kernel) -> None:
     require(kernel in KERNELS, f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
 
 
+def resolve(kernel) -> str:
+    """The kernel of the setting ``kernel`` (one of KERNELS or "auto"): "auto" is "compiled"
+    where the extension loads, else "python" (warning once why, and how to get the compiled
+    one); the others as given. A ConfigError for any other name."""
+    require(kernel in (*KERNELS, "auto"), f"kernel must be one of {', '.join(KERNELS)} or auto, got {kernel!r}")
+    if kernel != "auto":
+        return kernel
+    if available():
+        return "compiled"
+    _warn_python_kernel()
+    return "python"
+
+
+@functools.cache
+def _load():
+    """The ``_kernel`` extension's ``Kernel`` class and None, or None and why it cannot be used."""
+    import pinocchio  # first: it loads the libpinocchio_default that _kernel links
+
+    try:
+        from ._kernel import Kernel, pinocchio_version
+    except ModuleNotFoundError:
+        return None, "biped5 was installed without a C++17 compiler"
+    except ImportError as error:
+        return None, f"it does not load: {error}"
+    if pinocchio_version != pinocchio.__version__:
+        return None, (f"it was built on Pinocchio {pinocchio_version} and this Python runs "
+                      f"Pinocchio {pinocchio.__version__}")
+    return Kernel, None
+
+
+@functools.cache
+def _warn_python_kernel() -> None:
+    warnings.warn(f"biped5: no compiled prediction kernel, {_load()[1]}: kernel 'auto' runs its Python reference "
+                  f"(the same predictions up to rounding, slower solves); for the compiled one, {INSTALL_HINT}",
+                  RuntimeWarning)
+
+
 def _kernel_class():
     """The ``_kernel`` extension's ``Kernel`` class, or a ConfigError saying why it cannot be used."""
-    try:
-        from ._kernel import Kernel
-    except ImportError as error:
-        raise ConfigError(f"kernel 'compiled' is not available ({error}); reinstall biped5 with a C++17 "
-                          "compiler (pip install .), or use kernel = 'python'") from None
-    return Kernel
+    kernel_class, problem = _load()
+    if kernel_class is None:
+        raise ConfigError(f"kernel 'compiled' is not available, {problem}; {INSTALL_HINT}, "
+                          "or use kernel = 'auto' or 'python'")
+    return kernel_class
 
 
 def available() -> bool:
-    """Whether the compiled kernel imports."""
-    try:
-        _kernel_class()
-    except ConfigError:
-        return False
-    return True
+    """Whether the compiled kernel loads."""
+    return _load()[0] is not None
 
 
 def compiled_kernel(model):

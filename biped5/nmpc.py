@@ -16,7 +16,7 @@ import numpy as np
 from . import dynamics
 from .contact import clearance
 from .errors import is_finite_number, is_integer, require
-from .kernel import require_known
+from .kernel import resolve as resolve_kernel
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
 from .plant import PlantConfig
@@ -128,7 +128,8 @@ class NmpcConfig:
             (choice C20).
         kernel: "compiled" (the prediction's substep loop in C++, ``biped5.kernel``,
             choice C36) or "python" (its reference: the same predictions to ~1e-13, not
-            bit for bit, and about 1.4x slower solves).
+            bit for bit, and about 1.4x slower solves); "auto" (the default) becomes
+            "compiled" where the install built it, else "python" with a warning.
         post_touchdown_move: after a predicted touchdown the torques get a move of their
             own, five more decision variables (choice C37, ``Predictor``); false: only the
             new stance ankle's torque (the model of logs made before C37).
@@ -185,7 +186,7 @@ class NmpcConfig:
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
     torso_backoff: float = math.radians(0.3)
-    kernel: str = "compiled"
+    kernel: str = "auto"
     post_touchdown_move: bool = True
     post_touchdown_torque_limit: bool = True
 
@@ -205,7 +206,7 @@ class NmpcConfig:
                  f"{name} must be an integer in [1, 200], got {value!r}")
         require(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
         require(self.mode in MODES, f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
-        require_known(self.kernel)
+        object.__setattr__(self, "kernel", resolve_kernel(self.kernel))  # what the run uses, and its log records
         for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be finite, got {value!r}")
