@@ -102,7 +102,7 @@ def study_config(base: WalkConfig | None, mode: str, contact: str | None = None,
     """A study's run (sweep, push limit, long walk, mismatch): ``base`` (its ``--config``;
     None: ``WalkConfig()``) with the foot-placement ``mode``, the plant's ``contact`` model
     (None: the base's) and WalkConfig ``fields`` (duration [s], push_torque [N m],
-    push_start [s], push_duration [s]) put over it; validated as built."""
+    push_force [N], push_start [s], push_duration [s]) put over it; validated as built."""
     base = base if base is not None else WalkConfig()
     plant = base.plant if contact is None else dataclasses.replace(base.plant, contact=contact)
     return dataclasses.replace(base, nmpc=dataclasses.replace(base.nmpc, mode=mode), plant=plant, **fields)

@@ -434,7 +434,7 @@ def render_results(jobs: dict) -> str:
         ("largest push survived at 1.46 s, backward (-)", "-",
          f"adaptive {_largest_push(jobs['limit_adaptive_backward'])}, fixed {_largest_push(jobs['limit_fixed_backward'])}", "-",
          "`biped5 push-limit --mode M --sign -1`"),
-        (f"push envelope, {len(sweep['torques'])} torques x {sweep['dsp_onsets'] + sweep['ssp_onsets']} phase-matched onsets",
+        (f"push envelope, {len(sweep['magnitudes'])} torques x {sweep['dsp_onsets'] + sweep['ssp_onsets']} phase-matched onsets",
          "-", "survived: " + ", ".join(f"{m} {n} of {sum(sweep['counts'][m].values())}" for m, n in counts.items())
          + "; largest push survived in any slot: " + ", ".join(f"{m} {backward[m]:+.0f} / {v:+.0f} N m"
                                                              for m, v in forward.items())
@@ -674,7 +674,7 @@ def render_robustness(jobs: dict) -> str:
     return "\n".join([
         f"**Push envelope** (`{jobs['sweep']['command']}`, {sweep['contact']} contact, {jobs['sweep']['wall_s']:.0f} s "
         f"wall): a {sweep['push_duration']} s push on joint 1, onsets spread over one cycle of each mode's own "
-        f"undisturbed walk, slot by slot; torques {', '.join(f'{t:+g}' for t in sweep['torques'])} N m. "
+        f"undisturbed walk, slot by slot; torques {', '.join(f'{t:+g}' for t in sweep['magnitudes'])} N m. "
         f"The cycles: {'; '.join(cycles)}.", "",
         "![push envelope](figures/push_envelope.png)", "",
         sweep_markdown(sweep).rstrip("\n"), "",

@@ -36,8 +36,8 @@ def test_gait_cycle_from_events_and_onsets():
         push_sweep.gait_cycle(_events_log([(0.31, "liftoff"), (0.69, "impact")]), "fixed")
 
 
-def _record(mode, torque, onset, fell, error=None):
-    return {"mode": mode, "torque": torque, "onset": onset, "phase_label": f"p{onset}", "fell": fell, "error": error}
+def _record(mode, magnitude, onset, fell, error=None):
+    return {"mode": mode, "magnitude": magnitude, "onset": onset, "phase_label": f"p{onset}", "fell": fell, "error": error}
 
 
 def test_max_survivable_is_the_envelope_of_consecutive_survivors():
@@ -91,12 +91,12 @@ def test_partial_results_are_written_as_cases_finish(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         push_sweep.run_sweep(cases, None, tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png", progress=False)
     report = json.loads((tmp_path / "s.json").read_text())
-    assert report["n_done"] == 1 and not report["complete"] and report["cases"][0]["torque"] == 100.0
+    assert report["n_done"] == 1 and not report["complete"] and report["cases"][0]["magnitude"] == 100.0
     assert (tmp_path / "s.png").is_file()
     # --resume keeps the finished case and runs the others only
     calls.clear()
     report = push_sweep.run_sweep(cases, None, tmp_path / "s.json", progress=False, done=report["cases"])
-    assert [c.torque for c in calls] == [200.0, 300.0] and report["complete"]
+    assert [c.magnitude for c in calls] == [200.0, 300.0] and report["complete"]
 
 
 def test_perturbed_biped_changes_only_what_it_says():
@@ -143,7 +143,8 @@ def _check_outputs(tmp_path, report, direct_fell):
     for case, fell in zip(TINY, direct_fell):
         record = by_mode[case.mode]
         assert record["error"] is None
-        assert {k: record[k] for k in ("torque", "onset", "phase")} == {"torque": case.torque, "onset": case.onset, "phase": 0.0}
+        assert {k: record[k] for k in ("magnitude", "onset", "phase")} == {"magnitude": case.magnitude, "onset": case.onset,
+                                                                           "phase": 0.0}
         assert record["fell"] is fell  # the same case gives the same outcome in a worker and here
     assert set(saved["max_survivable"]) == {"adaptive", "fixed"}
     rows = list(csv.DictReader((tmp_path / "s.csv").open()))
@@ -239,3 +240,19 @@ def test_study_config_errors_are_named_and_resume_keeps_one_config(tmp_path, cap
     assert main(["sweep", "--resume", "--json", str(tmp_path / "s.json"), "--out", str(tmp_path),
                  "--config", str(tmp_path / "s.toml"), "--contact", "physical", "--quiet"]) == 2
     assert "swept with other settings (--config)" in capsys.readouterr().err
+
+
+def test_a_force_sweep_pushes_the_torso_and_reports_impulses():
+    """--push force: each case is a body push of its magnitude [N] at the torso's CoM; the
+    report gives the largest survivable push in impulse too (force x duration [N s])."""
+    case = PushCase("adaptive", 150.0, 0.5, 1.0, kind="force")
+    config = case.walk_config()
+    assert (config.push_force, config.push_torque, config.push_point) == (150.0, 0.0, "torso")
+    assert case.impulse == pytest.approx(150.0 * push_sweep.PUSH_DURATION)
+    assert PushCase("adaptive", 150.0, 0.5, 1.0).impulse is None
+    records = [_record("adaptive", m, 0.5, fell) for m, fell in ((100.0, False), (200.0, False), (300.0, True),
+                                                               (-100.0, False))]
+    report = push_sweep.sweep_report(records, {"kind": "force", "push_duration": 0.2}, 4)
+    assert report["max_survivable"]["adaptive"]["p0.5"] == {"positive": 200.0, "negative": -100.0}
+    assert report["max_survivable_impulse"]["adaptive"]["p0.5"] == pytest.approx({"positive": 40.0, "negative": -20.0})
+    assert "max_survivable_impulse" not in push_sweep.sweep_report(records, {"kind": "torque"}, 4)

@@ -23,7 +23,7 @@ from . import bench
 from .executor import make_executor, run_parallel
 from .long_walk import long_walk_report
 from .mismatch import MISMATCH_CASES, MismatchCase, mismatch_markdown, mismatch_record, run_mismatch_case
-from .push_sweep import (AFTER_PUSH, GRIDS, PUSH_DURATION, GaitCycle, build_cases, format_signed, measure_gait,
+from .push_sweep import (AFTER_PUSH, GRIDS, MAGNITUDE_UNITS, PUSH_DURATION, PUSH_KINDS, GaitCycle, build_cases, format_signed, measure_gait,
                          run_sweep, sweep_markdown)
 from .writers import write_json, write_text
 
@@ -63,12 +63,12 @@ def _check_workers(args) -> None:
 
 def cmd_sweep(args) -> int:
     _check_workers(args)
-    torques, n_dsp, n_ssp = GRIDS[args.grid]
-    torques = args.torques if args.torques is not None else list(torques)
+    magnitudes, n_dsp, n_ssp = GRIDS[args.grid]
+    magnitudes = args.magnitudes if args.magnitudes is not None else list(magnitudes)
     n_dsp = args.dsp_onsets if args.dsp_onsets is not None else n_dsp
     n_ssp = args.ssp_onsets if args.ssp_onsets is not None else n_ssp
-    if n_dsp < 0 or n_ssp < 0 or n_dsp + n_ssp == 0 or any(t == 0 or not math.isfinite(t) for t in torques):
-        raise ConfigError("need at least one onset and non-zero finite torques")
+    if n_dsp < 0 or n_ssp < 0 or n_dsp + n_ssp == 0 or any(t == 0 or not math.isfinite(t) for t in magnitudes):
+        raise ConfigError("need at least one onset and non-zero finite magnitudes")
     out = Path(args.out)
     json_path, csv_path, png_path = (args.json or out / "sweep.json", args.csv or out / "sweep.csv",
                                      args.png or out / "sweep.png")
@@ -103,9 +103,9 @@ def cmd_sweep(args) -> int:
             cycle = GaitCycle(**g)
             print(f"{mode}: cycle {cycle.impact:.3f} -> {cycle.next_impact:.3f} s (period {cycle.period:.3f} s, "
                   f"DSP {cycle.dsp_fraction:.0%}), onsets {cycle.onsets(n_dsp, n_ssp)}", file=sys.stderr)
-        cases = build_cases(gaits, torques, n_dsp, n_ssp, args.after, args.push_duration, contact, base)
+        cases = build_cases(gaits, magnitudes, n_dsp, n_ssp, args.after, args.push_duration, contact, base, args.push)
         meta = {"kind": "biped5 push sweep", "contact": contact, "config": settings, "grid": args.grid,
-                "torques": torques, "dsp_onsets": n_dsp,
+                "kind": args.push, "magnitudes": magnitudes, "dsp_onsets": n_dsp,
                 "ssp_onsets": n_ssp, "push_duration": args.push_duration, "after_push": args.after,
                 "gait": gaits, "executor": "dask " + args.dask if args.dask else f"processes x{args.workers}"}
         start = time.perf_counter()
@@ -118,7 +118,7 @@ def cmd_sweep(args) -> int:
           f"{json.dumps(report['counts'])}")
     for mode, phases in report["max_survivable"].items():
         cells = ", ".join(f"{label}: {format_signed(v['negative'])}/{format_signed(v['positive'])}" for label, v in phases.items())
-        print(f"largest survivable push (negative/positive) [N m], {mode}: {cells}")
+        print(f"largest survivable push (negative/positive) [{MAGNITUDE_UNITS[args.push]}], {mode}: {cells}")
     if args.markdown:
         write_text(Path(args.markdown), sweep_markdown(report))
     print(f"wrote {json_path}, {csv_path}, {png_path}" + (f", {args.markdown}" if args.markdown else ""))
@@ -210,8 +210,10 @@ def add_study_subcommands(sub) -> None:
                                        "are spread over one gait cycle (1st to 2nd impact) of each mode's "
                                        "undisturbed walk.")
     sweep.add_argument("--grid", choices=tuple(GRIDS), default="small",
-                       help="small: 3 torques x 2 onsets (minutes); paper: +-100..600 N m x 8 onsets")
-    sweep.add_argument("--torques", type=_floats, metavar="T1,T2,...", help="override the grid's torques [N m]; a list that starts negative needs =, as in --torques=-200,100 (default: the grid's)")
+                       help="small: 3 magnitudes x 2 onsets (minutes); paper: +-100..600 (N m or N) x 8 onsets")
+    sweep.add_argument("--push", choices=PUSH_KINDS, default="torque",
+                       help="the push: a torque on joint 1 (the paper's) or a horizontal force at the torso's CoM")
+    sweep.add_argument("--magnitudes", type=_floats, metavar="M1,M2,...", help="override the grid's magnitudes, [N m] for a torque push, [N] for a force push; a list that starts negative needs =, as in --magnitudes=-200,100 (default: the grid's)")
     sweep.add_argument("--dsp-onsets", type=int, metavar="N", help="onsets inside the DSP (default: the grid's)")
     sweep.add_argument("--ssp-onsets", type=int, metavar="N", help="onsets inside the SSP (default: the grid's)")
     sweep.add_argument("--modes", type=_modes, default=list(MODES), metavar="M1,M2", help="modes to sweep")

@@ -1,7 +1,9 @@
 """Push-recovery envelope (issue 6): ``biped5 sweep``.
 
-A grid of pushes on joint 1 (stance ankle), magnitude x onset phase x mode, each a full
-closed-loop run. The onsets are placed over one gait cycle of each mode's undisturbed walk
+A grid of pushes, magnitude x onset phase x mode, each a full closed-loop run: the paper's
+torque on joint 1 (the stance ankle, ``--push torque``, magnitudes in N m) or a body push,
+a horizontal force at the torso's centre of mass (``--push force``, magnitudes in N; its
+impulse, force x duration in N s, is what the tables show). The onsets are placed over one gait cycle of each mode's undisturbed walk
 (from its 1st to its 2nd impact, measured from the run's events), spread evenly inside the
 double support (DSP, impact -> lift-off) and the single support (SSP, lift-off -> impact).
 Writes a table (JSON, CSV), a heat map (PNG) and the largest survivable push per phase.
@@ -30,11 +32,15 @@ PUSH_DURATION = 0.2  # [s], the paper's push length
 AFTER_PUSH = 1.5  # [s] simulated after the push ends
 REFERENCE_DURATION = 2.4  # [s] undisturbed run that measures the gait cycle
 
-#: name -> (torques [N m], onsets in DSP, onsets in SSP)
+#: name -> (magnitudes [N m] for a torque push, [N] for a force push, onsets in DSP, onsets in SSP)
 GRIDS = {
     "small": ((-400.0, 200.0, 400.0), 1, 1),
     "paper": (tuple(float(t) for t in range(-600, 700, 100) if t != 0), 5, 3),
 }
+#: Kinds of push a sweep applies: "torque" on joint 1 [N m], "force" at the torso's CoM [N].
+PUSH_KINDS = ("torque", "force")
+#: Unit of a magnitude of each kind.
+MAGNITUDE_UNITS = {"torque": "N m", "force": "N"}
 
 
 # ----------------------------------------------------------------------------- gait
@@ -96,7 +102,7 @@ def measure_gait(mode: str, duration: float = REFERENCE_DURATION, contact: str |
     ``contact``; ``scenario.study_config``) and return its 1st-to-2nd-impact cycle (JSON-able)."""
     from ..scenario import run_walk, study_config
 
-    result = run_walk(study_config(base, mode, contact, duration=duration, push_torque=0.0))
+    result = run_walk(study_config(base, mode, contact, duration=duration, push_torque=0.0, push_force=0.0))
     if result.summary["fell"]:
         raise ConfigError(f"the undisturbed {mode} walk fell at {result.summary['fall_time']:.3f} s")
     return dataclasses.asdict(gait_cycle(result.log, mode))
@@ -105,10 +111,11 @@ def measure_gait(mode: str, duration: float = REFERENCE_DURATION, contact: str |
 # ---------------------------------------------------------------------------- cases
 @dataclasses.dataclass(frozen=True)
 class PushCase:
-    """One closed-loop run of the sweep: a push of ``torque`` on joint 1 at ``onset``."""
+    """One closed-loop run of the sweep: a push of ``magnitude`` at ``onset``, a torque on
+    joint 1 [N m] or a force at the torso's CoM [N] (``kind``)."""
 
     mode: str
-    torque: float  # [N m]
+    magnitude: float  # [N m] or [N]
     onset: float  # [s]
     duration: float  # simulated [s]
     push_duration: float = PUSH_DURATION  # [s]
@@ -117,6 +124,12 @@ class PushCase:
     slot: str | None = None  # "DSP 2/5": the onset's place in its support phase (compares modes)
     contact: str = "physical"  # the plant's contact mode (PlantConfig.contact)
     base: WalkConfig | None = None  # every setting not above (``--config``; None: the defaults)
+    kind: str = "torque"  # PUSH_KINDS
+
+    @property
+    def impulse(self) -> float | None:
+        """A force push's impulse [N s] (None for a torque push)."""
+        return self.magnitude * self.push_duration if self.kind == "force" else None
 
     @property
     def phase_label(self) -> str:
@@ -126,19 +139,21 @@ class PushCase:
 
     @property
     def key(self) -> tuple:
-        return (self.mode, float(self.torque), round(float(self.onset), 6))
+        return (self.mode, float(self.magnitude), round(float(self.onset), 6))
 
     def walk_config(self):
         from ..scenario import study_config
 
-        return study_config(self.base, self.mode, self.contact, duration=self.duration, push_torque=float(self.torque),
-                            push_start=float(self.onset), push_duration=self.push_duration)
+        push = {"push_torque": float(self.magnitude)} if self.kind == "torque" else {"push_force": float(self.magnitude)}
+        return study_config(self.base, self.mode, self.contact, duration=self.duration, push_start=float(self.onset),
+                            push_duration=self.push_duration, **push)
 
 
-def build_cases(gaits: dict[str, dict], torques: Sequence[float], n_dsp: int, n_ssp: int,
+def build_cases(gaits: dict[str, dict], magnitudes: Sequence[float], n_dsp: int, n_ssp: int,
                 after: float = AFTER_PUSH, push_duration: float = PUSH_DURATION,
-                contact: str = "physical", base: WalkConfig | None = None) -> list[PushCase]:
-    """The grid: for each mode's cycle, n_dsp + n_ssp onsets x torques; run to push end + after."""
+                contact: str = "physical", base: WalkConfig | None = None, kind: str = "torque") -> list[PushCase]:
+    """The grid: for each mode's cycle, n_dsp + n_ssp onsets x magnitudes of the ``kind`` of
+    push; run to push end + after."""
     per_mode = []
     for mode, gait in gaits.items():
         cases = []
@@ -147,9 +162,9 @@ def build_cases(gaits: dict[str, dict], torques: Sequence[float], n_dsp: int, n_
         slots = [f"DSP {k + 1}/{n_dsp}" for k in range(n_dsp)] + [f"SSP {k + 1}/{n_ssp}" for k in range(n_ssp)]
         for onset, slot in zip(cycle.onsets(n_dsp, n_ssp), slots):
             fraction, support = cycle.phase(onset)
-            for torque in torques:
-                cases.append(PushCase(mode, float(torque), onset, round(onset + push_duration + after, 3),
-                                      push_duration, round(fraction, 3), support, slot, contact, base))
+            for magnitude in magnitudes:
+                cases.append(PushCase(mode, float(magnitude), onset, round(onset + push_duration + after, 3),
+                                      push_duration, round(fraction, 3), support, slot, contact, base, kind))
     # modes interleaved (same slot and torque side by side): a partial sweep still compares them
     return [case for group in itertools.zip_longest(*per_mode) for case in group if case is not None]
 
@@ -174,7 +189,8 @@ def run_case(case: PushCase) -> dict:
 
 
 def case_record(case: PushCase) -> dict:
-    return {"mode": case.mode, "torque": float(case.torque), "onset": float(case.onset), "phase": case.phase,
+    return {"mode": case.mode, "kind": case.kind, "magnitude": float(case.magnitude), "impulse": case.impulse,
+            "onset": float(case.onset), "phase": case.phase,
             "support": case.support, "slot": case.slot, "phase_label": case.phase_label, "duration": case.duration,
             "contact": case.contact,
             "push_duration": case.push_duration, "fell": None, "fall_time": None, "fall_reason": None,
@@ -182,17 +198,17 @@ def case_record(case: PushCase) -> dict:
 
 
 # --------------------------------------------------------------------------- tables
-CSV_COLUMNS = ("mode", "torque", "onset", "phase", "support", "slot", "phase_label", "duration", "fell", "fall_time",
+CSV_COLUMNS = ("mode", "kind", "magnitude", "impulse", "onset", "phase", "support", "slot", "phase_label", "duration", "fell", "fall_time",
                "n_steps", "mean_speed", "error", "fall_reason", "wall_s")
 
 
 def _sort_key(record: dict) -> tuple:
-    return (mode_rank(record["mode"]), record["onset"], record["torque"])
+    return (mode_rank(record["mode"]), record["onset"], record["magnitude"])
 
 
 def max_survivable(records: Iterable[dict]) -> dict:
-    """{mode: {phase_label: {"positive": T+, "negative": T-}}}: per sign, the largest
-    |torque| such that it and every smaller tested push of that sign (same mode and onset)
+    """{mode: {phase_label: {"positive": M+, "negative": M-}}}: per sign, the largest
+    |magnitude| such that it and every smaller tested push of that sign (same mode and onset)
     survived; 0.0 when the smallest one fell or failed (0 is the undisturbed walk); None
     when no push of that sign was run. Errors and missing cases end the run of survivors."""
     groups: dict[tuple, list[dict]] = {}
@@ -202,7 +218,7 @@ def max_survivable(records: Iterable[dict]) -> dict:
     for (mode, onset), group in sorted(groups.items(), key=lambda item: _sort_key(item[1][0])):
         entry = {}
         for sign, name in ((1, "positive"), (-1, "negative")):
-            same = sorted((r for r in group if r["torque"] * sign > 0), key=lambda r: abs(r["torque"]))
+            same = sorted((r for r in group if r["magnitude"] * sign > 0), key=lambda r: abs(r["magnitude"]))
             if not same:
                 entry[name] = None
                 continue
@@ -210,7 +226,7 @@ def max_survivable(records: Iterable[dict]) -> dict:
             for record in same:
                 if record.get("error") or record.get("fell") is not False:
                     break
-                best = record["torque"]
+                best = record["magnitude"]
             entry[name] = best
         table.setdefault(mode, {})[group[0]["phase_label"]] = entry
     return table
@@ -223,13 +239,27 @@ def sweep_report(records: list[dict], meta: dict, n_cases: int) -> dict:
                      "fell": sum(1 for r in records if r["mode"] == mode and r.get("fell") is True),
                      "error": sum(1 for r in records if r["mode"] == mode and r.get("error"))}
               for mode in sorted({r["mode"] for r in records}, key=mode_rank)}
-    return {**meta, "n_cases": n_cases, "n_done": len(records), "complete": len(records) == n_cases,
-            "counts": counts, "max_survivable": max_survivable(records), "cases": cases}
+    table = max_survivable(records)
+    report = {**meta, "n_cases": n_cases, "n_done": len(records), "complete": len(records) == n_cases,
+              "counts": counts, "max_survivable": table, "cases": cases}
+    if meta.get("kind") == "force":  # the same table in impulse, force x duration [N s]
+        duration = meta["push_duration"]
+        report["max_survivable_impulse"] = {
+            mode: {label: {sign: None if value is None else value * duration for sign, value in entry.items()}
+                   for label, entry in phases.items()} for mode, phases in table.items()}
+    return report
 
 
 def format_signed(value) -> str:
-    """A torque [N m] with its sign ("+400"), "n/a" for None (no push of that sign run)."""
+    """A magnitude with its sign ("+400"), "n/a" for None (no push of that sign run)."""
     return "n/a" if value is None else f"{value:+.0f}"
+
+
+def magnitude_label(kind: str, push_duration: float) -> str:
+    """What a magnitude of the kind is, with its unit (a force's impulse too)."""
+    if kind == "force":
+        return f"force at the torso's CoM [N] (impulse: x {push_duration:g} s)"
+    return "torque on joint 1 [N m]"
 
 
 def sweep_markdown(report: dict) -> str:
@@ -242,7 +272,8 @@ def sweep_markdown(report: dict) -> str:
         if c.get("slot") not in slots:
             slots.append(c.get("slot"))
     table = report["max_survivable"]
-    head = "| onset slot | " + " | ".join(f"{m}: phase, onset [s] | {m}: max push - / + [N m]" for m in modes) + " |"
+    unit = MAGNITUDE_UNITS[report.get("kind", "torque")]
+    head = "| onset slot | " + " | ".join(f"{m}: phase, onset [s] | {m}: max push - / + [{unit}]" for m in modes) + " |"
     lines = [head, "|---|" + "---|---|" * len(modes)]
 
     for slot in slots:
@@ -261,36 +292,41 @@ def sweep_markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_envelope(records: list[dict], path: Path, title: str = "Push envelope (torque on joint 1, 0.2 s)") -> Path:
-    """Heat map: survived / fell / error per torque x onset phase, one panel per mode."""
+def plot_envelope(records: list[dict], path: Path, title: str | None = None) -> Path:
+    """Heat map: survived / fell / error per magnitude x onset phase, one panel per mode."""
     from matplotlib.colors import ListedColormap
     from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
     modes = sorted({r["mode"] for r in records}, key=mode_rank) or list(MODES)
-    torques = sorted({r["torque"] for r in records})
-    fig = Figure(figsize=(4.2 * len(modes) + 2.2, 0.42 * max(len(torques), 3) + 2.2), layout="constrained")
+    magnitudes = sorted({r["magnitude"] for r in records})
+    kind = records[0].get("kind", "torque") if records else "torque"
+    push_duration = records[0]["push_duration"] if records else PUSH_DURATION
+    label = magnitude_label(kind, push_duration)
+    title = title or f"Push envelope ({label.split(' [')[0]}, {push_duration:g} s)"
+    fig = Figure(figsize=(4.2 * len(modes) + 2.2, 0.42 * max(len(magnitudes), 3) + 2.2), layout="constrained")
     axes = fig.subplots(1, len(modes), squeeze=False)[0]
     colours = ListedColormap(["#f2f2f2", "#4daf4a", "#e41a1c", "#999999"])  # not run, survived, fell, error
     for ax, mode in zip(axes, modes):
         mine = [r for r in records if r["mode"] == mode]
         onsets = sorted({r["onset"] for r in mine})
         labels = {r["onset"]: r["phase_label"] for r in mine}
-        grid = np.zeros((len(torques), len(onsets)))
+        grid = np.zeros((len(magnitudes), len(onsets)))
         for r in mine:
-            i, j = torques.index(r["torque"]), onsets.index(r["onset"])
+            i, j = magnitudes.index(r["magnitude"]), onsets.index(r["onset"])
             grid[i, j] = 3 if r.get("error") else (2 if r.get("fell") else 1)
             if r.get("fell") and not r.get("error") and r.get("fall_time") is not None:
                 ax.text(j, i, f"{r['fall_time'] - r['onset']:.2f}", ha="center", va="center", fontsize=6, color="white")
         ax.imshow(grid, cmap=colours, vmin=-0.5, vmax=3.5, origin="lower", aspect="auto", interpolation="nearest")
         ax.set_xticks(range(len(onsets)), [f"{labels[o]}\n{o:.2f} s" for o in onsets], fontsize=7)
-        ax.set_yticks(range(len(torques)), [f"{t:+.0f}" for t in torques], fontsize=7)
+        ticks = [f"{m:+.0f}" + (f" ({m * push_duration:+.0f} N s)" if kind == "force" else "") for m in magnitudes]
+        ax.set_yticks(range(len(magnitudes)), ticks, fontsize=7)
         ax.set_xticks(np.arange(len(onsets) + 1) - 0.5, minor=True)
-        ax.set_yticks(np.arange(len(torques) + 1) - 0.5, minor=True)
+        ax.set_yticks(np.arange(len(magnitudes) + 1) - 0.5, minor=True)
         ax.grid(which="minor", color="white", linewidth=1.5)
         ax.tick_params(which="minor", length=0)
         ax.set_title(f"{mode} mode")
-    axes[0].set_ylabel("push torque on joint 1 [N m]")
+    axes[0].set_ylabel("push " + label)
     fig.supxlabel("push onset: fraction of the gait cycle from impact, support phase, time [s]", fontsize=9)
     fig.legend(handles=[Patch(color=colours(1), label="survived"), Patch(color=colours(2), label="fell (s after onset)"),
                         Patch(color=colours(3), label="error"), Patch(color=colours(0), label="not run")],
@@ -308,12 +344,12 @@ def run_sweep(cases: Sequence[PushCase], executor: cf.Executor | None = None, js
     """Run the cases (skipping those in ``done``, earlier records), writing the JSON and CSV
     after every finished case and the PNG at the end (or on interrupt). Returns the report."""
     meta = dict(meta or {})
-    done_keys = {(r["mode"], float(r["torque"]), round(float(r["onset"]), 6)) for r in done}
+    done_keys = {(r["mode"], float(r["magnitude"]), round(float(r["onset"]), 6)) for r in done}
     todo = [c for c in cases if c.key not in done_keys]
     by_key = {c.key: c for c in cases}
     records = []  # earlier records of this grid's cases, their labels refreshed from the grid
     for r in done:
-        case = by_key.get((r["mode"], float(r["torque"]), round(float(r["onset"]), 6)))
+        case = by_key.get((r["mode"], float(r["magnitude"]), round(float(r["onset"]), 6)))
         if case is not None:
             fresh = case_record(case)
             records.append({**r, **{k: fresh[k] for k in ("phase", "support", "slot", "phase_label", "duration")}})
