@@ -110,6 +110,8 @@ HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p 
     "horizon_15": ("--horizon", "15"), "horizon_20": ("--horizon", "20"),
     "control_1": ("--control-horizon", "1"), "control_2": ("--control-horizon", "2"),
     "control_5": ("--control-horizon", "5")}
+#: body pushes at the torso's CoM for 0.2 s from 1.46 s: +-30 N s and +60 N s
+BODY_PUSH_JOBS = {"body_push_30": "150", "body_push_back_30": "-150", "body_push_60": "300"}
 JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
@@ -122,6 +124,7 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in SUBSTEP_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
+    *(_walk(name, "--duration", "10", "--push-force", force) for name, force in BODY_PUSH_JOBS.items()),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -154,6 +157,8 @@ JOBS = (
                     ("biped5", "plot", "{work}/figures.npz", "--out", str(FIGURES)))),
     Job("sweep", (("biped5", "sweep", "--quiet", "--grid", "paper", "--out", "{work}/sweep", "--json", "{json}",
                    "--png", str(FIGURES / "push_envelope.png")),), alone=True),
+    Job("sweep_force", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--out", "{work}/sweep_force",
+                         "--json", "{json}", "--png", str(FIGURES / "push_envelope_force.png")),), alone=True),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
     Job("solve_classes", (("python", "benchmarks/solve_classes.py", "--duration", "4", "--json", "{json}"),),
@@ -439,6 +444,16 @@ def render_results(jobs: dict) -> str:
          + "; largest push survived in any slot: " + ", ".join(f"{m} {backward[m]:+.0f} / {v:+.0f} N m"
                                                              for m, v in forward.items())
          + " ([robustness.md](robustness.md))", "-", f"`{c['sweep']}`"),
+        *((f"body push at the torso's CoM, {r[name]['push_impulse']:+.0f} N s over 0.2 s at 1.46 s, 10 s", "-",
+           _after_push(r[name], 1.46) + (f", {len(r[name]['step_lengths'])} steps" if not r[name]["fell"] else ""), "-",
+           f"`{c[name]}`") for name in BODY_PUSH_JOBS),
+        ("body-push envelope, paper grid of forces at the torso's CoM", "-",
+         "survived: " + ", ".join(f"{m} {n['survived']} of {sum(n.values())}" for m, n in r["sweep_force"]["counts"].items())
+         + "; largest impulse survived in any slot: "
+         + ", ".join(f"{m} {min((v['negative'] or 0) for v in slots.values()):+.0f} / "
+                     f"{max((v['positive'] or 0) for v in slots.values()):+.0f} N s"
+                     for m, slots in r["sweep_force"]["max_survivable_impulse"].items())
+         + " ([robustness.md](robustness.md))", "-", f"`{c['sweep_force']}`"),
         ("60 s walk", "-", (_outcome(longw) if longw["fell"] else "no fall")
          + f", {longw['n_steps']} steps, {_f(steady['mean'], '.4f')} +- {_f(steady['std'], '.4f')} m (steady), "
          f"{longw['mean_speed']:.3f} m/s", "-", f"`{c['long_walk']}`"),
@@ -536,6 +551,8 @@ SUMMARY_ROWS = (
     ("100 N m push at 1.46 s, 10 s", "push_100"),
     ("the paper's 400 N m push, adaptive", "push_adaptive"),
     ("the paper's 400 N m push, fixed step", "push_fixed"),
+    ("body push 30 N s forward at the torso", "body_push_30"),
+    ("body push 30 N s backward at the torso", "body_push_back_30"),
     ("60 s walk", "long_walk"),
 )
 
@@ -548,12 +565,16 @@ def render_summary(jobs: dict) -> str:
         shown = _step_range(s["step_lengths"], " m")
         falls = f"at {s['fall_time']:.2f} s: {s['fall_reason']}" if s["fell"] else "no"
         lines.append(f"| {label} | `{jobs[name]['command']}` | {shown} | {s['mean_speed']:.3f} | {_exceeded(s)} | {falls} |")
-    sweep, walk = jobs["sweep"], jobs["walk"]["result"]
-    counts = sweep["result"]["counts"]
-    lines += ["", f"Push envelope (`{sweep['command']}`): survived "
-              + ", ".join(f"{m} {c['survived']} of {sum(c.values())}" for m, c in counts.items())
-              + f" pushes. NMPC time per control step of the 20 s walk: median {walk['nmpc_ms']['median']:.1f} ms, "
-              f"p95 {walk['nmpc_ms']['p95']:.0f} ms."]
+    sweep, force, walk = jobs["sweep"], jobs["sweep_force"], jobs["walk"]["result"]
+
+    def survived(job):
+        return ", ".join(f"{m} {c['survived']} of {sum(c.values())}" for m, c in job["result"]["counts"].items())
+
+    lines += ["", f"Push envelope (`{sweep['command']}`): survived {survived(sweep)} pushes; in body pushes "
+              f"(`{force['command']}`) {survived(force)}. NMPC time per control step of the 20 s walk: median "
+              f"{walk['nmpc_ms']['median']:.1f} ms, p99 {walk['nmpc_ms']['p99']:.0f} ms; "
+              f"{walk['violated_solves']} of {walk['nmpc_solves']} solves end with a row violated, "
+              f"{walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
     return "\n".join(lines)
 
 
@@ -660,11 +681,32 @@ def render_benchmarks(jobs: dict) -> str:
     return "\n".join(lines)
 
 
+def capture_bound(walk: dict) -> dict:
+    """The impulse one step can recover (capturability of the linear inverted pendulum with a
+    finite foot, Koolen et al.): J_max = m w (l e^(-w dt_s) + r), w = sqrt(g / z), with m the
+    robot's mass [kg], z its CoM height in the initial posture [m], l the longest step and dt_s
+    the shortest single support of the walk ``walk`` (a summary) [m, s], r the sole length [m]."""
+    import biped5
+    from biped5.model import FOOT_LENGTH, GRAVITY
+    from biped5.scenario import initial_state
+
+    biped, config = biped5.load_model(), biped5.WalkConfig()
+    state = initial_state(biped, config)
+    z = float(biped.kinematics(state.q, state.v).com[1])
+    w = math.sqrt(GRAVITY / z)
+    step = max(walk["step_lengths"])
+    swing = min(ss["end"] - ss["start"] for ss in walk["single_supports"] if ss.get("end") is not None)
+    bound = biped.total_mass * w * (step * math.exp(-w * swing) + FOOT_LENGTH)
+    return {"mass": biped.total_mass, "com_height": z, "omega": w, "step": step, "swing": swing, "bound": bound}
+
+
 def render_robustness(jobs: dict) -> str:
     from biped5.studies.mismatch import mismatch_markdown
     from biped5.studies.push_sweep import sweep_markdown
 
-    sweep, cycles = jobs["sweep"]["result"], []
+    sweep, force, cycles = jobs["sweep"]["result"], jobs["sweep_force"]["result"], []
+    impulses = ", ".join(f"{t * force['push_duration']:+g}" for t in force["magnitudes"])
+    bound = capture_bound(jobs["walk"]["result"])
     for mode, g in sweep["gait"].items():
         period = g["next_impact"] - g["impact"]
         cycles.append(f"{mode} {g['impact']:.3f} -> {g['next_impact']:.3f} s (period {period:.3f} s, "
@@ -678,6 +720,22 @@ def render_robustness(jobs: dict) -> str:
         f"The cycles: {'; '.join(cycles)}.", "",
         "![push envelope](figures/push_envelope.png)", "",
         sweep_markdown(sweep).rstrip("\n"), "",
+        f"**Body-push envelope** (`{jobs['sweep_force']['command']}`, {jobs['sweep_force']['wall_s']:.0f} s wall): "
+        f"the same onsets, a horizontal force at the torso's centre of mass for {force['push_duration']} s, forces "
+        f"{', '.join(f'{t:+g}' for t in force['magnitudes'])} N (impulses "
+        f"{impulses} N s).", "",
+        "![body-push envelope](figures/push_envelope_force.png)", "",
+        sweep_markdown(force).rstrip("\n"), "",
+        f"**The bound beside the envelope**: one step recovers at most J_max = m w (l e^(-w dt_s) + r), "
+        f"w = sqrt(g / z) (capturability of the linear inverted pendulum with a finite foot). For this robot "
+        f"(m = {bound['mass']:.2f} kg, z = {bound['com_height']:.3f} m in the initial posture, w = {bound['omega']:.2f} 1/s) "
+        f"with the 20 s default walk's longest step l = {bound['step']:.3f} m and shortest single support "
+        f"dt_s = {bound['swing']:.3f} s, and the sole r = 0.15 m: J_max = {bound['bound']:.0f} N s. The body-push "
+        f"envelope's largest survived impulse is " + ", ".join(
+            f"{m} {max(abs(v['positive'] or 0), abs(v['negative'] or 0)) / bound['bound']:.0%}"
+            for m, v in ((m, max(slots.values(), key=lambda e: max(abs(e['positive'] or 0), abs(e['negative'] or 0))))
+                         for m, slots in force["max_survivable_impulse"].items()))
+        + " of it.", "",
         f"**Long walk** (`{jobs['long_walk']['command']}`, {jobs['long_walk']['wall_s']:.0f} s wall): "
         + (_outcome(longw) if longw["fell"] else "**no fall**")
         + f", {longw['n_steps']} steps of {_f(L['mean'], '.4f')} +- {_f(L['std'], '.4f')} m "
@@ -727,6 +785,8 @@ SETTINGS = {
     "push_torque": "push on joint 1, the stance ankle [N m]; 0: none (SPEC section 4: 400)",
     "push_start": "push onset [s] (paper: 1.46)",
     "push_duration": "push length [s] (paper: 0.2)",
+    "push_force": "body push: a horizontal force at `push_point` [N] (+ forward; 0: none); impulse push_force x push_duration",
+    "push_point": "where the body push acts: `torso` (the torso's centre of mass) or `hip`",
     "hip_x": "initial double support at rest: the hip's x from the front ankle [m]",
     "hip_height": "initial hip height [m]",
     "feet_apart": "initial distance from the rear to the front ankle [m] (choice C14)",
