@@ -28,8 +28,8 @@ from .state import Phase, PlantState
 MODES = ("adaptive", "fixed")
 
 
-#: Fastest speed command accepted [m/s]: over twice the fastest this controller is measured to
-#: walk (README); a faster command is a typo, not a gait it has.
+#: Fastest speed command accepted [m/s]: well past the speeds this controller walks (the
+#: speed rows of docs/results.md); a faster command is a typo, not a gait it has.
 MAX_DESIRED_SPEED = 1.0
 
 
@@ -41,8 +41,8 @@ class NmpcConfig:
         dt: control period Delta t [s]. n_p, n_c: prediction / control horizons [steps]
             (n_p = 10 is deviation D4: the paper's 5 gives alternating long/short steps).
         substeps: Euler substeps per dt in the prediction model.
-        desired_speed: xd_CoM^d [m/s], in (0, ``MAX_DESIRED_SPEED``] (the speeds walked
-            are measured in the README).
+        desired_speed: xd_CoM^d [m/s], in (0, ``MAX_DESIRED_SPEED``] (the speeds walked:
+            docs/results.md).
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
         fixed_w22_com_x: fixed mode's constant w22 is eq. 8's value at this CoM position
             ahead of the stance ankle [m] (choice C16; default the toe, F_L: as urgent
@@ -64,16 +64,15 @@ class NmpcConfig:
             sum_i (x_b - x_e,i) [m] over the single-support samples (negative at samples
             predicted past it: the term rewards forward progress over the whole V = 1
             horizon), so that eq. 8's urgency to provide a new support acts before the pass
-            too (option D7; paper and default 0: V = 1 has no term for it, and today's swing
-            comes from the elastic QPs' whip, README "solve classes").
+            too (option D7; paper and default 0: V = 1 has no term for it).
         weight_h [-], weight_s [m]: eq. 8's h and s.
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
         swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).
         constraint_penalty: weight of the L1 penalty on softened state constraints.
         swing_height_backoff: the predicted swing height is held this far below h_m [m]
             (choice C17: between the 20 ms prediction samples and through prediction error
-            the plant's foot rose 11 mm above the predicted bound).
-        torso_backoff: likewise for the torso angle [rad] (it reached 3.21 deg without).
+            the plant's foot rises above the predicted bound).
+        torso_backoff: likewise for the torso angle [rad].
         rear_force_min: least normal force on every foot in contact [N] (deviation D2:
             the paper has no such constraint; without it the feet pull on the ground).
         stance_force_min: least normal force on the stance foot (SSP) / front foot (DSP)
@@ -89,8 +88,8 @@ class NmpcConfig:
             measured state (``Predictor.push_response``). 0: off (choice C32).
         push_margin_every_move: the push-robust rows hold under every move, so the plan
             never counts on a later move it could not hold when its turn comes; false:
-            under the first move only (measured: the plan then put off the acceleration
-            to its later moves, solve after solve, and stalled in double support).
+            under the first move only (the plan then can put off the acceleration to its
+            later moves, solve after solve: the C32 ablation of docs/model_choices.md).
         push_margin_price: [cost units per N m] in DSP, when a push-robust row binds at the
             full-margin plan and that plan slows a CoM that is below the command, the
             controller also solves with the margin relaxed to ``push_margin_relaxed`` x
@@ -103,7 +102,7 @@ class NmpcConfig:
         estimate_push: the prediction holds the external torque on joint 1 estimated from
             the last control period's prediction error (``observer.PushObserver``; the
             estimate is logged either way), to the horizon's end or a predicted impact.
-            Off by default: measured worse (choice C33).
+            Off by default (choice C33).
         landing_speed_max: predicted swing-ankle speed (each component) allowed at the
             ground [m/s]; the bound grows with height by ``landing_speed_slope``.
         landing_speed_slope: [1/s], so at height y_e the bound is max + slope y_e.
@@ -114,10 +113,9 @@ class NmpcConfig:
             (exact at the ground; a foot skimming the ground flat would slip when it lands).
         touchdown_speed_min [m/s], touchdown_height [m]: SSP, V = 2: below
             touchdown_height the swing ankle descends, yd_e <= -v_min (1 - y_e / height), so
-            it touches down instead of hovering a millimetre above the ground (measured: it
-            hovered at 1 mm, 0.21 m ahead, while the CoM ran off the toe). At n_p = 20 the plans
-            park the foot at exactly this height, where the row allows yd_e = 0; h_m closes that
-            (``docs/variants/no_hover_band_hm.toml``, at the price of harder landings).
+            it touches down instead of hovering just above the ground while the CoM runs off
+            the toe. Plans can park the foot at exactly this height, where the row allows
+            yd_e = 0; a band up to h_m closes that (``docs/variants/no_hover_band_hm.toml``).
         predict_touchdown: from SSP the horizon crosses a predicted impact (issue 11):
             the landing is then constrained exactly where it happens (speed, impulse in the
             friction cone, the rear foot keeping contact) and the next DSP is predicted.
@@ -127,8 +125,8 @@ class NmpcConfig:
         position_smoothing [m], speed_smoothing [m/s]: eps of the smoothed |r| of the cost
             (choice C20).
         kernel: "compiled" (the prediction's substep loop in C++, ``biped5.kernel``,
-            choice C36) or "python" (its reference: the same predictions to ~1e-13, not
-            bit for bit, and about 1.4x slower solves); "auto" (the default) becomes
+            choice C36) or "python" (its reference: the same predictions to rounding, not
+            bit for bit, and slower solves); "auto" (the default) becomes
             "compiled" where the install built it, else "python" with a warning.
         post_touchdown_move: after a predicted touchdown the torques get a move of their
             own, five more decision variables (choice C37, ``Predictor``); false: only the

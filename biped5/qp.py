@@ -40,8 +40,8 @@ def _import_proxsuite():
     every solve by ~1e-16; warm starts and the closed loop grow that into different torques
     (the second ``run_walk`` in a process differed from the first by up to 300 N m). In
     the portable build the vector width is 16 bytes, which every allocation meets, so
-    results no longer depend on memory placement. Cost: ~7 ms per closed-loop QP on one
-    thread against ~6.5 ms for the AVX-512 build on two; a walk takes as long as before.
+    results no longer depend on memory placement, at little cost in time for QPs of this
+    size (``biped5 bench`` times them).
 
     ``proxsuite/__init__`` picks the build from ``proxsuite.instructionset``; a stand-in
     reporting no AVX is put in its place for the import. If proxsuite was already imported
@@ -97,7 +97,7 @@ def _one_openmp_thread():
     Eigen inside ProxSuite splits its matrix products over omp_get_max_threads() threads
     and the split changes the rounding, so a fixed count keeps results independent of the
     machine's core count and of OMP_NUM_THREADS; one is also the fastest for these QPs
-    (portable build on 2 cores: 8.5 ms per closed-loop QP with 2 threads, 6.9 ms with 1).
+    (``biped5 bench`` times the QPs).
     """
     if _OPENMP is None:
         yield
@@ -235,15 +235,15 @@ class QpWorkspace:
                 solves = 1
                 # One cold retry when a warm start fails, or "succeeds" off the optimum:
                 # warm-started from a neighbouring QP's primal-dual point, ProxQP (0.8) can
-                # stop with stationarity met but complementarity at 1e-2 (measured on
-                # elastic QPs: 0.3 N m from the cold answer).
+                # stop with stationarity met but complementarity far from zero, off the
+                # cold answer.
                 results = qp.results
                 if warm and (results.info.status != proxsuite.proxqp.PROXQP_SOLVED or not complementarity(
                         C, results.x, l, u, results.z[:self.n_in], l_box, u_box, results.z[self.n_in:])
                         <= self.complementarity_tolerance):  # (a NaN retries too)
                     # a fresh init: after a failed solve ProxQP's proximal parameters are spent
-                    # (a plain cold solve() of the same workspace ran to 6000 iterations where
-                    # a new one needs 60, measured)
+                    # (a plain cold solve() of the same workspace can take a hundred times the
+                    # iterations a new one needs)
                     qp.settings.initial_guess = guess.NO_INITIAL_GUESS
                     qp.init(H, g, None, None, C, l, u, l_box, u_box)
                     qp.solve()

@@ -55,8 +55,8 @@ INF = 1e20
 #: objective is divided by mu / SLACK_PRICE (``objective_scale``), mu the penalty.
 SLACK_PRICE = 100.0
 #: Curvature of the elastic slacks in the scaled QP (their price there is 100 per unit):
-#: with 1e-6 (nearly an LP) ProxQP ran out of iterations on 6 of 141 solves of a 3.5 s
-#: walk; 1 adds 0.5 s^2 to 100 s, immaterial for the small violations it prices.
+#: near 0 (nearly an LP) ProxQP can run out of iterations; 1 adds 0.5 s^2 to 100 s,
+#: immaterial for the small violations it prices.
 ELASTIC_CURVATURE = 1.0
 #: Elastic-QP workspaces an SqpSolver keeps (the newest; ~0.6 MB each at 300 rows).
 ELASTIC_WORKSPACES = 16
@@ -80,12 +80,12 @@ class SqpSettings:
         qp_backend: name of the QP backend (``qp.BACKENDS``; "proxqp" is the default and
             the only one always installed).
         working_rows: size of the QP's working set of constraint rows (None: all). ProxQP's
-            time per iteration grows with the rows (15 us at 15 rows, 77 us at 190, measured);
+            time per iteration grows with the rows (``biped5 bench`` times the QPs);
             the rows left out are checked after the solve and the set is enlarged if the
             step would violate one (choice C18).
         full_step_derivatives: evaluate the full step with derivatives unless the last
-            full step was rejected (an accepted one needs no second evaluation: on 30
-            recorded states 65 of 71 DSP and 109 of 191 SSP iterations took it); false
+            full step was rejected (an accepted one needs no second evaluation, and most
+            iterations take the full step); false
             evaluates every trial without and the accepted point again (logs recorded
             before the key existed rerun so).
     """
@@ -240,7 +240,7 @@ class SqpSolver:
 
     def _workspace(self, n: int, n_in: int, elastic: bool) -> QpWorkspace:
         """One workspace per QP size and kind. The hard QP's iterations are capped low: an
-        infeasible linearisation ran ProxQP to 100-400 ms before it said so (measured); the
+        infeasible linearisation runs ProxQP long before it says so; the
         elastic QP, always feasible, then solves it. Elastic QPs come in many sizes (C34)
         and are solved cold, which gives the same bits in a new workspace as in a used one
         (checked on 160 recorded QPs): only the ``ELASTIC_WORKSPACES`` newest are kept."""
@@ -303,7 +303,7 @@ class SqpSolver:
             if (more.size == 0 and outside.size == 0) or round_ == rounds - 1:
                 break  # (at the cap: the rows this solution saw, so the caller's fallback runs)
             # with the over-priced rows, every row near the price: one at a time, they took
-            # up to 8 rounds (measured)
+            # many rounds
             near = np.flatnonzero(solution.z > 0.5 * SLACK_PRICE)
             soft_rows = np.union1d(soft_rows, rows[np.union1d(more, near)])
             rows = np.union1d(rows, outside)
@@ -378,7 +378,7 @@ class SqpSolver:
                                     evaluations)
             # An elastic QP stopped at its iteration cap still gives a finite step that lowers
             # the merit model: take it (the line search checks it) rather than drop the
-            # solve; a single dropped solve at a lift-off let the swing foot sink (measured).
+            # solve; a single dropped solve at a lift-off can let the swing foot sink.
             if s.rti:
                 trial = self.problem.evaluate(np.clip(U + dU, -limit, limit), derivatives=False)
                 if not _finite(trial):
@@ -396,9 +396,9 @@ class SqpSolver:
                 trial_phi = self.merit(trial)
                 finite = _finite(trial, derivatives=False)  # (the derivatives: once accepted)
                 # below alpha = 1e-3 the step is taken even without a decrease: a predicted
-                # contact event can make the merit jump along every QP step; measured on 30
-                # recorded states, stopping there instead left 2 of them at a merit 8-3000x
-                # higher than the SQP reaches by stepping through the jump
+                # contact event can make the merit jump along every QP step, and stopping
+                # there can leave the iterate far above the merit the SQP reaches by stepping
+                # through the jump
                 if finite and (trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3):
                     break
                 if alpha < 1e-3:  # no finite point along the step: keep the current iterate

@@ -214,6 +214,7 @@ def _contact_summary(log: WalkLog) -> dict[str, Any]:
                 "rear": extreme(np.max, ratio(rear[rear_loaded]))}
     by_foot = [value for value in friction.values() if value is not None]
     rules = a.get("impact_rule", np.array([], dtype="<U3"))
+    impact_ratio = a.get("impact_friction_ratio", np.array([]))
     return {
         "contact": meta.get("contact", log.setting("plant", "contact")),
         "normal_force_min": {"stance": extreme(np.min, stance[:, 1]), "rear": extreme(np.min, rear[:, 1])},
@@ -222,7 +223,10 @@ def _contact_summary(log: WalkLog) -> dict[str, Any]:
         "cop_margin_min": extreme(np.min, cop_margin),
         "cop_margin_min_by_foot": {"stance": extreme(np.min, cop_margin)},
         "landing_speed_max": extreme(np.max, a.get("impact_landing_speed", np.array([]))),
-        "impact_friction_ratio_max": extreme(np.max, a.get("impact_friction_ratio", np.array([]))),
+        # |P_x| / P_z of the landing impulses; one whose P_z <= 0 (the foot pulls: a fall) has no
+        # ratio and is counted instead, so the summary stays finite (strict JSON)
+        "impact_friction_ratio_max": extreme(np.max, impact_ratio[np.isfinite(impact_ratio)]),
+        "impacts_pulling": int(np.sum(~np.isfinite(impact_ratio))),
         "impacts_to_ssp": int(np.sum(rules == "ssp")),
     }
 

@@ -157,7 +157,8 @@ JOBS = (
                     ("biped5", "plot", "{work}/figures.npz", "--out", str(FIGURES)))),
     Job("sweep", (("biped5", "sweep", "--quiet", "--grid", "paper", "--out", "{work}/sweep", "--json", "{json}",
                    "--png", str(FIGURES / "push_envelope.png")),), alone=True),
-    Job("sweep_force", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--out", "{work}/sweep_force",
+    Job("sweep_force", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--magnitudes=-400,-200,200,400,600",
+                         "--out", "{work}/sweep_force",
                          "--json", "{json}", "--png", str(FIGURES / "push_envelope_force.png")),), alone=True),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
@@ -447,7 +448,7 @@ def render_results(jobs: dict) -> str:
         *((f"body push at the torso's CoM, {r[name]['push_impulse']:+.0f} N s over 0.2 s at 1.46 s, 10 s", "-",
            _after_push(r[name], 1.46) + (f", {len(r[name]['step_lengths'])} steps" if not r[name]["fell"] else ""), "-",
            f"`{c[name]}`") for name in BODY_PUSH_JOBS),
-        ("body-push envelope, paper grid of forces at the torso's CoM", "-",
+        ("body-push envelope, forces at the torso's CoM x the paper grid's onsets", "-",
          "survived: " + ", ".join(f"{m} {n['survived']} of {sum(n.values())}" for m, n in r["sweep_force"]["counts"].items())
          + "; largest impulse survived in any slot: "
          + ", ".join(f"{m} {min((v['negative'] or 0) for v in slots.values()):+.0f} / "
@@ -959,6 +960,7 @@ SUMMARY_KEYS = {
     "swing_height_min": "least swing-ankle height in single support [m] (negative: through the floor)",
     "com_support_margin_min": "least signed distance of the CoM inside the support area [m]",
     "push_impulse": "the body push's impulse, push_force x push_duration [N s] (0: none)",
+    "impacts_pulling": "landings whose impulse would pull the foot (P_z <= 0: no friction ratio; a fall)",
     "com_outside_support_time": "time the CoM projection spent outside the support area (constraint 4 left) [s]",
     "dsp_constraint_error_max": "largest |Phi| of the rear-foot constraint in double support [m]",
     "nmpc_ms": "NMPC wall time per control step: `median`, `p95`, `p99`, `max` [ms]",

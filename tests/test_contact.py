@@ -11,6 +11,7 @@ support is a stall.
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -520,6 +521,17 @@ def test_summary_reports_each_foot_where_it_is_loaded(biped):
     assert s["friction_ratio_max"] == pytest.approx(0.4)
     assert s["cop_margin_min_by_foot"]["stance"] == pytest.approx(0.05) == s["cop_margin_min"]
     assert s["landing_speed_max"] == 0.6 and s["impact_friction_ratio_max"] == 0.3 and s["impacts_to_ssp"] == 1
+    assert s["impacts_pulling"] == 0
+
+
+def test_a_landing_that_pulls_is_counted_and_the_summary_stays_finite(biped):
+    """A landing impulse with P_z <= 0 has no friction ratio (the log's inf): the summary's
+    largest ratio is over the others, the pulling one is counted, and the summary is strict JSON."""
+    log = synthetic_log(biped)
+    log.arrays["impact_friction_ratio"][1] = math.inf
+    s = summarize(log)
+    assert s["impact_friction_ratio_max"] == 0.3 and s["impacts_pulling"] == 1
+    json.dumps(s, allow_nan=False)
 
 
 def test_summary_counts_the_samples_at_the_torque_limit_per_phase_and_joint(biped):
