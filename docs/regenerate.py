@@ -571,11 +571,11 @@ def render_summary(jobs: dict) -> str:
     def survived(job):
         return ", ".join(f"{m} {c['survived']} of {sum(c.values())}" for m, c in job["result"]["counts"].items())
 
-    lines += ["", f"Push envelope (`{sweep['command']}`): survived {survived(sweep)} pushes; in body pushes "
-              f"(`{force['command']}`) {survived(force)}. NMPC time per control step of the 20 s walk: median "
-              f"{walk['nmpc_ms']['median']:.1f} ms, p99 {walk['nmpc_ms']['p99']:.0f} ms; "
-              f"{walk['violated_solves']} of {walk['nmpc_solves']} solves end with a row violated, "
-              f"{walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
+    lines += ["", f"Push envelope (`{sweep['command']}`): survived {survived(sweep)} pushes;",
+              f"in body pushes (`{force['command']}`) {survived(force)}.",
+              f"NMPC time per control step of the 20 s walk: median {walk['nmpc_ms']['median']:.1f} ms, "
+              f"p99 {walk['nmpc_ms']['p99']:.0f} ms; {walk['violated_solves']} of {walk['nmpc_solves']} solves end "
+              f"with a row violated, {walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
     return "\n".join(lines)
 
 
