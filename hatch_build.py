@@ -5,7 +5,7 @@ pyproject.toml). The dynamics are the compiled code of ``libpinocchio_default`` 
 the ``pinocchio`` module runs too): ABA and its derivatives by the headers' ``extern template``
 declarations (``PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION``), constraintDynamics and its derivatives
 by declarations in ``_kernel_dsp.cpp`` (GCC instantiates those inline templates despite an extern
-template). So the three sources compile in about half a minute (before: five minutes).
+template). So little of Pinocchio is compiled here: the three sources build quickly, side by side.
 
 Needs Linux and a C++17 compiler that finds ``Python.h`` (``$CXX``, else ``c++``). Without them
 (or with ``CXX=false``) the hook skips the kernel, says so once, and the wheel is pure Python:
@@ -120,7 +120,7 @@ def compile_kernel(root: Path, output: Path, environ: Mapping[str, str] = os.env
     objects = output.parent / "objects"
     objects.mkdir(parents=True, exist_ok=True)
     built = [objects / (source.stem + ".o") for source in SOURCES]
-    print(f"biped5: compiling {', '.join(map(str, SOURCES))} (about half a minute)", file=sys.stderr, flush=True)
+    print(f"biped5: compiling {', '.join(map(str, SOURCES))}", file=sys.stderr, flush=True)
     _run([[*compiler, *flags, "-c", str(root / source), "-o", str(obj)] for source, obj in zip(SOURCES, built)])
     library = prefix / "lib"
     _run([[*compiler, "-shared", *map(str, built), "-o", str(output), "-L", str(library), f"-l{LIBRARY}",
