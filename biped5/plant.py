@@ -41,6 +41,7 @@ BELOW_GROUND = "swing foot below the ground"
 #: Chain points that are not a sole (``log.POINT_NAMES``): one at or below the ground is a
 #: fall in the physical mode.
 BODY_POINTS = ("stance_knee", "hip", "torso_top", "swing_knee")
+_BODY_POINT_ROWS = [POINT_NAMES.index(name) for name in BODY_POINTS]
 
 
 def require_finite_positive(name: str, value: float, upper: float = math.inf) -> None:
@@ -98,11 +99,11 @@ class Push:
 
     def generalized_force(self, t: float, biped: Biped, q: np.ndarray) -> np.ndarray:
         """Everything the push puts on q at time t and configuration q [N m]: the torque and
-        J(q)^T (F, 0) of the body push (held over a plant step, like the controller's torque)."""
-        tau = self.torque_at(t)
-        if self.force != 0 and self.start <= t < self.end:
+        J(q)^T F of the body push (held over a plant step, like the controller's torque)."""
+        tau, force = self.torque_at(t), self.force_at(t)
+        if force.any():
             _, jacobian = biped.body_point(q, self.point)
-            tau = tau + jacobian[0] * self.force
+            tau = tau + jacobian.T @ force
         return tau
 
 
@@ -327,9 +328,10 @@ class Plant:
         """Acceleration, ground reactions and the fall measurements at a state.
 
         Returns a dict: qdd [rad/s^2], stance_force and rear_force (x, vertical) [N] (their
-        sum is m (a_CoM + g)), cop (from the stance ankle) [m], ankle_torque T1 [N m],
-        kinematics, margin [m], hip_height [m], progress_x (world x of the swing ankle in
-        SSP, of the CoM in DSP) [m].
+        sum is m (a_CoM + g) minus the body pushes' force), cop (from the stance ankle) [m],
+        ankle_torque T1 [N m], kinematics, margin [m], hip_height [m], progress_x (world x of
+        the swing ankle in SSP, of the CoM in DSP) [m], points (log.POINT_NAMES, (6, 2),
+        relative to the stance ankle) [m].
         """
         qdd, rear_force = self.acceleration(state, state.q, state.v, tau + disturbance)
         kin = self.biped.kinematics(state.q, state.v)
@@ -338,10 +340,9 @@ class Plant:
         low, high = self.support_area(state)
         com_x = kin.com[0] + state.stance_ankle_x
         progress_x = com_x if state.phase == Phase.DSP else kin.swing_ankle[0] + state.stance_ankle_x
-        heights = self.biped.points(state.q)[[POINT_NAMES.index(name) for name in BODY_POINTS], 1]
         return {"qdd": qdd, "stance_force": force, "rear_force": rear_force, "cop": cop,
                 "ankle_torque": float(tau[0]), "kinematics": kin, "margin": min(com_x - low, high - com_x),
-                "hip_height": kin.hip[1], "progress_x": progress_x, "body_point_heights": heights}
+                "hip_height": kin.hip[1], "progress_x": progress_x, "points": self.biped.points(state.q)}
 
     def record(self, recorder: LogRecorder, state: PlantState, tau, disturbance,
                measured: dict | None = None, external_force=np.zeros(2)) -> dict:
@@ -357,7 +358,7 @@ class Plant:
         recorder.sample(
             t=state.t, phase=state.phase, stance_leg=state.stance_leg, q=state.q, v=state.v,
             torque=tau, disturbance=disturbance, stance_ankle_x=x_b,
-            points=biped.points(state.q) + offset, com=kin.com + offset,
+            points=measured["points"] + offset, com=kin.com + offset,
             com_velocity=kin.com_velocity, stance_force=measured["stance_force"],
             stance_cop_x=measured["cop"] + x_b, rear_force=measured["rear_force"], support_min=low,
             support_max=high, support_margin=measured["margin"], constraint_error=error)
@@ -383,8 +384,10 @@ class Plant:
             if (state.phase == Phase.SSP and contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
                     < -GROUND_PENETRATION):
                 return BELOW_GROUND
-            for name, height in zip(BODY_POINTS, measured["body_point_heights"]):
-                if height <= 0:  # (flat ground: its height is 0)
+            body = measured["points"][_BODY_POINT_ROWS]
+            heights, _ = contact.clearance(state.stance_ankle_x, body[:, 0], body[:, 1])
+            for name, height in zip(BODY_POINTS, heights):
+                if height <= 0:
                     return f"{name.replace('_', ' ')} on the ground"
         elif measured["margin"] < -self.config.fall_margin:  # the paper's rule, for pinned ankles
             return f"CoM projection {-measured['margin']:.3f} m outside the support area"

@@ -377,7 +377,7 @@ def test_physical_falls_are_physical_events_and_the_com_rule_is_the_ideal_plants
     kneeling = _ssp_state(bm.q_from_theta(np.array([math.radians(95), 0.3, 0.0, 3.0, 3.0])))
     on_ground = {**physical.measure(kneeling, np.zeros(5), np.zeros(5)),
                  "stance_force": np.array([0.0, weight]), "ankle_torque": -0.5 * weight * 0.15}
-    assert on_ground["body_point_heights"][0] < 0
+    assert on_ground["points"][1, 1] < 0  # the stance knee
     assert physical.fall_reason(kneeling, on_ground) == "stance knee on the ground"
 
 
