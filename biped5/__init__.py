@@ -19,7 +19,7 @@ __version__ = "0.1.0"
 
 #: public name -> the submodule that defines it
 _EXPORTS = {
-    "ImpactOutcome": "contact", "cone_violation": "contact", "ground_height": "contact",
+    "ImpactOutcome": "contact", "cone_violation": "contact", "Terrain": "terrain",
     "NmpcController": "controller",
     "Biped5Error": "errors", "ConfigError": "errors", "ModelError": "errors", "SolverError": "errors",
     "StateError": "errors",
@@ -38,8 +38,8 @@ _EXPORTS = {
 __all__ = [  # (a literal list, so linters see the re-exports below; a test holds it to _EXPORTS)
     "Biped", "Biped5Error", "ConfigError", "HorizonProblem", "ImpactOutcome", "ModelError", "NmpcConfig",
     "NmpcController", "Plant", "PlantConfig", "PlantState", "PredictedImpact", "Predictor", "Push", "Rollout",
-    "SolverError", "SqpSettings", "SqpSolver", "StateError", "WalkConfig", "WalkLog", "WalkResult", "__version__",
-    "cone_violation", "config_from_log", "config_to_toml", "ground_height", "load_config", "load_model",
+    "SolverError", "SqpSettings", "SqpSolver", "StateError", "Terrain", "WalkConfig", "WalkLog", "WalkResult", "__version__",
+    "cone_violation", "config_from_log", "config_to_toml", "load_config", "load_model",
     "paper_scenario", "q_from_theta", "relabel", "run_walk", "summarize", "theta_from_q",
 ]
 
@@ -63,7 +63,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # the eager imports, for type checkers and editors
     from .config_io import config_from_log, config_to_toml, load_config
-    from .contact import ImpactOutcome, cone_violation, ground_height
+    from .contact import ImpactOutcome, cone_violation
     from .controller import NmpcController
     from .errors import Biped5Error, ConfigError, ModelError, SolverError, StateError
     from .log import WalkLog
@@ -73,5 +73,6 @@ if TYPE_CHECKING:  # the eager imports, for type checkers and editors
     from .prediction import PredictedImpact, Predictor, Rollout
     from .scenario import WalkConfig, WalkResult, paper_scenario, run_walk
     from .sqp import SqpSettings, SqpSolver
+    from .terrain import Terrain
     from .state import PlantState
     from .summary import summarize

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .cli_options import add_study_settings_options, build_from_options, finite_positive, study_base
+from .cli_options import add_study_settings_options, build_from_options, finite_positive, study_base, terrain_spec
 from .contact import CONTACT_MODES
 from .model import BODY_PUSH_POINTS
 from .errors import EXIT_INTERRUPTED, EXIT_USAGE, Biped5Error, ConfigError
@@ -48,6 +48,8 @@ WALK_OPTIONS = (
     WalkOption("--contact", "plant", "contact",
                "plant contact model: physical (wrench cone, impact rules) or ideal (pinned ankles)",
                type=str, choices=CONTACT_MODES),
+    WalkOption("--terrain", "plant", "terrain", "the ground: flat, slope:DEG@X, step:H@X, stairs:RISE,RUN,N@X or "
+               "points:X,H;X,H;... (x, heights [m]; + up; docs/usage.md)", "SPEC", terrain_spec),
     WalkOption("--mu", "plant", "friction_coefficient", "ground friction coefficient [-] (the plant's, which the NMPC plans with)", "MU"),
     WalkOption("--urdf", None, "urdf", "robot description (URDF, joints and frames as biped5.urdf's)", "PATH",
                str),

@@ -1,7 +1,7 @@
 """Command-line pieces shared by the ``biped5`` command (``biped5.cli``) and the studies'
 subcommands (``biped5.studies.cli``): a config error told in the options' names, the
-``--contact`` / ``--config`` pair every study takes, and the argparse type of a positive
-number. Both command lines import them from here, so the studies import nothing from
+``--contact`` / ``--config`` pair every study takes, and the argparse types of a positive
+number and of a terrain. Both command lines import them from here, so the studies import nothing from
 ``biped5.cli`` (which imports only their ``add_subcommands``).
 """
 
@@ -51,6 +51,16 @@ def study_base(args):
     base = load_config(args.config) if args.config is not None else None
     contact = args.contact or (base.plant.contact if base is not None else "physical")
     return base, contact, config_dict(base) if base is not None else None
+
+
+def terrain_spec(text: str):
+    """argparse type: a ``biped5.terrain`` spec (e.g. "stairs:0.05,0.30,5@1.0")."""
+    from .terrain import Terrain
+
+    try:
+        return Terrain(text)
+    except ConfigError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def finite_positive(text: str) -> float:

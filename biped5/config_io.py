@@ -2,7 +2,8 @@
 
 A TOML file maps one-to-one onto the config dataclasses: top-level keys are
 ``WalkConfig`` fields, the tables ``[nmpc]``, ``[sqp]``, ``[plant]`` (and nested ones
-such as ``[plant.baumgarte]``) their sections. ``config_to_toml`` writes every field, so
+such as ``[plant.baumgarte]``) their sections; ``[terrain]`` (``spec`` or ``points``) is
+the plant's ground, and may also be written ``[plant.terrain]``. ``config_to_toml`` writes every field, so
 ``load_config`` of its text rebuilds an equal config (floats round-trip exactly).
 """
 
@@ -55,6 +56,11 @@ def config_from_dict(data: dict, where: str = "config") -> WalkConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"{where} must be a table of WalkConfig keys, got {data!r}")
     data = dict(data)
+    if "terrain" in data:  # the ground's own table: the plant's terrain
+        plant = dict(data.get("plant") or {})
+        if "terrain" in plant:
+            raise ConfigError(f"{where}: give the terrain once, in [terrain] or in [plant.terrain]")
+        data["plant"] = {**plant, "terrain": data.pop("terrain")}
     sections = {name: _build(cls, data.pop(name, {}), where, name) for name, cls in SECTIONS.items()}
     return _build(WalkConfig, {**data, **sections}, where)
 

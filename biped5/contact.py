@@ -15,8 +15,9 @@ is decided here (see ``resolve_impact`` and docs/contact.md for the derivation):
     the walk goes straight to single support on the new foot;
 (c) the landing impulse must lie in the friction cone, else the landing foot slips.
 
-All positions are walking-plane ``(x, height)`` [m]; the ground is the curve
-``height = ground_height(x)`` (flat in the paper).
+All positions are walking-plane ``(x, height)`` [m]; the ground is the curve of a
+``biped5.terrain.Terrain`` (flat in the paper). Each foot's cone is written in its own
+ground's frame (``in_ground_frame``): along and across the slope under it.
 """
 
 from __future__ import annotations
@@ -51,29 +52,20 @@ IMPACT_TO_DSP = "dsp"  # rule (a): both feet on the ground after the impact
 IMPACT_TO_SSP = "ssp"  # rule (b): the old stance foot leaves the ground at impact
 
 
-def ground_height(x):
-    """Height of the ground at world x [m] (a float, or an array of them) (flat: 0). Every
-    ground height is read here, and its slope from ``ground_slope``."""
-    return np.zeros(np.shape(x)) if np.ndim(x) else 0.0
-
-
-def ground_slope(x):
-    """d ground_height / dx at world x [-] (a float, or an array of them) (flat: 0)."""
-    return np.zeros(np.shape(x)) if np.ndim(x) else 0.0
-
-
-def clearance(stance_ankle_x: float, x, height):
-    """Clearance above the ground under them [m] of points (x, height) given relative to
-    the stance ankle (which rests on the ground at world x = ``stance_ankle_x`` [m]), floats
-    or arrays, and its derivative with respect to x [-] (that w.r.t. height is 1). On flat
-    ground the heights themselves, bit for bit."""
-    world_x = stance_ankle_x + x
-    return ground_height(stance_ankle_x) + height - ground_height(world_x), -ground_slope(world_x)
-
-
-def height_above_ground(stance_ankle_x: float, point: np.ndarray) -> float:
-    """``clearance`` of one point (x, height) [m] given relative to the stance ankle."""
-    return clearance(stance_ankle_x, point[0], point[1])[0]
+def in_ground_frame(force, slope) -> np.ndarray:
+    """Forces or impulses (x, vertical) as (tangential, normal) components along and across
+    a ground of slope ``slope`` [-] (d height / dx): the frame a foot's cone is written in.
+    ``force`` (2, ...) with a scalar slope, or (n, 2, ...) with n slopes (one per sample);
+    the trailing axes (e.g. derivatives) rotate alike. Where every slope is 0 (flat ground,
+    steps) the components themselves, bit for bit."""
+    force, slope = np.asarray(force, float), np.asarray(slope, float)
+    if not np.any(slope):
+        return force
+    angle = np.arctan(slope)
+    axis = angle.ndim  # the components' axis
+    x, z = np.moveaxis(force, axis, 0)
+    c, s = (f(angle).reshape(angle.shape + (1,) * (x.ndim - angle.ndim)) for f in (np.cos, np.sin))
+    return np.moveaxis(np.stack((c * x + s * z, -s * x + c * z)), 0, axis)
 
 
 # ----------------------------------------------------------------------- wrench cone
@@ -178,6 +170,7 @@ class ImpactOutcome:
         rear_impulse: ground impulse on the old stance foot (x, normal) [N s] (0 in (b)).
         rear_velocity: the old stance ankle's velocity just after the impact [m/s] (0 in (a)).
         violation: a fall reason when the impact leaves the cone (physical mode), else None.
+        landing_slope: d height / dx of the ground the foot lands on [-].
     """
 
     rule: str
@@ -187,6 +180,7 @@ class ImpactOutcome:
     rear_impulse: np.ndarray
     rear_velocity: np.ndarray
     violation: str | None = None
+    landing_slope: float = 0.0
 
     @property
     def landing_speed(self) -> float:
@@ -195,8 +189,8 @@ class ImpactOutcome:
 
     @property
     def friction_ratio(self) -> float:
-        """|P_x| / P_z of the landing impulse [-] (inf if it does not push)."""
-        return friction_ratio(self.landing_impulse)
+        """|P_t| / P_n of the landing impulse across its ground [-] (inf if it does not push)."""
+        return friction_ratio(in_ground_frame(self.landing_impulse, self.landing_slope))
 
 
 def double_support_impact(biped: Biped, q, v):
@@ -227,7 +221,8 @@ def single_support_impact(floating: FloatingBiped, q, v):
 
 
 def resolve_impact(biped: Biped, floating: FloatingBiped | None, q, v, friction_coefficient: float,
-                   physical: bool = True, rear_preload=(0.0, 0.0)) -> ImpactOutcome:
+                   physical: bool = True, rear_preload=(0.0, 0.0), landing_slope: float = 0.0,
+                   rear_slope: float = 0.0) -> ImpactOutcome:
     """Apply the impact rules (a)-(c) at the instant the swing ankle touches the ground.
 
     Args:
@@ -241,26 +236,30 @@ def resolve_impact(biped: Biped, floating: FloatingBiped | None, q, v, friction_
             Over a contact lasting tau the foot receives P_rear + F_pre tau; rule (a) holds
             while that total pushes and lies in the friction cone. tau = 0 is the rigid
             5-link model, in which the rear foot leaves at any pulling impulse.
+        landing_slope, rear_slope: d height / dx of the ground under the landing and the
+            old stance foot [-]: their impulses' cones are written across those grounds.
     """
     landing_velocity = biped.kinematics(q, v).swing_ankle_velocity
     v_plus, landing, rear = double_support_impact(biped, q, v)
     zero = np.zeros(2)
     if not physical:
-        return ImpactOutcome(IMPACT_TO_DSP, v_plus, landing_velocity, landing, rear, zero)
+        return ImpactOutcome(IMPACT_TO_DSP, v_plus, landing_velocity, landing, rear, zero, None, landing_slope)
     rule, rear_velocity = IMPACT_TO_DSP, zero
     rear_total = rear + np.asarray(rear_preload, float)  # what the rear foot receives over the impact
-    if rear_total[1] < -ROUND_OFF * np.linalg.norm(rear):  # (b): the old stance foot would pull
+    rear_local = in_ground_frame(rear_total, rear_slope)
+    if rear_local[1] < -ROUND_OFF * np.linalg.norm(rear):  # (b): the old stance foot would pull
         rule = IMPACT_TO_SSP
         v_plus, landing, rear_velocity = single_support_impact(floating, q, v)
         rear = zero
     violation = None
-    if rule == IMPACT_TO_SSP and rear_velocity[1] < -ROUND_OFF * np.linalg.norm(landing_velocity):
+    landing_local = in_ground_frame(landing, landing_slope)
+    if rule == IMPACT_TO_SSP and in_ground_frame(rear_velocity, rear_slope)[1] < -ROUND_OFF * np.linalg.norm(landing_velocity):
         violation = NO_IMPACT_MODE  # neither both feet nor the landing foot alone is consistent
-    elif landing[1] < -ROUND_OFF * np.linalg.norm(landing):
+    elif landing_local[1] < -ROUND_OFF * np.linalg.norm(landing):
         violation = BOUNCES_AT_IMPACT
-    elif abs(landing[0]) > friction_coefficient * landing[1] + ROUND_OFF * np.linalg.norm(landing):
+    elif abs(landing_local[0]) > friction_coefficient * landing_local[1] + ROUND_OFF * np.linalg.norm(landing):
         violation = SLIPS_AT_IMPACT  # (c)
-    elif rule == IMPACT_TO_DSP and (abs(rear_total[0]) > friction_coefficient * rear_total[1]
+    elif rule == IMPACT_TO_DSP and (abs(rear_local[0]) > friction_coefficient * rear_local[1]
                                     + ROUND_OFF * np.linalg.norm(rear_total)):
         violation = REAR_SLIPS_AT_IMPACT
-    return ImpactOutcome(rule, v_plus, landing_velocity, landing, rear, rear_velocity, violation)
+    return ImpactOutcome(rule, v_plus, landing_velocity, landing, rear, rear_velocity, violation, landing_slope)

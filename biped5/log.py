@@ -22,6 +22,7 @@ import numpy as np
 
 from .errors import Biped5Error
 from .state import Phase
+from .terrain import Terrain
 
 
 class LogError(Biped5Error, ValueError):
@@ -65,6 +66,7 @@ EVENT_FIELDS = {"event_time": float, "event_kind": str}  # kinds: liftoff, impac
 #: name -> (per-impact trailing shape, dtype); docs/contact.md gives the impact rules.
 IMPACT_FIELDS = {
     "impact_time": ((), float),  # [s]
+    "impact_landing_x": ((), float),  # world x of the landing ankle [m]
     "impact_rule": ((), "<U3"),  # "dsp": both feet on the ground after (a); "ssp": straight to SSP (b)
     "impact_landing_speed": ((), float),  # |swing ankle velocity| just before [m/s]
     "impact_landing_velocity": ((2,), float),  # swing ankle velocity just before (x, vertical) [m/s]
@@ -110,6 +112,13 @@ class WalkLog:
         """The run's ``[table] name`` as ``meta["config"]`` records it, else ``default`` (a log
         that does not record it: an old or a hand-made one)."""
         return ((self.meta.get("config") or {}).get(table) or {}).get(name, default)
+
+    @property
+    def terrain(self) -> Terrain:
+        """The ground the run walked on (``[plant.terrain]`` of its config; flat for a log
+        that does not record one)."""
+        recorded = self.setting("plant", "terrain") or {}
+        return Terrain(recorded.get("spec", "flat"), tuple(map(tuple, recorded.get("points", ()))))
 
     def events(self, kind: str) -> np.ndarray:
         """Times [s] of the events of one kind."""

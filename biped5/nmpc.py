@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from . import dynamics
-from .contact import clearance
+from .contact import in_ground_frame
 from .errors import is_finite_number, is_integer, require
 from .kernel import resolve as resolve_kernel
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
@@ -134,6 +134,13 @@ class NmpcConfig:
         post_touchdown_torque_limit: with the post-touchdown move, rows hold the knee and hip
             torques it sums (a relabelled move plus its entries, which U's box does not bound)
             within ``torque_limit`` (C37); false: unbounded (logs made before the key).
+        hip_ground_window: on terrain the hip band is measured from the ground's mean height
+            over this window [m] centred under the hip (``Terrain.mean_height``): the ground
+            under it, varying smoothly where a step's edge passes under the hip.
+        edge_margin [m], edge_ramp [m], edge_lift [m]: on terrain with edges the swing rows
+            read ``Terrain.swing_ground``: where a sole would cross an edge (widened by the
+            margin) the ground is the edge's top plus the lift, joined by ramps, so the swing
+            foot clears each edge and lands with its whole sole on one level.
     """
 
     dt: float = 0.02
@@ -187,6 +194,10 @@ class NmpcConfig:
     kernel: str = "auto"
     post_touchdown_move: bool = True
     post_touchdown_torque_limit: bool = True
+    hip_ground_window: float = 0.3
+    edge_margin: float = 0.02
+    edge_ramp: float = 0.04
+    edge_lift: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("dt", "weight_h", "weight_s", "swing_height_max",
@@ -239,6 +250,12 @@ class NmpcConfig:
                      "approach_slope", "touchdown_speed_min", "touchdown_height"):
             value = getattr(self, name)
             require(is_finite_number(value) and value > 0, f"{name} must be a finite number > 0, got {value!r}")
+        for name in ("hip_ground_window", "edge_ramp"):
+            require(is_finite_number(getattr(self, name)) and 0 < getattr(self, name) <= 2,
+                    f"{name} must be in (0, 2] m, got {getattr(self, name)!r}")
+        for name in ("edge_margin", "edge_lift"):
+            require(is_finite_number(getattr(self, name)) and 0 <= getattr(self, name) <= 0.5,
+                    f"{name} must be in [0, 0.5] m, got {getattr(self, name)!r}")
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
             value = getattr(self, name)
             require(is_finite_number(value), f"{name} must be a finite number, got {value!r}")
@@ -283,7 +300,7 @@ class NmpcConfig:
 
 
 #: Rows of the output vector evaluated at every predicted state.
-OUTPUTS = ("com_x", "com_vx", "hip_z", "tip_x", "tip_z", "tip_vx", "tip_vz", "torso", "knee1", "knee2")
+OUTPUTS = ("com_x", "com_vx", "hip_z", "tip_x", "tip_z", "tip_vx", "tip_vz", "torso", "knee1", "knee2", "hip_x")
 O = {name: k for k, name in enumerate(OUTPUTS)}
 
 
@@ -379,6 +396,9 @@ class HorizonProblem:
         self.push_response = self.predictor.push_response(state.phase, state.q, state.v, state.rear_anchor)
         if self.lands:  # faces of the landing impulse's friction cone, P = L v_e, as rows on v_e
             landing, _ = dynamics.impact_impulse_maps(self.biped, state.q)
+            # across the ground under the swing ankle now (where it will land, to first order)
+            swing_x = state.stance_ankle_x + kin.swing_ankle[0]
+            landing = in_ground_frame(landing, self.plant.terrain.slope(swing_x))
             mu = self.plant.friction_coefficient - self.config.friction_margin
             faces = np.array([landing[0] - mu * landing[1], -landing[0] - mu * landing[1]])
             self.approach_rows = faces / np.linalg.norm(faces, axis=1, keepdims=True)
@@ -395,8 +415,8 @@ class HorizonProblem:
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
-        v (N, 10, 5) each (closed-form chain kinematics, vectorised over the states), tip_z
-        from the stance ankle (``evaluate`` makes it the height above the ground in SSP)."""
+        v (N, 11, 5) each (closed-form chain kinematics, vectorised over the states), tip_z
+        and hip_z from the stance ankle (``evaluate`` makes them heights above the ground)."""
         chain = self.predictor.chain
         points = chain.evaluate(q, v, None, derivatives)
         com, hip, tip = chain.index("com"), chain.index("hip"), chain.index("swing_ankle")
@@ -404,11 +424,12 @@ class HorizonProblem:
         Y = np.column_stack((points.position[:, com, 0], points.velocity[:, com, 0], points.position[:, hip, 1],
                              points.position[:, tip, 0], points.position[:, tip, 1],
                              points.velocity[:, tip, 0], points.velocity[:, tip, 1],
-                             theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3]))
+                             theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3],
+                             points.position[:, hip, 0]))
         if not derivatives:
             return Y, None, None
         n = q.shape[0]
-        dq, dv = np.zeros((n, 10, 5)), np.zeros((n, 10, 5))
+        dq, dv = np.zeros((n, len(OUTPUTS), 5)), np.zeros((n, len(OUTPUTS), 5))
         dq[:, 0] = points.position_dq[:, com, 0]
         dq[:, 1], dv[:, 1] = points.velocity_dq[:, com, 0], points.velocity_dv[:, com, 0]
         dq[:, 2] = points.position_dq[:, hip, 1]
@@ -417,6 +438,7 @@ class HorizonProblem:
         dq[:, 7] = THETA_FROM_Q[2]
         dq[:, 8] = THETA_FROM_Q[0] - THETA_FROM_Q[1]
         dq[:, 9] = THETA_FROM_Q[4] - THETA_FROM_Q[3]
+        dq[:, 10] = points.position_dq[:, hip, 0]
         return Y, dq, dv
 
     def evaluate(self, U: np.ndarray, derivatives: bool = True) -> Evaluation:
@@ -427,17 +449,24 @@ class HorizonProblem:
         """
         cfg, state = self.config, self.state
         U = np.asarray(U, float)
+        terrain = self.plant.terrain
         rollout = self.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, derivatives,
-                                         cfg.predict_touchdown, self.disturbance, stance_ankle_x=state.stance_ankle_x)
+                                         cfg.predict_touchdown, self.disturbance, stance_ankle_x=state.stance_ankle_x,
+                                         terrain=terrain)
         Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
         ssp = rollout.phase == Phase.SSP
-        # y_e: the swing ankle's height above the ground under it (the SSP samples are all
-        # before a predicted touchdown, on the measured stance ankle)
-        Y[ssp, O["tip_z"]], slope = clearance(state.stance_ankle_x, Y[ssp, O["tip_x"]], Y[ssp, O["tip_z"]])
+        # y_e: the swing ankle's height above the ground its swing rows read (the SSP samples
+        # are all before a predicted touchdown, on the measured stance ankle)
+        x_b, base = state.stance_ankle_x, terrain.height(state.stance_ankle_x)
+        ground, slope = terrain.swing_ground(x_b + Y[ssp, O["tip_x"]], self.plant.foot_length, cfg.edge_margin,
+                                             cfg.edge_ramp, cfg.edge_lift)
+        Y[ssp, O["tip_z"]] += base - ground
         if derivatives:
-            dq[ssp, O["tip_z"]] += slope[:, None] * dq[ssp, O["tip_x"]]
+            dq[ssp, O["tip_z"]] -= slope[:, None] * dq[ssp, O["tip_x"]]
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
+        if not terrain.is_flat:
+            self._hip_above_ground(Y, dY, rollout, ssp)
         rows = []
         for phase, mask in ((Phase.SSP, ssp), (Phase.DSP, ~ssp)):
             if mask.any():
@@ -455,6 +484,23 @@ class HorizonProblem:
         push_rows = slice(int(offsets[first_contact + robust.start]), int(offsets[first_contact + robust.stop]))
         return self._cost(U, Y, dY, ssp, constraint, constraint_jac, push_rows)
 
+    def _hip_above_ground(self, Y, dY, rollout, ssp) -> None:
+        """Make hip_z (from the stance ankle) the hip's height above the ground's mean under
+        it (``hip_ground_window``), in place. After a predicted touchdown the samples stand
+        on the landing foot, whose world x moves with U."""
+        terrain, x_b = self.plant.terrain, self.state.stance_ankle_x
+        n = Y.shape[0]
+        x_s, x_s_dU = np.full(n, x_b), np.zeros((n, self.n_u))
+        if rollout.impact is not None:
+            x_s[~ssp] += rollout.impact.landing[0]
+            if dY is not None:
+                x_s_dU[~ssp] = rollout.impact.landing_dU[0]
+        mean, mean_dx = terrain.mean_height(x_s + Y[:, O["hip_x"]], self.config.hip_ground_window)
+        Y[:, O["hip_z"]] += terrain.height(x_s) - mean
+        if dY is not None:
+            dY[:, O["hip_z"]] += (terrain.slope(x_s)[:, None] * x_s_dU
+                                  - mean_dx[:, None] * (x_s_dU + dY[:, O["hip_x"]]))
+
     def _impact_rows(self, rollout):
         """At a predicted touchdown (issue 9's gentle landing, exact where it happens):
         landing speed components <= landing_speed_max; the landing impulse inside the
@@ -470,7 +516,13 @@ class HorizonProblem:
         rear_dU = (impact.rear_impulse_dU + self.plant.impact_duration * rollout.contact_force_dU[impact.substep, :2]
                    if d else None)
         v, v_dU = impact.landing_velocity, impact.landing_velocity_dU
-        P, P_dU = impact.landing_impulse, impact.landing_impulse_dU
+        # the impulses across the ground under each foot (the landing foot's, the old stance foot's)
+        terrain, x_b = self.plant.terrain, self.state.stance_ankle_x
+        landing_slope, stance_slope = terrain.slope(x_b + impact.landing[0]), terrain.slope(x_b)
+        P, P_dU = in_ground_frame(impact.landing_impulse, landing_slope), impact.landing_impulse_dU
+        rear = in_ground_frame(rear, stance_slope)
+        if d:
+            P_dU, rear_dU = in_ground_frame(P_dU, landing_slope), in_ground_frame(rear_dU, stance_slope)
 
         def row(value, jac):
             return np.atleast_1d(value), (np.atleast_2d(jac) if d else None)
@@ -522,13 +574,22 @@ class HorizonProblem:
                          ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
             return rows
 
+        # each foot's reactions across the ground under it (on flat ground, and on steps, as they are)
+        front_slope, rear_slope = self._ground_slopes(rollout)
+        F = np.concatenate((in_ground_frame(F[:, :2], front_slope), in_ground_frame(F[:, 2:], rear_slope)), axis=1)
+        if d:
+            dF = np.concatenate((in_ground_frame(dF[:, :2], front_slope), in_ground_frame(dF[:, 2:], rear_slope)),
+                                axis=1)
         rows = foot(F[:, :2], dF[:, :2] if d else None, cfg.stance_force_min, T1, dT1)
         first_robust = len(rows)
         if cfg.push_margin > 0:  # the held moves' samples, in the measured phase
             held = np.flatnonzero(rollout.force_phase[:cfg.push_robust_moves * self.predictor.substeps]
                                   == self.state.phase)
+            response = self.push_response[1]
+            response = np.concatenate((in_ground_frame(response[:2], front_slope[0]),
+                                       in_ground_frame(response[2:], rear_slope[0])))
             for sign in (1.0, -1.0):
-                pushed = F[held] + sign * cfg.push_margin * self.push_response[1]
+                pushed = F[held] + sign * cfg.push_margin * response
                 rows += foot(pushed[:, :2], dF[held, :2] if d else None, cfg.rear_force_min, T1[held],
                              dT1[held] if d else None)
                 if self.state.phase == Phase.DSP:  # the rear foot must not slip (its friction
@@ -543,6 +604,21 @@ class HorizonProblem:
             rows.append((-rollout.swing_height[ssp] - 0.5 * GROUND_TOLERANCE,
                          -rollout.swing_height_dU[ssp] if d else None))
         return rows, robust
+
+    def _ground_slopes(self, rollout) -> tuple[np.ndarray, np.ndarray]:
+        """Per force sample, the ground's slope [-] under the stance (DSP: front) foot and
+        under the rear foot: after a predicted touchdown the landing foot is the front one
+        and the old stance foot the rear one."""
+        terrain, state = self.plant.terrain, self.state
+        n = rollout.contact_force.shape[0]
+        front, rear = np.full(n, terrain.slope(state.stance_ankle_x)), np.zeros(n)
+        if state.phase == Phase.DSP:
+            rear[:] = terrain.slope(state.stance_ankle_x + state.rear_anchor[0])
+        elif rollout.impact is not None:
+            after = rollout.force_phase == Phase.DSP
+            front[after] = terrain.slope(state.stance_ankle_x + rollout.impact.landing[0])
+            rear[after] = terrain.slope(state.stance_ankle_x)
+        return front, rear
 
     def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, push_rows: slice) -> Evaluation:
         """Eq. 6 on the samples predicted in DSP, eq. 7 on those in SSP; w1 of the measured

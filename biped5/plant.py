@@ -10,7 +10,9 @@ the constraint manifold, so |Phi| stays at round-off level.
 Contact validity (``biped5.contact``, docs/contact.md): in the "physical" mode a ground
 reaction outside a foot's contact wrench cone at a sample, or an impact impulse outside
 the friction cone, ends the run as a fall; an impact whose old stance foot would pull goes
-straight to single support. The "ideal" mode (the paper's pinned ankles) only reports.
+straight to single support. On terrain (``PlantConfig.terrain``) each cone is written across
+the ground under its foot; a landing whose sole lies across an edge, and a swing toe below
+an edge's top, are falls too. The "ideal" mode (the paper's pinned ankles) only reports.
 A swing foot or a double support that makes no forward progress for ``stall_time`` is a
 fall too ("stalled").
 """
@@ -28,6 +30,7 @@ from .errors import StateError, is_finite_number, require
 from .log import POINT_NAMES, LogRecorder
 from .model import BODY_PUSH_POINTS, FOOT_LENGTH, Biped, relabel
 from .state import Phase, PlantState
+from .terrain import Terrain
 
 #: A swing ankle (SSP) or CoM (DSP) that gains less than this in world x over
 #: ``PlantConfig.stall_time`` has stalled [m] (issue 11).
@@ -38,6 +41,8 @@ STALLED_IN_DSP = "stalled in double support"
 #: a located impact) has gone through the floor [m]; a fall, never silent.
 GROUND_PENETRATION = 1e-3
 BELOW_GROUND = "swing foot below the ground"
+TOE_STUBS = "swing toe stubs an edge"
+SOLE_ACROSS_EDGE = "sole across an edge"
 #: Chain points that are not a sole (``log.POINT_NAMES``): one at or below the ground is a
 #: fall in the physical mode.
 BODY_POINTS = ("stance_knee", "hip", "torso_top", "swing_knee")
@@ -132,6 +137,8 @@ class PlantConfig:
             P_rear + F_pre tau pushes (0: the rigid 5-link rule, docs/contact.md).
         stall_time: no touchdown and less than STALL_PROGRESS of forward progress (swing
             ankle in SSP, CoM in DSP) for this long is a fall [s] (inf: never).
+        terrain: the ground (``biped5.terrain``; TOML ``[terrain]``): the plant's contacts
+            and the NMPC's rows read it.
     """
 
     step: float = 1e-3
@@ -146,6 +153,7 @@ class PlantConfig:
     foot_length: float = FOOT_LENGTH
     stall_time: float = 0.5
     impact_duration: float = 0.01
+    terrain: Terrain = Terrain()
 
     def __post_init__(self) -> None:
         require_finite_positive("plant step [s]", self.step, 0.01)
@@ -163,6 +171,7 @@ class PlantConfig:
         require_finite_positive("fall_margin [m]", self.fall_margin)
         require_finite_positive("fall_hip_height [m]", self.fall_hip_height)
         require(isinstance(self.end_dsp_on_pull, bool), f"end_dsp_on_pull must be true or false, got {self.end_dsp_on_pull!r}")
+        require(isinstance(self.terrain, Terrain), f"terrain must be a Terrain, got {self.terrain!r}")
         require(isinstance(self.baumgarte, dynamics.Baumgarte),
                  f"baumgarte must be a Baumgarte(alpha, beta), got {self.baumgarte!r}")
         for name in ("alpha", "beta"):
@@ -219,6 +228,7 @@ class Plant:
     def __init__(self, biped: Biped, config: PlantConfig = PlantConfig()) -> None:
         self.biped = biped
         self.config = config
+        self.terrain = config.terrain
         self._floating: contact.FloatingBiped | None = None
 
     @property
@@ -280,7 +290,7 @@ class Plant:
         while the tip is ahead and descending), DSP lift-off (x_CoM - x_b - dx)."""
         kin = self.biped.kinematics(q, v)
         if state.phase == Phase.SSP:
-            clearance = contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
+            clearance = self.terrain.clearance(state.stance_ankle_x, *kin.swing_ankle)[0]
             ahead_and_down = kin.swing_ankle[0] > 0 and kin.swing_ankle_velocity[1] < 0
             return -clearance if ahead_and_down else -abs(clearance) - 1.0
         return kin.com[0] - self.config.liftoff_offset
@@ -307,11 +317,12 @@ class Plant:
         # the stance foot's finite reaction just before the impact acts over impact_duration
         preload = self.config.impact_duration * self.measure(dataclasses.replace(state, q=q, v=v), tau,
                                                              np.zeros(5), external_force)["stance_force"]
-        outcome = contact.resolve_impact(self.biped, self.floating if self.physical else None, q, v,
-                                         self.config.friction_coefficient, self.physical, preload)
         landing = self.biped.kinematics(q, v).swing_ankle
-        q_new, v_new = relabel(q, outcome.joint_velocity)
         x_b = state.stance_ankle_x + landing[0]
+        outcome = contact.resolve_impact(self.biped, self.floating if self.physical else None, q, v,
+                                         self.config.friction_coefficient, self.physical, preload,
+                                         self.terrain.slope(x_b), self.terrain.slope(state.stance_ankle_x))
+        q_new, v_new = relabel(q, outcome.joint_velocity)
         if outcome.rule == contact.IMPACT_TO_SSP:
             return PlantState(t, Phase.SSP, q_new, v_new, x_b, None, 1 - state.stance_leg), outcome
         anchor = self.biped.kinematics(q_new, v_new).swing_ankle
@@ -352,7 +363,7 @@ class Plant:
         measured = measured if measured is not None else self.measure(state, tau, disturbance, external_force)
         kin = measured["kinematics"]
         x_b = state.stance_ankle_x
-        offset = np.array([x_b, 0.0])
+        offset = np.array([x_b, self.terrain.height(x_b)])  # the stance ankle rests on the ground
         low, high = self.support_area(state)
         error = np.linalg.norm(kin.swing_ankle - state.rear_anchor) if state.phase == Phase.DSP else 0.0
         recorder.sample(
@@ -375,17 +386,24 @@ class Plant:
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
             return "non-finite state"
         if self.physical:
-            rear = measured["rear_force"] if state.phase == Phase.DSP else None
-            reason = contact.cone_violation(measured["stance_force"], measured["ankle_torque"],
-                                            self.config.friction_coefficient, self.config.foot_length, rear)
+            terrain, x_b = self.terrain, state.stance_ankle_x
+            rear = None
+            if state.phase == Phase.DSP:
+                rear = contact.in_ground_frame(measured["rear_force"], terrain.slope(x_b + state.rear_anchor[0]))
+            reason = contact.cone_violation(contact.in_ground_frame(measured["stance_force"], terrain.slope(x_b)),
+                                            measured["ankle_torque"], self.config.friction_coefficient,
+                                            self.config.foot_length, rear)
             if reason is not None:
                 return reason
             kin = measured["kinematics"]
-            if (state.phase == Phase.SSP and contact.height_above_ground(state.stance_ankle_x, kin.swing_ankle)
-                    < -GROUND_PENETRATION):
-                return BELOW_GROUND
+            if state.phase == Phase.SSP:
+                if terrain.clearance(x_b, *kin.swing_ankle)[0] < -GROUND_PENETRATION:
+                    return BELOW_GROUND
+                world = kin.swing_ankle + np.array([x_b, terrain.height(x_b)])
+                if terrain.toe_clearance(world[0], world[1], self.config.foot_length) < -GROUND_PENETRATION:
+                    return TOE_STUBS
             body = measured["points"][_BODY_POINT_ROWS]
-            heights, _ = contact.clearance(state.stance_ankle_x, body[:, 0], body[:, 1])
+            heights, _ = terrain.clearance(x_b, body[:, 0], body[:, 1])
             for name, height in zip(BODY_POINTS, heights):
                 if height <= 0:
                     return f"{name.replace('_', ' ')} on the ground"
@@ -491,10 +509,15 @@ class Plant:
             return PlantState(t, Phase.SSP, q, v, state.stance_ankle_x, None, state.stance_leg), None
         recorder.event(t, "impact")
         new_state, outcome = self.impact(state, q, v, t, tau, external_force)
-        recorder.impact(impact_time=t, impact_rule=outcome.rule, impact_landing_speed=outcome.landing_speed,
+        landing_x = new_state.stance_ankle_x  # the landing ankle's world x
+        recorder.impact(impact_time=t, impact_landing_x=landing_x, impact_rule=outcome.rule,
+                        impact_landing_speed=outcome.landing_speed,
                         impact_landing_velocity=outcome.landing_velocity, impact_landing_impulse=outcome.landing_impulse,
                         impact_friction_ratio=outcome.friction_ratio, impact_rear_impulse=outcome.rear_impulse,
                         impact_rear_velocity=outcome.rear_velocity)
-        if self.physical and outcome.violation is not None:
-            return dataclasses.replace(state, t=t, q=q, v=v), outcome.violation
+        violation = outcome.violation
+        if violation is None and self.terrain.edge_under_sole(landing_x, self.config.foot_length) is not None:
+            violation = SOLE_ACROSS_EDGE  # the sole cannot lie on one level
+        if self.physical and violation is not None:
+            return dataclasses.replace(state, t=t, q=q, v=v), violation
         return new_state, None

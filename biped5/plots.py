@@ -7,6 +7,10 @@ state), so it runs headless and is safe to call from worker threads.
 Time plots share one set-up (``_time_axis``): the first log's SSP intervals and push
 intervals are shaded in the background, and every curve of a log that fell ends in an
 ``X`` at the fall time. Step lengths come from ``WalkLog.step_lengths``.
+
+On terrain (``WalkLog.terrain`` not flat for some log) the positions figure gets a fourth
+panel, a side view: the hip and ankle paths in (x, height) over each log's ground profile
+(``Terrain.outline``, its edges drawn upright). Flat-ground figures are the paper's.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ EVENT_STYLES = {  # event kind -> colour of its vertical line
 }
 LOG_LINESTYLES = ("-", "-.", ":", "--")  # one per overlaid log
 LEG_COLORS = {"leg_a": "#E8862A", "leg_b": "#2A6FE8"}  # as in the viewer (viz.LEG_COLORS)
+GROUND_MARGIN = 0.2  # [m] ground drawn past the walk's x extent in the side view, and below it
 
 _HIP = POINT_NAMES.index("hip")
 
@@ -159,9 +164,17 @@ def _fall_note(logs: list[WalkLog]) -> str:
 
 def _positions_figure(logs, labels) -> Figure:
     """Hip and ankle positions; the ankles per physical leg (``WalkLog.leg_points``), so
-    no curve jumps when stance and swing swap at an impact."""
-    fig = Figure(figsize=(9, 9), layout="constrained")
-    ax_x, ax_hip, ax_ankle = fig.subplots(3, 1, sharex=True)
+    no curve jumps when stance and swing swap at an impact. On terrain, also a side view
+    (``_side_view``) below the time plots."""
+    on_terrain = not all(log.terrain.is_flat for log in logs)
+    if on_terrain:
+        fig = Figure(figsize=(9, 12), layout="constrained")
+        rows = fig.add_gridspec(2, 1, height_ratios=(3, 1.2))
+        ax_x, ax_hip, ax_ankle = rows[0].subgridspec(3, 1).subplots(sharex=True)
+        _side_view(fig.add_subplot(rows[1]), logs, labels)
+    else:
+        fig = Figure(figsize=(9, 9), layout="constrained")
+        ax_x, ax_hip, ax_ankle = fig.subplots(3, 1, sharex=True)
     for ax, ylabel in ((ax_x, "x [m]"), (ax_hip, "hip height [m]"), (ax_ankle, "ankle height [m]")):
         _time_axis(ax, logs[0], ylabel)
     for log, label, ls in _runs(logs, labels):
@@ -176,6 +189,32 @@ def _positions_figure(logs, labels) -> Figure:
     _limit_lines(ax_ankle, logs, labels, lambda lim: lim.swing_height_max, lambda y: "h_m (swing foot)")
     ax_x.set_title("horizontal positions (ankles per physical leg)", fontsize="medium")
     return _finish(fig, "Hip and ankle positions (Figs. 3/4)" + _fall_note(logs))
+
+
+def _side_view(ax: Axes, logs, labels) -> None:
+    """Hip and ankle paths in (x, height) over each log's ground (one line per distinct
+    terrain, labelled with its runs when the logs' terrains differ)."""
+    by_terrain: dict = {}  # terrain -> (labels, x extent [m], line style) of the logs walked on it
+    for log, label, ls in _runs(logs, labels):
+        hip = log.points[:, _HIP]
+        ax.plot(hip[:, 0], hip[:, 1], color="tab:green", ls=ls, label=f"hip ({label})")
+        for leg, (ankle, _) in log.leg_points().items():
+            ax.plot(ankle[:, 0], ankle[:, 1], color=LEG_COLORS[leg], ls=ls, label=f"{leg} ankle ({label})")
+        xs = log.points[..., 0][np.isfinite(log.points[..., 0])]
+        owners, (lo, hi), style = by_terrain.get(log.terrain, ([], (np.inf, -np.inf), ls))
+        if xs.size:
+            lo, hi = min(lo, xs.min()), max(hi, xs.max())
+        by_terrain[log.terrain] = owners + [label], (lo, hi), style
+    by_terrain = {terrain: run for terrain, run in by_terrain.items() if run[1][0] <= run[1][1]}
+    for terrain, (owners, (lo, hi), style) in by_terrain.items():
+        suffix = "" if len(by_terrain) == 1 else f" ({', '.join(owners)})"
+        x, h = terrain.outline(lo - GROUND_MARGIN, hi + GROUND_MARGIN).T
+        ax.plot(x, h, color="0.3", lw=1.5, ls=style, label="ground" + suffix)
+        ax.fill_between(x, h, h.min() - GROUND_MARGIN, color="0.85", lw=0)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("height [m]")
+    ax.set_title("side view: hip and ankle paths over the ground", fontsize="medium")
+    ax.grid(alpha=0.3)
 
 
 def _torques_figure(logs, labels) -> Figure:

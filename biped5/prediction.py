@@ -28,14 +28,16 @@ U act in the labels current at each instant (after the impact, the new stance le
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
-from . import contact, dynamics
+from . import dynamics
 from .chain import PlanarChain
 from .kernel import compiled_kernel, require_known
 from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
 from .state import Phase
+from .terrain import FLAT, Terrain
 
 #: The rear-foot reaction in SSP [N] (read-only: every SSP sample shares it).
 _NO_REAR_FORCE = np.zeros(2)
@@ -215,7 +217,8 @@ class Predictor:
         return np.array(self._selection_after[torque_index(impact.substep // self.substeps, self.n_c):])
 
     def rollout(self, phase: int, q0, v0, U: np.ndarray, anchor=None, derivatives: bool = True,
-                through_impact: bool = True, disturbance=None, *, stance_ankle_x: float) -> Rollout:
+                through_impact: bool = True, disturbance=None, *, stance_ankle_x: float,
+                terrain: Terrain = FLAT) -> Rollout:
         """Predict from (q0, v0) under U (n_u,) [N m] (see the class).
 
         The loop over substeps holds only what must be sequential (one Pinocchio call and
@@ -225,10 +228,10 @@ class Predictor:
         a predicted touchdown unless ``through_impact`` is False. ``disturbance`` (5,) [N m]:
         an external generalized torque acting in the measured phase (held to a predicted
         impact, none after it); it moves the accelerations and reactions, not the ankle
-        torque T1 of the CoP. ``stance_ankle_x``: the stance ankle's world x [m], where the
-        swing ankle's heights above the ground are read (``contact.clearance``; the touchdown
-        is where that height crosses zero); required, since a default would be right on flat
-        ground only.
+        torque T1 of the CoP. ``stance_ankle_x``: the stance ankle's world x [m], on the
+        ``terrain``, where the swing ankle's heights above the ground are read
+        (``Terrain.clearance``; the touchdown is where that height crosses zero); required,
+        since a default would be right on flat ground only.
         """
         U = np.asarray(U, float)
         if U.shape != (self.n_u,):
@@ -240,6 +243,7 @@ class Predictor:
         out = _Intervals(n_p, n_u, derivatives)
         samples = _ForceSamples(n_p * self.substeps + 1, n_u, derivatives)  # + 1 right after an impact
         external = None if disturbance is None else np.asarray(disturbance, float)
+        ground = functools.partial(terrain.clearance, stance_ankle_x)  # (x, height) from the stance ankle
         # (d tau / dU, tau) of each move before and after an impact, once per rollout; before
         # it, the disturbance acts with the moves' torques
         moves = [[(selection, selection @ U) for selection in selections]
@@ -251,7 +255,7 @@ class Predictor:
             # on or above it to below it, ahead of the stance ankle, descending) holds the
             # touchdown: the samples after it are dropped, and the impact and the next DSP
             # replace them
-            s = self._touchdown(samples, end[:2], stance_ankle_x)
+            s = self._touchdown(samples, end[:2], ground)
             if s is not None:
                 j = torque_index(s // self.substeps, self.n_c)
                 after, tau_after = moves[True][j]
@@ -260,12 +264,12 @@ class Predictor:
                 samples.count = s + 1  # impact's sample takes the place of the next substep's)
                 impact, anchor, state = self._impact(s, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b,
                                                      self.dt / self.substeps, samples, tau_after, after,
-                                                     stance_ankle_x)
+                                                     ground)
                 if (s + 1) % self.substeps == 0:
                     out.record(s // self.substeps, state, Phase.DSP)
                 self._integrate(Phase.DSP, s + 1, state, moves[True], samples, out, anchor,
                                 dynamics.Baumgarte(0.0, 0.0), None)
-        forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity, stance_ankle_x)
+        forces, forces_dU, height, height_dU = samples.forces(self.chain, self._gravity, ground)
         ankle, ankle_dU = samples.ankle_torque()
         return Rollout(out.q, out.v, out.dq, out.dv, forces, forces_dU, out.phase, samples.phase[:samples.count],
                        ankle, ankle_dU, impact, height, height_dU)
@@ -317,7 +321,7 @@ class Predictor:
         out.phase[first // n_sub:] = phase
         return q, v, (dq if derivatives else None), (dv if derivatives else None)
 
-    def _touchdown(self, samples, end, stance_ankle_x: float) -> int | None:
+    def _touchdown(self, samples, end, ground) -> int | None:
         """The first SSP substep whose end is a touchdown (g >= 0 at its start, g < 0 at its
         end, with the swing ankle ahead of the stance ankle and descending), or None; the
         samples hold every substep's start, ``end`` = (q, v) after the last."""
@@ -325,7 +329,7 @@ class Predictor:
         q = np.vstack((samples.q[:n], end[0][None]))
         v = np.vstack((samples.v[:n], end[1][None]))
         position, velocity = self.chain.point(self._tip, q, v)
-        height = contact.clearance(stance_ankle_x, position[:, 0], position[:, 1])[0]
+        height = ground(position[:, 0], position[:, 1])[0]
         crossing = (height[:-1] >= 0) & (height[1:] < 0) & (position[1:, 0] > 0) & (velocity[1:, 1] < 0)
         hits = np.flatnonzero(crossing)
         return int(hits[0]) if hits.size else None
@@ -346,7 +350,7 @@ class Predictor:
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
 
-    def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU, stance_ankle_x):
+    def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU, ground):
         """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the
         crossing, apply eq. (5) and the relabelling, integrate the rest of the substep in
         DSP. Returns (PredictedImpact, the new rear-foot anchor (x, z) [m], post-substep
@@ -354,7 +358,7 @@ class Predictor:
         derivatives = dq_a is not None
         tip = self.chain.index("swing_ankle")
         ends = self.chain.evaluate(np.array([q_a, q_b]), np.array([v_a, v_b]), derivatives=derivatives)
-        (g_a, g_b), slope = contact.clearance(stance_ankle_x, ends.position[:, tip, 0], ends.position[:, tip, 1])
+        (g_a, g_b), slope = ground(ends.position[:, tip, 0], ends.position[:, tip, 1])
         sigma = g_a / (g_a - g_b)  # g_a >= 0 > g_b, the heights above the ground
         q_e, v_e = q_a + sigma * (q_b - q_a), v_a + sigma * (v_b - v_a)
         crossing = self.chain.evaluate(q_e[None], v_e[None], derivatives=derivatives)
@@ -444,11 +448,11 @@ class _ForceSamples:
         """(n_f,) stance-ankle torque T1 [N m] at each sample and its (n_f, n_u) derivative."""
         return self.ankle[:self.count], self.ankle_dU[:self.count]
 
-    def forces(self, chain: PlanarChain, gravity: np.ndarray, stance_ankle_x: float):
+    def forces(self, chain: PlanarChain, gravity: np.ndarray, ground):
         """(n_f, 4) reactions [N] (CONTACT_COLUMNS), the swing ankle's height (n_f,) [m] (in
-        SSP above the ground, the stance ankle at world x ``stance_ankle_x``; in DSP the rear
-        ankle's, from the stance ankle), and their derivatives (n_f, 4, n_u), (n_f, n_u)
-        (None without derivatives)."""
+        SSP above the ground, ``ground(x, height)`` -> (clearance, d/dx) of points relative to
+        the stance ankle; in DSP the rear ankle's, from the stance ankle), and their
+        derivatives (n_f, 4, n_u), (n_f, n_u) (None without derivatives)."""
         n = self.count
         points = chain.evaluate(self.q[:n], self.v[:n], self.a[:n], self.derivatives)
         com, tip, mass = chain.index("com"), chain.index("swing_ankle"), chain.total_mass
@@ -456,7 +460,7 @@ class _ForceSamples:
         forces = np.hstack((mass * (points.acceleration[:, com] + gravity) - rear, rear))
         ssp = self.phase[:n] == Phase.SSP
         height = points.position[:, tip, 1].copy()
-        height[ssp], slope = contact.clearance(stance_ankle_x, points.position[ssp, tip, 0], height[ssp])
+        height[ssp], slope = ground(points.position[ssp, tip, 0], height[ssp])
         if not self.derivatives:
             return forces, None, height, None
         dQ, dV, dA, d_rear = self.dq[:n], self.dv[:n], self.da[:n], self.d_rear[:n]

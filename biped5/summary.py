@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from .contact import clearance
 from .log import WalkLog
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, load_model
 from .nmpc import NmpcConfig
@@ -80,12 +79,14 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "torque_at_limit": _torque_at_limit(log),
         "spec_limits": (limits := _spec_limits(log, theta)),
         "spec_limits_held": spec_limits_held(limits),
-        "hip_height_min": float(a["points"][:, 2, 1].min()),
-        "hip_height_max": float(a["points"][:, 2, 1].max()),
+        "hip_height_min": (limits["hip_height"]["range"] or [None, None])[0],
+        "hip_height_max": (limits["hip_height"]["range"] or [None, None])[1],
         "torso_angle_min": float(theta[:, 2].min()),
         "torso_angle_max": float(theta[:, 2].max()),
-        "swing_height_max": extreme(np.max, a["points"][ssp, 5, 1]),
-        "swing_height_min": extreme(np.min, a["points"][ssp, 5, 1]),
+        "swing_height_max": (limits["swing_height"]["range"] or [None, None])[1],
+        "swing_height_min": (limits["swing_height"]["range"] or [None, None])[0],
+        "terrain": log.terrain.spec if not log.terrain.points else "points",
+        "edge_landings": _edge_landings(log),
         "com_support_margin_min": float(a["support_margin"].min()),
         "push_impulse": _push_impulse(log),
         # constraint 4 (the static walk) left: for how long the CoM projection was outside [s]
@@ -144,20 +145,26 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     [rad] and the knee flexions [rad] (constraint 1), the CoM's forward speed [m/s] (2), the
     hip's height above the stance ankle, which is on the ground [m] (3), the CoM's margin inside
     the support area [m] (4), the swing ankle's clearance above the ground under it in SSP [m]
-    (5), the joint torques [N m] (8). Constraints 6 and 7 shape the swing and are not bounds;
+    (5), the joint torques [N m] (8). On terrain the hip's height is measured from the ground's
+    mean under it (``[nmpc] hip_ground_window``) and the swing ankle's from the highest ground
+    under its sole (the ground under the ankle, the tops of the edges under the sole). Constraints 6 and 7 shape the swing and are not bounds;
     they are not checked here."""
     a = log.arrays
     torso, torque = _nmpc_setting(log, "torso_limit"), _nmpc_setting(log, "torque_limit")
     ssp = a["phase"] == Phase.SSP
-    x_b, swing = a["stance_ankle_x"][ssp], a["points"][ssp, 5]  # points: world x, height from the stance ankle
+    terrain, swing, hip = log.terrain, a["points"][ssp, 5], a["points"][:, 2]  # world (x, height)
+    foot_length = log.setting("plant", "foot_length", FOOT_LENGTH)
+    swing_height = np.minimum(swing[:, 1] - terrain.height(swing[:, 0]),
+                              terrain.toe_clearance(swing[:, 0], swing[:, 1], foot_length))
+    hip_height = hip[:, 1] - terrain.mean_height(hip[:, 0], _nmpc_setting(log, "hip_ground_window"))[0]
     measured = {
         "torso": (theta[:, 2], (-torso, torso)),
         "knee": (np.concatenate((theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3])),
                  (_nmpc_setting(log, "knee_min"), _nmpc_setting(log, "knee_max"))),
         "com_speed": (a["com_velocity"][:, 0], (0.0, None)),
-        "hip_height": (a["points"][:, 2, 1], (_nmpc_setting(log, "hip_min"), _nmpc_setting(log, "hip_max"))),
+        "hip_height": (hip_height, (_nmpc_setting(log, "hip_min"), _nmpc_setting(log, "hip_max"))),
         "com_support_margin": (a["support_margin"], (0.0, None)),
-        "swing_height": (clearance(x_b, swing[:, 0] - x_b, swing[:, 1])[0], (0.0, _nmpc_setting(log, "swing_height_max"))),
+        "swing_height": (swing_height, (0.0, _nmpc_setting(log, "swing_height_max"))),
         "torque": (a["torque"].ravel(), (-torque, torque)),
     }
     limits = {}
@@ -169,6 +176,13 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
         limits[name] = {"bound": [low, high], "range": reached, "excess": max(0.0, below, above),
                         "non_finite": int(values.size - finite.size)}
     return limits
+
+
+def _edge_landings(log: WalkLog) -> int:
+    """Landings whose sole lies across an edge of the terrain (a fall in the physical mode)."""
+    foot_length = log.setting("plant", "foot_length", FOOT_LENGTH)
+    landings = log.arrays.get("impact_landing_x", np.array([]))
+    return sum(log.terrain.edge_under_sole(float(x), foot_length) is not None for x in landings)
 
 
 def spec_limits_held(limits: dict[str, dict[str, Any]]) -> bool:

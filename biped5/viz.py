@@ -9,7 +9,15 @@ camera) so that the legs do not cut through each other. Everything hangs under t
 The camera looks along +y from the -y side. Meshcat 0.3.2's orbit controls always aim at
 the world origin, so the view follows the robot by translating the ``biped5`` node instead
 of the camera: the node's transform is ``translation(-x_view, 0, -VIEW_HEIGHT)``, with
-x_view the CoM x (``follow=True``) or the middle of the walk (``follow=False``).
+x_view the CoM x (``follow=True``) or the middle of the walk (``follow=False``); on terrain
+(``WalkLog.terrain``) the aim also rises with the ground's mean height over ``VIEW_WINDOW``
+around x_view, so the robot stays in view on stairs and slopes.
+
+The ground is the log's terrain: flat ground is one thin box whose top face is z = 0; any
+other profile (``Terrain.outline``) is one thin box per piece below ``ground/``: a level or
+tilted slab per tread or slope, its top face on the ground, and an upright one per edge
+(step, stair riser). The tick marks, the CoM's ground marker and the support slab sit on
+the ground.
 
 Links are drawn from the log's world points (never from joint angles), so planted feet stay
 where they landed. Physical legs keep their colour across relabellings: leg A (orange) is
@@ -59,7 +67,8 @@ LEG_Y = {"leg_a": -0.06, "leg_b": 0.06}  # [m] drawing plane of each leg (camera
 LINKS = ("leg_a/shank", "leg_a/thigh", "leg_b/shank", "leg_b/thigh", "torso")
 ROOT = "biped5"  # scene node holding the whole drawing
 
-VIEW_HEIGHT = 0.6  # [m] robot height put at the camera's aim point
+VIEW_HEIGHT = 0.6  # [m] robot height put at the camera's aim point (above the ground)
+VIEW_WINDOW = 1.0  # [m] x window of the ground's mean height the aim point rises with
 CAMERA_DISTANCE = 3.2  # [m] from the walking plane (follow mode)
 CAMERA_ELEVATION = 0.4  # [m] camera height above the aim point
 CAMERA_FOV = 35.0  # [deg] vertical field of view
@@ -68,6 +77,7 @@ ASPECT = 4.0 / 3.0  # assumed width / height when framing a whole walk
 _LINK_RADIUS = {"shank": 0.025, "thigh": 0.03, "torso": 0.05}  # [m]
 _SOLE_THICKNESS, _SOLE_WIDTH = 0.012, 0.06  # [m]
 _SUPPORT_HEIGHT = 0.004  # [m] thickness of the support-area slab
+_GROUND_THICKNESS = 0.02  # [m] of the flat ground's box and of a slope's slab
 _MARKER_Y = -0.15  # [m] CoM markers sit in front of the links
 _ARROW_LENGTH, _ARROW_HEAD, _ARROW_GAP = 0.3, 0.08, 0.06  # [m]; gap: tip to torso axis
 _AXIS = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1)}
@@ -176,9 +186,16 @@ def scene_objects(log: WalkLog) -> dict[str, tuple[mg.Geometry | mg.Object, mg.M
             mg.MeshLambertMaterial(color=LEG_COLORS[leg]),
         )
     x_lo, x_hi = _walk_extent(log, margin=3.0)
-    objects["ground"] = (mg.Box([x_hi - x_lo, 1.0, 0.02]), mg.MeshLambertMaterial(color=0xB8B0A0))
+    terrain = log.terrain
+    if terrain.is_flat:
+        objects["ground"] = (mg.Box([x_hi - x_lo, 1.0, _GROUND_THICKNESS]),
+                             mg.MeshLambertMaterial(color=0xB8B0A0))
+    else:
+        for name, (size, _) in _ground_boxes(log).items():
+            objects[name] = (mg.Box(size), mg.MeshLambertMaterial(color=0xB8B0A0))
     ticks = np.arange(math.floor(x_lo * 10), math.ceil(x_hi * 10) + 1) / 10
-    ends = np.array([[[x, -0.5, 0.001], [x, 0.5, 0.001]] for x in ticks]).reshape(-1, 3)
+    tick_z = terrain.height(ticks) + 0.001  # on the ground (the upper level on an edge)
+    ends = np.array([[[x, -0.5, z], [x, 0.5, z]] for x, z in zip(ticks, tick_z)]).reshape(-1, 3)
     objects["ticks"] = (
         mg.LineSegments(
             mg.PointsGeometry(ends.T.astype(np.float32)), mg.LineBasicMaterial(color=0x6E665A)
@@ -208,11 +225,61 @@ def _fixed_poses(log: WalkLog) -> dict[str, np.ndarray]:
     # The arrow's node frame has its tip at the origin and points along +x.
     lay_along_x = _rotation(-math.pi / 2, "z")  # local y (cylinder axis) -> +x
     shaft_middle = -(_ARROW_LENGTH + _ARROW_HEAD) / 2
+    if log.terrain.is_flat:
+        ground = {"ground": tf.translation_matrix([(x_lo + x_hi) / 2, 0.0, -0.01])}  # top face at z = 0
+    else:
+        ground = {name: pose for name, (_, pose) in _ground_boxes(log).items()}
     return {
-        "ground": tf.translation_matrix([(x_lo + x_hi) / 2, 0.0, -0.01]),  # top face at z = 0
+        **ground,
         "push/shaft": tf.translation_matrix([shaft_middle, 0, 0]) @ lay_along_x,
         "push/head": tf.translation_matrix([-_ARROW_HEAD / 2, 0, 0]) @ lay_along_x,
     }
+
+
+def _ground_boxes(log: WalkLog) -> dict[str, tuple[list[float], np.ndarray]]:
+    """Path below ``ROOT`` -> (box size [m], (4, 4) pose) of each piece of a non-flat
+    ground over the walk's extent, in order along x: ``ground/0``, ``ground/1``, ...
+
+    A level or sloped piece is a slab as thick as the flat ground, its top face on the
+    ground; an edge is an upright slab on its upper side, its face on the edge, from the
+    underside of the lower piece up to the upper level."""
+    x_lo, x_hi = _walk_extent(log, margin=3.0)
+    x, h = log.terrain.outline(x_lo, x_hi).T
+    # one box per level: drop the points inside a run of equal height
+    keep = np.ones(len(x), dtype=bool)
+    keep[1:-1] = ~((h[:-2] == h[1:-1]) & (h[1:-1] == h[2:]) & (x[:-2] < x[1:-1]) & (x[1:-1] < x[2:]))
+    x, h = x[keep], h[keep]
+    thick = _GROUND_THICKNESS
+    boxes = {}
+    for (x0, x1), (h0, h1) in zip(np.column_stack((x[:-1], x[1:])), np.column_stack((h[:-1], h[1:]))):
+        name = f"ground/{len(boxes)}"
+        if x1 == x0:  # an edge
+            low, high = min(h0, h1), max(h0, h1)
+            side = 1.0 if h1 > h0 else -1.0  # towards the upper level
+            boxes[name] = ([thick, 1.0, high - low + thick],
+                           tf.translation_matrix([x0 + side * thick / 2, 0.0, (high + low - thick) / 2]))
+            continue
+        angle = math.atan2(h1 - h0, x1 - x0)
+        middle = np.array([(x0 + x1) / 2, 0.0, (h0 + h1) / 2])
+        normal = np.array([-math.sin(angle), 0.0, math.cos(angle)])
+        boxes[name] = ([math.hypot(x1 - x0, h1 - h0), 1.0, thick],
+                       tf.translation_matrix(middle - normal * thick / 2) @ _rotation(-angle, "y"))
+    return boxes
+
+
+def _ground_top(terrain, lo: float, hi: float) -> float:
+    """Highest ground [m] over world x in [lo, hi] [m]."""
+    if terrain.is_flat:
+        return 0.0
+    return float(terrain.outline(lo, hi)[:, 1].max()) if hi > lo else terrain.height(lo)
+
+
+def _view_z(terrain, x_view: float) -> float:
+    """World height [m] put at the camera's aim point: VIEW_HEIGHT above the ground's mean
+    height over VIEW_WINDOW around x_view [m]."""
+    if terrain.is_flat:
+        return VIEW_HEIGHT
+    return VIEW_HEIGHT + float(terrain.mean_height(x_view, VIEW_WINDOW)[0])
 
 
 def sample_state(log: WalkLog, k: int, x_view: float) -> tuple[dict[str, np.ndarray], bool]:
@@ -229,7 +296,8 @@ def sample_state(log: WalkLog, k: int, x_view: float) -> tuple[dict[str, np.ndar
         The key ``""`` is the ``ROOT`` node itself.
     """
     points, stance_leg = log.points[k], int(log.stance_leg[k])
-    poses = {"": tf.translation_matrix([-x_view, 0.0, -VIEW_HEIGHT])}
+    terrain = log.terrain
+    poses = {"": tf.translation_matrix([-x_view, 0.0, -_view_z(terrain, x_view)])}
     poses.update(link_transforms(points, stance_leg))
     for leg, (ankle, _) in leg_points(points, stance_leg).items():
         poses[f"{leg}/foot"] = tf.translation_matrix(
@@ -237,11 +305,13 @@ def sample_state(log: WalkLog, k: int, x_view: float) -> tuple[dict[str, np.ndar
         )
     com_x, com_z = log.com[k]
     poses["com"] = tf.translation_matrix([com_x, _MARKER_Y, com_z])
-    poses["com_ground"] = tf.translation_matrix([com_x, _MARKER_Y, 0.0])
+    com_ground_z = 0.0 if terrain.is_flat or not np.isfinite(com_x) else terrain.height(com_x)
+    poses["com_ground"] = tf.translation_matrix([com_x, _MARKER_Y, com_ground_z])
     lo, hi = log.support_min[k], log.support_max[k]
-    poses["support"] = tf.translation_matrix([(lo + hi) / 2, 0.0, _SUPPORT_HEIGHT / 2]) @ np.diag(
-        [max(hi - lo, 1e-6), 1, 1, 1]
-    )
+    support_z = _ground_top(terrain, lo, hi) if np.isfinite(lo) and np.isfinite(hi) else 0.0
+    poses["support"] = tf.translation_matrix(
+        [(lo + hi) / 2, 0.0, support_z + _SUPPORT_HEIGHT / 2]
+    ) @ np.diag([max(hi - lo, 1e-6), 1, 1, 1])
     disturbance = log.disturbance[k]
     hip, top = points[POINT_NAMES.index("hip")], points[POINT_NAMES.index("torso_top")]
     direction = -1.0 if disturbance.sum() < 0 else 1.0  # positive T_ext pitches forward

@@ -506,7 +506,7 @@ def synthetic_log(biped, impacts=True):
                         support_min=0.0, support_max=1.0, support_margin=0.1, constraint_error=0.0)
     if impacts:
         for rule, speed, ratio in (("ssp", 0.4, 0.3), ("dsp", 0.6, 0.2)):
-            recorder.impact(impact_time=0.0, impact_rule=rule, impact_landing_speed=speed,
+            recorder.impact(impact_time=0.0, impact_landing_x=0.3, impact_rule=rule, impact_landing_speed=speed,
                             impact_landing_velocity=(speed, 0.0), impact_landing_impulse=(ratio, 1.0),
                             impact_friction_ratio=ratio, impact_rear_impulse=(0.0, 0.0), impact_rear_velocity=(0.0, 0.0))
     return recorder.finish({"contact": "physical", "plant_total_mass": biped.total_mass})

@@ -19,6 +19,7 @@ from biped5.prediction import MOTORS_AFTER_IMPACT, Predictor, torque_index
 from biped5.slsqp import solve_slsqp
 from biped5.sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
 from biped5.state import Phase, PlantState
+from biped5.terrain import FLAT, Terrain
 
 CONFIG = NmpcConfig()
 
@@ -60,8 +61,8 @@ def states(biped):
 ALL_STATES = ("dsp", "ssp_behind", "ssp_passed", "ssp_landing")
 
 
-def problem_at(biped, state) -> HorizonProblem:
-    problem = HorizonProblem(biped, CONFIG)
+def problem_at(biped, state, terrain=FLAT) -> HorizonProblem:
+    problem = HorizonProblem(biped, CONFIG, PlantConfig(terrain=terrain))
     problem.set_state(state)
     return problem
 
@@ -244,14 +245,10 @@ def test_the_reach_term_prices_the_distance_behind_the_stance_ankle(biped, state
                                                               U, 1e-3)[0])
 
 
-# ------------------------------------------------- ground height (uneven-ground groundwork)
-def hilly_ground(monkeypatch, rise=0.05, ripple=0.005):
-    """Replace the flat ground (every height and slope is read through ``contact``) by one
-    rising ``rise`` [-] (negative: falling) with a ``ripple`` [m] of 0.31 m wavelength."""
-    from biped5 import contact
-
-    monkeypatch.setattr(contact, "ground_height", lambda x: rise * np.asarray(x) + ripple * np.sin(20 * np.asarray(x)))
-    monkeypatch.setattr(contact, "ground_slope", lambda x: rise + 20 * ripple * np.cos(20 * np.asarray(x)))
+# ------------------------------------------------------------ heights above a slope
+def sloped(rise: float) -> Terrain:
+    """A ground of slope ``rise`` [-] (negative: falling) everywhere the robot reaches."""
+    return Terrain(f"slope:{math.degrees(math.atan(rise))!r}@-5")
 
 
 #: The stance ankle moved to world x = 0.37 m, where the test grounds are neither at 0 nor level.
@@ -259,18 +256,15 @@ MOVED = 0.37
 
 
 @pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed", "ssp_landing"))
-def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivatives(biped, states, monkeypatch,
-                                                                                        name):
-    from biped5.contact import height_above_ground
-
-    hilly_ground(monkeypatch)
+def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivatives(biped, states, name):
+    terrain = sloped(0.05)
     state = dataclasses.replace(states[name], stance_ankle_x=MOVED)
     predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
     U = perturbed_guess(biped, state)
 
     def run(U, derivatives=False):
         return predictor.rollout(state.phase, state.q, state.v, U, None, derivatives,
-                                 stance_ankle_x=state.stance_ankle_x)
+                                 stance_ankle_x=state.stance_ankle_x, terrain=terrain)
 
     rollout = run(U, True)
     n_sub = CONFIG.substeps
@@ -279,18 +273,19 @@ def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivat
         k = (i + 1) * n_sub
         if k < rollout.force_phase.size and rollout.phase[i] == Phase.SSP and rollout.force_phase[k] == Phase.SSP:
             tip = biped.kinematics(rollout.q[i], rollout.v[i]).swing_ankle
-            assert rollout.swing_height[k] == pytest.approx(height_above_ground(MOVED, tip), abs=1e-12)
+            expected = terrain.height(MOVED) + tip[1] - terrain.height(MOVED + tip[0])
+            assert rollout.swing_height[k] == pytest.approx(expected, abs=1e-12)
             ground_under.append(tip[1] - rollout.swing_height[k])
     assert ground_under and np.abs(ground_under).max() > 1e-3  # (not the flat ground's heights)
     ssp = rollout.force_phase == Phase.SSP
     numeric = central_difference(lambda x: run(x).swing_height[:ssp.size][ssp], U, 1e-3)
     assert_jacobian_close(rollout.swing_height_dU[ssp], numeric)
-    assert_problem_jacobians_close(biped, state, U)
+    assert_problem_jacobians_close(biped, state, U, terrain)
 
 
-def assert_problem_jacobians_close(biped, state, U):
+def assert_problem_jacobians_close(biped, state, U, terrain=FLAT):
     """The problem's constraint rows and linear cost (eq. 7's y_e) against central differences."""
-    problem = problem_at(biped, state)
+    problem = problem_at(biped, state, terrain)
     ev = problem.evaluate(U, derivatives=True)
 
     def values(x):
@@ -304,17 +299,16 @@ def assert_problem_jacobians_close(biped, state, U):
     assert_jacobian_close(ev.linear_grad, numeric[-1])
 
 
-def _landing(predictor, state, U, derivatives=False):
+def _landing(predictor, state, U, derivatives=False, terrain=FLAT):
     return predictor.rollout(state.phase, state.q, state.v, U, None, derivatives,
-                             stance_ankle_x=state.stance_ankle_x)
+                             stance_ankle_x=state.stance_ankle_x, terrain=terrain)
 
 
-def test_the_predicted_touchdown_is_where_the_foot_meets_the_ground_it_lands_on(biped, states, monkeypatch):
+def test_the_predicted_touchdown_is_where_the_foot_meets_the_ground_it_lands_on(biped, states):
     """On a ground falling away ahead the predicted impact comes later than on flat ground
     (the foot 0.1 mm above the flat ground, descending), with the landing ankle on the lower
     ground (to the substep's linear interpolation); and the plant, under the same torques,
     lands then too (the prediction's 10 ms Euler steps against its 1 ms RK4)."""
-    from biped5.contact import height_above_ground
     from biped5.log import LogRecorder
 
     state = states["ssp_landing"]
@@ -322,56 +316,61 @@ def test_the_predicted_touchdown_is_where_the_foot_meets_the_ground_it_lands_on(
     U = perturbed_guess(biped, state)  # (lands inside the horizon: test_rollout_sensitivities...)
     h = CONFIG.dt / CONFIG.substeps
 
-    def touchdown():
-        impact = _landing(predictor, state, U).impact
+    def touchdown(terrain):
+        impact = _landing(predictor, state, U, terrain=terrain).impact
         assert impact is not None
         recorder = LogRecorder()
-        run = Plant(biped, PlantConfig(contact="ideal")).simulate(
+        run = Plant(biped, PlantConfig(contact="ideal", terrain=terrain)).simulate(
             lambda t, s: U[5 * min(int((t - state.t) / CONFIG.dt + 1e-9), CONFIG.n_c - 1):][:5], state, 0.1,
             CONFIG.dt, recorder=recorder)
         assert not run.fell
         plant_time = recorder.finish().events("impact")[0] - state.t
         return impact, (impact.substep + impact.fraction) * h, plant_time
 
-    flat, flat_time, flat_plant = touchdown()
+    flat, flat_time, flat_plant = touchdown(FLAT)
     assert abs(flat.landing[1]) < 1e-3 and abs(flat_time - flat_plant) < 0.003
-    hilly_ground(monkeypatch, rise=-0.02, ripple=0.0)
-    lower, lower_time, lower_plant = touchdown()
-    assert abs(height_above_ground(state.stance_ankle_x, lower.landing)) < 1e-4
+    lower_ground = sloped(-0.02)
+    lower, lower_time, lower_plant = touchdown(lower_ground)
+    assert abs(lower_ground.clearance(state.stance_ankle_x, *lower.landing)[0]) < 1e-4
     assert lower.landing[1] < -0.004 and lower_time > flat_time + 0.01
     assert abs(lower_time - lower_plant) < 0.003
 
 
-def test_the_touchdown_sensitivities_hold_on_uneven_ground(biped, states, monkeypatch):
-    """Through a predicted impact on a falling, rippled ground, the stance ankle away from
-    x = 0: the event-time sensitivity carries the ground's slope."""
-    hilly_ground(monkeypatch, rise=-0.02, ripple=0.005)
+def test_the_touchdown_sensitivities_hold_on_a_slope(biped, states):
+    """Through a predicted impact on a falling ground, the stance ankle away from x = 0: the
+    event-time sensitivity carries the ground's slope; the problem's rows (the cones across
+    the slope, the hip above the ground under it) against finite differences."""
+    terrain = sloped(-0.02)
     state = dataclasses.replace(states["ssp_landing"], stance_ankle_x=MOVED)
     predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
     U = perturbed_guess(biped, state)
-    rollout = _landing(predictor, state, U, True)
+    rollout = _landing(predictor, state, U, True, terrain)
     assert rollout.impact is not None
     eps = 1e-3
-    assert_jacobian_close(rollout.dq_dU, central_difference(lambda x: _landing(predictor, state, x).q, U, eps))
+    assert_jacobian_close(rollout.dq_dU, central_difference(lambda x: _landing(predictor, state, x, terrain=terrain).q,
+                                                            U, eps))
     for field in ("landing", "landing_velocity", "landing_impulse"):
         assert_jacobian_close(getattr(rollout.impact, field + "_dU"),
-                              central_difference(lambda x: getattr(_landing(predictor, state, x).impact, field), U, eps))
-    assert_problem_jacobians_close(biped, state, U)
+                              central_difference(lambda x: getattr(_landing(predictor, state, x, terrain=terrain).impact,
+                                                                   field), U, eps))
+    assert_problem_jacobians_close(biped, state, U, terrain)
     # the problem predicts this touchdown (its rollout reads the ground under the measured stance
-    # ankle), and its y_e is the height above that ground
-    from biped5.contact import height_above_ground
+    # ankle), its y_e is the height above that ground, its hip height the height above the
+    # ground under the hip (the mean of a slope is the slope)
     from biped5.nmpc import O
 
-    problem = problem_at(biped, state)
+    problem = problem_at(biped, state, terrain)
     outputs = problem.evaluate(U, False).outputs
     kinematic = problem.outputs(rollout.q, rollout.v, False)[0]
-    moves = [O[name] for name in ("com_x", "com_vx", "tip_x", "tip_vx", "tip_vz", "hip_z")]
+    moves = [O[name] for name in ("com_x", "com_vx", "tip_x", "tip_vx", "tip_vz", "hip_x")]
     np.testing.assert_allclose(outputs[:, moves], kinematic[:, moves], rtol=0, atol=1e-9)
     ssp = rollout.phase == Phase.SSP
     assert ssp.any() and not ssp.all()
     for i in np.flatnonzero(ssp):
         tip = (kinematic[i, O["tip_x"]], kinematic[i, O["tip_z"]])
-        assert outputs[i, O["tip_z"]] == pytest.approx(height_above_ground(MOVED, tip), abs=1e-9)
+        assert outputs[i, O["tip_z"]] == pytest.approx(terrain.clearance(MOVED, *tip)[0], abs=1e-9)
+        hip = (kinematic[i, O["hip_x"]], kinematic[i, O["hip_z"]])
+        assert outputs[i, O["hip_z"]] == pytest.approx(terrain.clearance(MOVED, *hip)[0], abs=1e-9)
 
 
 # -------------------------------------------------------------- SQP against SLSQP

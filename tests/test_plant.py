@@ -407,3 +407,63 @@ def test_a_body_push_adds_its_impulse_to_the_robots_momentum(biped, point):
     # (1 %: the reactions jump where the push starts and ends, which the trapezoid rule halves)
     assert momentum_change_minus_ground_impulse(start, start + duration) == pytest.approx(force * duration, rel=1e-2)
     assert abs(momentum_change_minus_ground_impulse(0.0, start - 1e-3)) < 1e-3 * force * duration
+
+
+# ------------------------------------------------------------------------- terrain
+def _falling_landing(biped):
+    """FALLING_FORWARD from a stance ankle at x = 0.5 m: (state, world x of its landing [m],
+    time of its impact on flat ground [s])."""
+    theta, thetad = FALLING_FORWARD
+    q, v = bm.q_from_theta(theta), bm.q_from_theta(thetad)
+    t_ref, q_hit, _ = reference_impact(q, v)
+    return PlantState(0.0, Phase.SSP, q, v, stance_ankle_x=0.5), 0.5 + float(ref.point("swing_ankle", q_hit)[0]), t_ref
+
+
+def test_a_landing_with_its_sole_across_an_edge_is_a_fall(biped):
+    """A step down 7 cm ahead of where the foot lands (the ground under the ankle unchanged):
+    the impact is the flat ground's, and the sole lies across the edge, a fall in the
+    physical mode; the ideal plant walks on and the summary counts the landing."""
+    from biped5.plant import SOLE_ACROSS_EDGE
+    from biped5.summary import _edge_landings
+    from biped5.terrain import Terrain
+
+    state, landing_x, t_ref = _falling_landing(biped)
+    terrain = Terrain(f"step:-0.02@{landing_x + 0.07!r}")
+    def landings_across(terrain):  # the ideal plant's run, its log recording the terrain as a walk's does
+        result, log = run(biped, state, t_ref + 0.05, terrain=terrain, end_dsp_on_pull=False, contact="ideal")
+        assert not result.fell and list(log.event_kind) == ["impact"]
+        assert log.impact_landing_x[0] == pytest.approx(landing_x, abs=1e-5)
+        log.meta["config"] = {"plant": {"terrain": {"spec": terrain.spec, "points": []}}}
+        return _edge_landings(log)
+
+    assert landings_across(terrain) == 1
+    result, _ = run(biped, state, t_ref + 0.05, terrain=terrain)
+    assert result.fell and result.fall_reason == SOLE_ACROSS_EDGE
+    assert result.fall_time == pytest.approx(t_ref, abs=1e-4)
+    assert landings_across(Terrain(f"step:-0.02@{landing_x + 0.16!r}")) == 0  # the edge just past the toe
+
+
+def test_a_swing_toe_below_an_edge_top_stubs_it(biped):
+    """A 3 cm step up 7 cm ahead of the landing: the toe meets the riser before the ankle
+    reaches the ground, a fall before the flat ground's impact."""
+    from biped5.plant import TOE_STUBS
+    from biped5.terrain import Terrain
+
+    state, landing_x, t_ref = _falling_landing(biped)
+    result, _ = run(biped, state, t_ref + 0.05, terrain=Terrain(f"step:0.03@{landing_x + 0.07!r}"))
+    assert result.fell and result.fall_reason == TOE_STUBS and result.fall_time < t_ref - 0.005
+
+
+@pytest.mark.parametrize("degrees, slips", [(0.0, False), (20.0, True), (-20.0, False)])
+def test_the_stance_foots_cone_is_written_across_the_slope_under_it(biped, degrees, slips):
+    """A reaction of 0.3 W forward and W up: inside the cone (mu = 0.7) on flat ground and on
+    a slope falling ahead, outside on one rising 20 deg (|F_t| / F_n = 0.745 across it)."""
+    from biped5.contact import FOOT_SLIPS
+    from biped5.terrain import Terrain
+
+    plant = Plant(biped, PlantConfig(terrain=Terrain(f"slope:{degrees!r}@-5")))
+    state = _ssp_state(bm.q_from_theta(np.array([0.05, -0.05, 0.0, -0.2, -0.1])))
+    weight = biped.total_mass * 9.81
+    measured = {**plant.measure(state, np.zeros(5), np.zeros(5)), "stance_force": np.array([0.3 * weight, weight]),
+                "ankle_torque": -0.05 * weight}
+    assert plant.fall_reason(state, measured) == (FOOT_SLIPS if slips else None)

@@ -227,3 +227,66 @@ def test_cli_plot_labels_each_log_and_refuses_a_wrong_count(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "--labels" in err and "1 labels for 2 logs" in err and "\n" not in err
     assert not (tmp_path / "no").exists()
+
+
+# ----------------------------------------------------------------------------- terrain
+
+STAIRS = "stairs:0.05,0.3,3@0.2"
+
+
+def _on(spec: str, log: WalkLog | None = None) -> WalkLog:
+    log = synthetic_log() if log is None else log
+    log.meta["config"] = {"plant": {"terrain": {"spec": spec, "points": []}}}
+    return log
+
+
+def test_flat_ground_keeps_the_three_position_panels(walk):
+    for log in (walk, _on("flat")):
+        positions = walk_figures(log)[0]
+        assert len(positions.axes) == 3
+        assert not any("ground" in line.get_label() for ax in positions.axes for line in ax.get_lines())
+        assert positions.axes[2].get_xlabel() == "time t [s]"
+
+
+def test_side_view_draws_the_terrain_under_the_paths(tmp_path):
+    log = _on(STAIRS)
+    terrain = log.terrain
+    positions = walk_figures(log)[0]
+    assert len(positions.axes) == 4
+    ax_side = positions.axes[3]
+    assert ax_side.get_xlabel() == "x [m]" and positions.axes[2].get_xlabel() == "time t [s]"
+    (ground,) = _lines(ax_side, "ground")
+    x, h = np.asarray(ground.get_xdata(), float), np.asarray(ground.get_ydata(), float)
+    # it spans the walk and is the terrain's height at its x ...
+    assert x[0] < log.points[..., 0].min() and x[-1] > log.points[..., 0].max()
+    single = np.ones(len(x), dtype=bool)
+    pairs = np.flatnonzero(np.diff(x) == 0)
+    single[pairs] = single[pairs + 1] = False
+    np.testing.assert_allclose(h[single], terrain.height(x[single]), atol=1e-12)
+    # ... with every edge drawn upright: (before, after) at the edge's x
+    np.testing.assert_allclose(np.column_stack((x[pairs], h[pairs], h[pairs + 1])), terrain.edges, atol=1e-12)
+    np.testing.assert_allclose(terrain.edges[:, 2], [0.05, 0.10, 0.15])
+    # between its points the line is the terrain too (piecewise linear)
+    for (x0, h0), (x1, h1) in zip(np.column_stack((x, h))[:-1], np.column_stack((x, h))[1:]):
+        if x1 > x0:
+            mid = (x0 + x1) / 2
+            assert terrain.height(mid) == pytest.approx((h0 + h1) / 2, abs=1e-12)
+    # the paths drawn over it are the log's
+    (hip,) = _lines(ax_side, "hip (")
+    np.testing.assert_array_equal(hip.get_xdata(), log.points[:, 2, 0])
+    np.testing.assert_array_equal(hip.get_ydata(), log.points[:, 2, 1])
+    assert len(_lines(ax_side, "ankle (")) == 2
+    assert_pngs(plot_walk(log, tmp_path), tmp_path)
+
+
+def test_side_view_labels_each_runs_ground_when_they_differ(tmp_path):
+    stairs, slope = _on(STAIRS), _on("slope:5@0.1", synthetic_log(t_end=1.8, fall=True))
+    positions = walk_figures([stairs, slope], labels=["stairs", "slope"])[0]
+    ax_side = positions.axes[3]
+    (a,) = _lines(ax_side, "ground (stairs)")
+    (b,) = _lines(ax_side, "ground (slope)")
+    np.testing.assert_allclose(b.get_ydata(), slope.terrain.height(np.asarray(b.get_xdata())), atol=1e-12)
+    assert a.get_linestyle() != b.get_linestyle()
+    one = walk_figures([stairs, _on(STAIRS)], labels=["a", "b"])[0].axes[3]
+    assert [line.get_label() for line in _lines(one, "ground")] == ["ground"]
+    assert_pngs(plot_walk([stairs, slope], tmp_path), tmp_path)

@@ -358,3 +358,130 @@ def test_html_renders_robot_in_headless_chromium(walk_log, tmp_path):
     print(f"leg A (orange) pixels: {orange.sum()}, leg B (blue) pixels: {blue.sum()}")
     assert orange.sum() > 500
     assert blue.sum() > 500
+
+
+# ----------------------------------------------------------------------------- terrain
+
+STAIRS = "stairs:0.05,0.3,3@0.2"  # treads at 0, 0.05, 0.10, 0.15 m; edges at x = 0.2, 0.5, 0.8
+
+
+def _on_terrain(spec, points=()):
+    """The synthetic walk (its points still at height 0) recorded as walked on a terrain."""
+    log = make_log(2 * STEP_TIME, 0.01)
+    log.meta["config"] = {"plant": {"terrain": {"spec": spec, "points": [list(p) for p in points]}}}
+    return log
+
+
+def _ground(log):
+    """name -> (box size, pose) of the ground pieces of the drawing."""
+    objects, poses = viz.scene_objects(log), viz._fixed_poses(log)
+    return {name: (np.array(objects[name][0].lengths), poses[name]) for name in objects
+            if name == "ground" or name.startswith("ground/")}
+
+
+def _lowered(geometry):
+    """A geometry as sent to the viewer, without its random uuid."""
+    return {key: value for key, value in geometry.lower({}).items() if key != "uuid"}
+
+
+def test_flat_ground_is_the_one_box_it_always_was(walk_log):
+    x_lo, x_hi = viz._walk_extent(walk_log, margin=3.0)
+    flat = make_log(2 * STEP_TIME, 0.01)
+    flat.meta["config"] = {"plant": {"terrain": {"spec": "flat", "points": []}}}
+    for log in (walk_log, flat):
+        assert log.terrain.is_flat
+        ground = _ground(log)
+        assert list(ground) == ["ground"]
+        size, pose = ground["ground"]
+        np.testing.assert_array_equal(size, [x_hi - x_lo, 1.0, 0.02])
+        np.testing.assert_array_equal(pose, meshcat.transformations.translation_matrix([(x_lo + x_hi) / 2, 0, -0.01]))
+        ticks = np.asarray(viz.scene_objects(log)["ticks"][0].geometry.position)
+        assert np.all(ticks[2] == np.float32(0.001))
+        for k in (0, 59, 60, 119):
+            poses, _ = viz.sample_state(log, k, x_view=0.3)
+            np.testing.assert_array_equal(poses[""][:3, 3], [-0.3, 0.0, -viz.VIEW_HEIGHT])
+            assert poses["com_ground"][2, 3] == 0.0
+            assert poses["support"][2, 3] == 0.002
+    # the same objects with or without a recorded flat terrain
+    a, b = viz.scene_objects(walk_log), viz.scene_objects(flat)
+    assert list(a) == list(b)
+    for name in a:
+        if a[name][1] is not None:
+            assert _lowered(a[name][0]) == _lowered(b[name][0])
+    np.testing.assert_array_equal(a["ticks"][0].geometry.position, b["ticks"][0].geometry.position)
+
+
+def test_stairs_are_drawn_with_their_treads_and_risers():
+    log = _on_terrain(STAIRS)
+    terrain = log.terrain
+    ground = _ground(log)
+    assert "ground" not in ground and len(ground) == 7  # 4 treads and 3 risers
+    treads, risers = [], []
+    for size, pose in ground.values():
+        np.testing.assert_array_equal(pose[:3, :3], np.eye(3))  # stairs: nothing tilted
+        x0, x1 = pose[0, 3] - size[0] / 2, pose[0, 3] + size[0] / 2
+        bottom, top = pose[2, 3] - size[2] / 2, pose[2, 3] + size[2] / 2
+        (risers if size[0] == viz._GROUND_THICKNESS else treads).append((x0, x1, bottom, top))
+    treads.sort()
+    # tread tops are the tread heights, and the treads cover the ground without gaps
+    np.testing.assert_allclose([top for *_, top in treads], [0.0, 0.05, 0.10, 0.15], atol=1e-12)
+    np.testing.assert_allclose([x1 for _, x1, *_ in treads[:-1]], [0.2, 0.5, 0.8], atol=1e-12)
+    np.testing.assert_allclose([x0 for x0, *_ in treads[1:]], [0.2, 0.5, 0.8], atol=1e-12)
+    for x0, x1, _, top in treads:
+        assert terrain.height((x0 + x1) / 2) == pytest.approx(top, abs=1e-12)
+    # each edge has an upright box from below the lower tread up to the upper one, face on the edge
+    risers.sort()
+    for (x0, _, bottom, top), (x, before, after) in zip(risers, terrain.edges, strict=True):
+        assert x0 == pytest.approx(x, abs=1e-12)
+        assert bottom <= before - viz._GROUND_THICKNESS + 1e-12 and top == pytest.approx(after, abs=1e-12)
+    # ticks and markers on the ground under them, the view risen with the ground
+    ticks = np.asarray(viz.scene_objects(log)["ticks"][0].geometry.position, dtype=float)
+    np.testing.assert_allclose(ticks[2], terrain.height(ticks[0]) + 0.001, atol=1e-6)
+    assert ticks[2].max() > 0.15
+    for k in range(0, log.n_samples, 7):
+        poses, _ = viz.sample_state(log, k, x_view=log.com[k, 0])
+        assert poses["com_ground"][2, 3] == pytest.approx(terrain.height(log.com[k, 0]), abs=1e-12)
+        lo, hi = log.support_min[k], log.support_max[k]
+        under = terrain.height(np.linspace(lo, hi, 50))
+        assert poses["support"][2, 3] - viz._SUPPORT_HEIGHT / 2 == pytest.approx(under.max(), abs=1e-12)
+        root_z = -viz.VIEW_HEIGHT - terrain.mean_height(log.com[k, 0], viz.VIEW_WINDOW)[0]
+        assert poses[""][2, 3] == pytest.approx(root_z, abs=1e-12)
+    assert any(viz.sample_state(log, k, log.com[k, 0])[0]["com_ground"][2, 3] > 0 for k in range(log.n_samples))
+
+
+@pytest.mark.parametrize("spec", [STAIRS, "slope:10@0.3", "slope:-8@-0.5", "step:-0.1@0.4",
+                                  "points:0,0;1,0.1;1,0.2;2,0"])
+def test_every_ground_box_has_its_top_face_on_the_terrain(spec):
+    log = _on_terrain(spec)
+    terrain = log.terrain
+    ground = _ground(log)
+    x_lo, x_hi = viz._walk_extent(log, margin=3.0)
+    covered, upright = 0.0, []
+    for size, pose in ground.values():
+        assert np.linalg.det(pose[:3, :3]) == pytest.approx(1.0)
+        if size[0] == viz._GROUND_THICKNESS:  # an edge's upright box
+            upright.append(pose @ np.array([[-size[0] / 2, 0, -size[2] / 2, 1], [size[0] / 2, 0, size[2] / 2, 1]]).T)
+            continue
+        for s in (-0.45, 0.0, 0.45):  # across the top face (a plane: then all of it)
+            x, _, z, _ = pose @ [s * size[0], 0.0, size[2] / 2, 1.0]
+            assert z == pytest.approx(terrain.height(x), abs=1e-9), (spec, x)
+        covered += abs(pose[0, 0]) * size[0]  # its x extent
+    assert covered == pytest.approx(x_hi - x_lo, abs=1e-9)
+    # an upright box per edge, its face on the edge, from below the lower level to the upper one
+    assert len(upright) == len(terrain.edges)
+    for (x, before, after), corners in zip(terrain.edges, sorted(upright, key=lambda c: c[0, 0]), strict=True):
+        (x0, x1), (bottom, top) = corners[0], corners[2]
+        assert (x0 if after > before else x1) == pytest.approx(x, abs=1e-12)
+        assert bottom == pytest.approx(min(before, after) - viz._GROUND_THICKNESS, abs=1e-12)
+        assert top == pytest.approx(max(before, after), abs=1e-12)
+
+
+def test_record_html_of_stairs_sends_every_ground_box(tmp_path):
+    log = _on_terrain(STAIRS)
+    commands = _embedded_commands(viz.record_html(log, tmp_path / "stairs.html").read_text(encoding="utf-8"))
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert {f"/meshcat/{viz.ROOT}/ground/{i}" for i in range(7)} <= objects
+    assert f"/meshcat/{viz.ROOT}/ground" not in objects
+    placed = {c["path"]: np.reshape(c["matrix"], (4, 4)).T for c in commands if c["type"] == "set_transform"}
+    for name, (_, pose) in _ground(log).items():
+        np.testing.assert_allclose(placed[f"/meshcat/{viz.ROOT}/{name}"], pose, atol=1e-6)
