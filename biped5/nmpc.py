@@ -140,7 +140,10 @@ class NmpcConfig:
         edge_margin [m], edge_ramp [m], edge_lift [m]: on terrain with edges the swing rows
             read ``Terrain.swing_ground``: where a sole would cross an edge (widened by the
             margin) the ground is the edge's top plus the lift, joined by ramps, so the swing
-            foot clears each edge and lands with its whole sole on one level.
+            foot clears each edge and lands with its whole sole on one level; over a zone the
+            lifted ground falls forward by ``edge_tilt`` [-], so that coming down there means
+            moving on, out of the zone, where eq. 7 (V = 2, measured from the ground itself)
+            draws the foot to.
     """
 
     dt: float = 0.02
@@ -198,6 +201,7 @@ class NmpcConfig:
     edge_margin: float = 0.02
     edge_ramp: float = 0.04
     edge_lift: float = 0.02
+    edge_tilt: float = 0.15
 
     def __post_init__(self) -> None:
         for name in ("dt", "weight_h", "weight_s", "swing_height_max",
@@ -253,7 +257,7 @@ class NmpcConfig:
         for name in ("hip_ground_window", "edge_ramp"):
             require(is_finite_number(getattr(self, name)) and 0 < getattr(self, name) <= 2,
                     f"{name} must be in (0, 2] m, got {getattr(self, name)!r}")
-        for name in ("edge_margin", "edge_lift"):
+        for name in ("edge_margin", "edge_lift", "edge_tilt"):
             require(is_finite_number(getattr(self, name)) and 0 <= getattr(self, name) <= 0.5,
                     f"{name} must be in [0, 0.5] m, got {getattr(self, name)!r}")
         for name in ("knee_min", "knee_max", "hip_min", "hip_max"):
@@ -300,7 +304,8 @@ class NmpcConfig:
 
 
 #: Rows of the output vector evaluated at every predicted state.
-OUTPUTS = ("com_x", "com_vx", "hip_z", "tip_x", "tip_z", "tip_vx", "tip_vz", "torso", "knee1", "knee2", "hip_x")
+OUTPUTS = ("com_x", "com_vx", "hip_z", "tip_x", "tip_z", "tip_vx", "tip_vz", "torso", "knee1", "knee2", "hip_x",
+           "tip_ground_z", "tip_rise")
 O = {name: k for k, name in enumerate(OUTPUTS)}
 
 
@@ -415,8 +420,9 @@ class HorizonProblem:
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
-        v (N, 11, 5) each (closed-form chain kinematics, vectorised over the states), tip_z
-        and hip_z from the stance ankle (``evaluate`` makes them heights above the ground)."""
+        v (N, 13, 5) each (closed-form chain kinematics, vectorised over the states), tip_z,
+        tip_ground_z and hip_z from the stance ankle, tip_rise the world vertical speed
+        (``evaluate`` makes them heights above the ground and the rate of the swing ankle's)."""
         chain = self.predictor.chain
         points = chain.evaluate(q, v, None, derivatives)
         com, hip, tip = chain.index("com"), chain.index("hip"), chain.index("swing_ankle")
@@ -425,7 +431,7 @@ class HorizonProblem:
                              points.position[:, tip, 0], points.position[:, tip, 1],
                              points.velocity[:, tip, 0], points.velocity[:, tip, 1],
                              theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3],
-                             points.position[:, hip, 0]))
+                             points.position[:, hip, 0], points.position[:, tip, 1], points.velocity[:, tip, 1]))
         if not derivatives:
             return Y, None, None
         n = q.shape[0]
@@ -439,6 +445,8 @@ class HorizonProblem:
         dq[:, 8] = THETA_FROM_Q[0] - THETA_FROM_Q[1]
         dq[:, 9] = THETA_FROM_Q[4] - THETA_FROM_Q[3]
         dq[:, 10] = points.position_dq[:, hip, 0]
+        dq[:, 11] = points.position_dq[:, tip, 1]
+        dq[:, 12], dv[:, 12] = points.velocity_dq[:, tip, 1], points.velocity_dv[:, tip, 1]
         return Y, dq, dv
 
     def evaluate(self, U: np.ndarray, derivatives: bool = True) -> Evaluation:
@@ -457,14 +465,24 @@ class HorizonProblem:
         ssp = rollout.phase == Phase.SSP
         # y_e: the swing ankle's height above the ground its swing rows read (the SSP samples
         # are all before a predicted touchdown, on the measured stance ankle)
+        # (the ground lifted over the landing zones of edges, ``Terrain.swing_ground``), and
+        # tip_ground_z above the ground itself, tip_rise the rate of that height
         x_b, base = state.stance_ankle_x, terrain.height(state.stance_ankle_x)
-        ground, slope = terrain.swing_ground(x_b + Y[ssp, O["tip_x"]], self.plant.foot_length, cfg.edge_margin,
-                                             cfg.edge_ramp, cfg.edge_lift)
+        x_w = x_b + Y[ssp, O["tip_x"]]
+        ground, slope = terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin, cfg.edge_ramp,
+                                             cfg.edge_lift, cfg.edge_tilt)
+        real_slope = terrain.slope(x_w)
         Y[ssp, O["tip_z"]] += base - ground
+        Y[ssp, O["tip_ground_z"]] += base - terrain.height(x_w)
         if derivatives:
             dq[ssp, O["tip_z"]] -= slope[:, None] * dq[ssp, O["tip_x"]]
+            dq[ssp, O["tip_ground_z"]] -= real_slope[:, None] * dq[ssp, O["tip_x"]]
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
+        if np.any(real_slope):  # on a slope the height above it changes at yd_e - slope xd_e
+            Y[ssp, O["tip_rise"]] -= real_slope * Y[ssp, O["tip_vx"]]
+            if derivatives:
+                dY[ssp, O["tip_rise"]] -= real_slope[:, None] * dY[ssp, O["tip_vx"]]
         if not terrain.is_flat:
             self._hip_above_ground(Y, dY, rollout, ssp)
         rows = []
@@ -636,8 +654,11 @@ class HorizonProblem:
         abs_weight = np.concatenate((np.full(dsp.sum(), cfg.w2_dsp), np.where(dsp, cfg.w3_dsp, w3)))
         abs_smoothing = np.concatenate((np.full(dsp.sum(), cfg.position_smoothing),
                                         np.full(Y.shape[0], cfg.speed_smoothing)))
-        linear = w2 * Y[ssp, O["tip_z"]].sum()
-        linear_grad = (w2 * dY[ssp, O["tip_z"]].sum(axis=0)) if d else None
+        # eq. 7's y_e: V = 2 (come down) the height above the ground itself, so that over an
+        # edge's lifted zone the foot is drawn on to where it can land; V = 1 above the swing rows' ground
+        height = O["tip_ground_z"] if self.swing_passed else O["tip_z"]
+        linear = w2 * Y[ssp, height].sum()
+        linear_grad = (w2 * dY[ssp, height].sum(axis=0)) if d else None
         if self.state.phase == Phase.SSP and not self.swing_passed and cfg.reach_weight > 0:  # D7
             reach = cfg.reach_weight * self.w22
             linear -= reach * Y[ssp, O["tip_x"]].sum()  # + reach sum (x_b - x_e), x_b = 0 here
@@ -684,7 +705,7 @@ class HorizonProblem:
                         * dY[:, O["tip_z"]] - dY[:, O["tip_vx"]])
         rows.append((pace, pace_jac))
         # Constraint 7: the swing ankle rises while behind the stance ankle, then descends.
-        rows.append(upper("tip_vz", 0.0) if self.swing_passed else lower("tip_vz", 0.0))
+        rows.append(upper("tip_rise", 0.0) if self.swing_passed else lower("tip_rise", 0.0))
         if self.places_foot:  # y_e >= h_m (1 - x_e / L_fix): no touch-down before L_fix
             slope = cfg.swing_height_max / cfg.fixed_step_length
             rows.append((cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],
@@ -696,8 +717,8 @@ class HorizonProblem:
                 rows.append((sign * Y[:, O[name]] - bound, (sign * dY[:, O[name]] - bound_jac) if d else None))
             # it comes down: yd_e + v_min - v_min y_e / height <= 0 (no hovering)
             v_min, height = cfg.touchdown_speed_min, cfg.touchdown_height
-            rows.append((Y[:, O["tip_vz"]] + v_min - v_min / height * Y[:, O["tip_z"]],
-                         (dY[:, O["tip_vz"]] - v_min / height * dY[:, O["tip_z"]]) if d else None))
+            rows.append((Y[:, O["tip_rise"]] + v_min - v_min / height * Y[:, O["tip_z"]],
+                         (dY[:, O["tip_rise"]] - v_min / height * dY[:, O["tip_z"]]) if d else None))
             # the approach direction keeps the landing impulse in the friction cone
             tip_v = Y[:, [O["tip_vx"], O["tip_vz"]]]
             for a in self.approach_rows:

@@ -147,15 +147,21 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     the support area [m] (4), the swing ankle's clearance above the ground under it in SSP [m]
     (5), the joint torques [N m] (8). On terrain the hip's height is measured from the ground's
     mean under it (``[nmpc] hip_ground_window``) and the swing ankle's from the highest ground
-    under its sole (the ground under the ankle, the tops of the edges under the sole). Constraints 6 and 7 shape the swing and are not bounds;
+    under its sole (the ground under the ankle, the tops of the edges under the sole) for the
+    lower bound, from the ground the NMPC's swing rows read for the cap (``Terrain.swing_ground``:
+    over an edge's landing zone the foot is held above the edge's top). Constraints 6 and 7 shape the swing and are not bounds;
     they are not checked here."""
     a = log.arrays
     torso, torque = _nmpc_setting(log, "torso_limit"), _nmpc_setting(log, "torque_limit")
     ssp = a["phase"] == Phase.SSP
     terrain, swing, hip = log.terrain, a["points"][ssp, 5], a["points"][:, 2]  # world (x, height)
     foot_length = log.setting("plant", "foot_length", FOOT_LENGTH)
-    swing_height = np.minimum(swing[:, 1] - terrain.height(swing[:, 0]),
-                              terrain.toe_clearance(swing[:, 0], swing[:, 1], foot_length))
+    # the swing ankle above the ground under its sole (>= 0: nothing touches) and, for the
+    # cap h_m, above the ground its NMPC rows read (lifted over each edge's landing zone)
+    clear = np.minimum(swing[:, 1] - terrain.height(swing[:, 0]),
+                       terrain.toe_clearance(swing[:, 0], swing[:, 1], foot_length))
+    edges = [_nmpc_setting(log, name) for name in ("edge_margin", "edge_ramp", "edge_lift", "edge_tilt")]
+    capped = swing[:, 1] - terrain.swing_ground(swing[:, 0], foot_length, *edges)[0]
     hip_height = hip[:, 1] - terrain.mean_height(hip[:, 0], _nmpc_setting(log, "hip_ground_window"))[0]
     measured = {
         "torso": (theta[:, 2], (-torso, torso)),
@@ -164,17 +170,18 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
         "com_speed": (a["com_velocity"][:, 0], (0.0, None)),
         "hip_height": (hip_height, (_nmpc_setting(log, "hip_min"), _nmpc_setting(log, "hip_max"))),
         "com_support_margin": (a["support_margin"], (0.0, None)),
-        "swing_height": (swing_height, (0.0, _nmpc_setting(log, "swing_height_max"))),
+        "swing_height": ((clear, capped), (0.0, _nmpc_setting(log, "swing_height_max"))),
         "torque": (a["torque"].ravel(), (-torque, torque)),
     }
     limits = {}
     for name, (values, (low, high)) in measured.items():
-        finite = values[np.isfinite(values)]
-        reached = [float(finite.min()), float(finite.max())] if finite.size else None
+        lower_values, upper_values = values if isinstance(values, tuple) else (values, values)
+        finite, finite_upper = lower_values[np.isfinite(lower_values)], upper_values[np.isfinite(upper_values)]
+        reached = [float(finite.min()), float(finite_upper.max())] if finite.size and finite_upper.size else None
         below = low - reached[0] if reached and low is not None else 0.0
         above = reached[1] - high if reached and high is not None else 0.0
         limits[name] = {"bound": [low, high], "range": reached, "excess": max(0.0, below, above),
-                        "non_finite": int(values.size - finite.size)}
+                        "non_finite": int(lower_values.size - finite.size)}
     return limits
 
 

@@ -199,23 +199,27 @@ class Terrain:
         value = np.where(under, sole - top, np.inf).min(axis=-1, initial=np.inf)
         return float(value) if value.ndim == 0 else value
 
-    def swing_ground(self, x, foot_length: float, margin: float, ramp: float, lift: float):
+    def swing_ground(self, x, foot_length: float, margin: float, ramp: float, lift: float, tilt: float = 0.0):
         """The ground the NMPC's swing rows read [m] at world x [m], and its derivative [-].
 
         Where a sole with its heel at x would cross an edge, widened by ``margin`` [m] on
         both sides, the ground is the edge's top plus ``lift`` [m], so the swing foot passes
-        over the edge with its toe clear and never comes down across it; outside, the
-        ground itself. Ramps of width ``ramp`` [m] (smoothstep) join the two, so that a
-        linearisation sees an edge coming. On ground without edges: ``height``."""
+        over the edge with its toe clear and never comes down across it; that lifted ground
+        falls forward by ``tilt`` [-] across the zone (from lift + tilt x its width at its
+        back to lift at its front). Outside, the ground itself. Ramps of width ``ramp`` [m]
+        (smoothstep) join the two, so that a linearisation sees an edge coming. On ground
+        without edges: ``height``."""
         x = np.asarray(x, float)
         ground, slope = np.asarray(self.height(x), float), np.asarray(self.slope(x), float)
         value, derivative = ground.copy(), slope.copy()
         for edge_x, before, after in self.edges:
             low, high = edge_x - foot_length - margin, edge_x + margin
             weight, weight_dx = _plateau(x, low, high, ramp)
-            lifted = max(before, after) + lift - ground
+            run = np.clip(high - x, 0.0, high - low)
+            lifted = max(before, after) + lift + tilt * run - ground
+            lifted_dx = np.where((x > low) & (x < high), -tilt, 0.0) - slope
             candidate = ground + weight * lifted
-            candidate_dx = slope + weight_dx * lifted - weight * slope
+            candidate_dx = slope + weight_dx * lifted + weight * lifted_dx
             higher = candidate > value
             value, derivative = np.where(higher, candidate, value), np.where(higher, candidate_dx, derivative)
         if np.ndim(x) == 0:

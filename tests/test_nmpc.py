@@ -869,3 +869,25 @@ def test_observer_refuses_bad_settings_naming_them(biped, dt, limit, name):
 
     with pytest.raises(ConfigError, match=f"PushObserver {name} must be"):
         PushObserver(HorizonProblem(biped, CONFIG).predictor, dt, limit)
+
+
+@pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed"))
+def test_the_swing_rows_over_an_edge_have_their_derivatives(biped, states, name):
+    """A step up whose landing zone's entry ramp lies under the predicted swing ankle: the
+    swing rows read the lifted ground there (its height and slope nonzero), and every row
+    and the cost match central differences."""
+    state = states[name]
+    cfg = CONFIG
+    U = perturbed_guess(biped, state)
+    tip_x = biped.kinematics(state.q, state.v).swing_ankle[0]
+    edge = state.stance_ankle_x + tip_x + FOOT_LENGTH + cfg.edge_margin + 0.5 * cfg.edge_ramp
+    terrain = Terrain(f"step:0.05@{float(edge)!r}")
+    problem = problem_at(biped, state, terrain)
+    ev = problem.evaluate(U, False)
+    ssp = np.flatnonzero(ev.outputs[:, O["tip_x"]] > -1)[:3]  # the first predicted samples, in SSP
+    x = state.stance_ankle_x + ev.outputs[ssp, O["tip_x"]]
+    lifted, slope = terrain.swing_ground(x, FOOT_LENGTH, cfg.edge_margin, cfg.edge_ramp, cfg.edge_lift, cfg.edge_tilt)
+    assert np.all(lifted > 1e-3) and np.any(np.abs(slope) > 0.1)  # on the ramp
+    np.testing.assert_allclose(ev.outputs[ssp, O["tip_z"]] + lifted,
+                               ev.outputs[ssp, O["tip_ground_z"]] + terrain.height(x), atol=1e-12)
+    assert_problem_jacobians_close(biped, state, U, terrain)

@@ -105,3 +105,30 @@ def test_the_swing_ground_lifts_over_each_edge_and_has_its_derivative():
     np.testing.assert_allclose(slope[smooth], numeric[smooth], atol=1e-5)
     flat_value, flat_slope = FLAT.swing_ground(x, foot, margin, ramp, lift)
     assert not np.any(flat_value) and not np.any(flat_slope)
+
+
+def test_a_terrain_table_and_the_plants_own_read_the_same_and_round_trip(tmp_path):
+    from biped5.config_io import config_to_toml, load_config
+
+    path = tmp_path / "stairs.toml"
+    path.write_text('duration = 1.0\n[terrain]\nspec = "stairs:0.05,0.30,5@1.0"\n')
+    config = load_config(path)
+    assert config.plant.terrain == Terrain("stairs:0.05,0.30,5@1.0")
+    path.write_text(config_to_toml(config))
+    assert load_config(path) == config
+    path.write_text('[terrain]\npoints = [[0, 0], [1, 0.1]]\n')
+    assert load_config(path).plant.terrain.height(0.5) == pytest.approx(0.05)
+    path.write_text('[terrain]\nspec = "step:0.05@1"\n[plant.terrain]\nspec = "flat"\n')
+    with pytest.raises(ConfigError, match="terrain once"):
+        load_config(path)
+    path.write_text('[terrain]\nspec = "stairs:0.05,0.30@1.0"\n')
+    with pytest.raises(ConfigError, match="RISE,RUN,N"):
+        load_config(path)
+
+
+def test_the_walk_command_refuses_a_bad_terrain_naming_it(capsys):
+    from biped5.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["walk", "--terrain", "step:0.05", "--duration", "0.1"])
+    assert exit_.value.code == 2 and "'@X'" in capsys.readouterr().err
