@@ -395,6 +395,12 @@ class HorizonProblem:
         self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
         self.measured_com_x = float(kin.com[0])
         self.w22 = self.config.w22(self.measured_com_x, self.plant.foot_length)
+        # the swing ankle's reach: the step limit, ending before an edge's landing zone it
+        # could not get past (``Terrain.reachable_step``)
+        cfg = self.config
+        limit = cfg.fixed_step_length if cfg.mode == "fixed" else cfg.max_step_length
+        self.step_limit = self.plant.terrain.reachable_step(state.stance_ankle_x, limit, self.plant.foot_length,
+                                                            cfg.edge_margin, cfg.edge_ramp)
         self.approach_rows = None
         self.disturbance = disturbance
         # (d qdd, d reactions) / d tau_1 here: the push-robust rows' and the observer's
@@ -465,12 +471,12 @@ class HorizonProblem:
         ssp = rollout.phase == Phase.SSP
         # y_e: the swing ankle's height above the ground its swing rows read (the SSP samples
         # are all before a predicted touchdown, on the measured stance ankle)
-        # (the ground lifted over the landing zones of edges, ``Terrain.swing_ground``), and
-        # tip_ground_z above the ground itself, tip_rise the rate of that height
+        # (the ground lifted over the landing zones of edges, ``Terrain.swing_ground``), tip_rise
+        # the rate of that height, and tip_ground_z the height above the ground itself
         x_b, base = state.stance_ankle_x, terrain.height(state.stance_ankle_x)
         x_w = x_b + Y[ssp, O["tip_x"]]
-        ground, slope = terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin, cfg.edge_ramp,
-                                             cfg.edge_lift, cfg.edge_tilt)
+        ground, slope, curvature = terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin,
+                                                        cfg.edge_ramp, cfg.edge_lift, cfg.edge_tilt)
         real_slope = terrain.slope(x_w)
         Y[ssp, O["tip_z"]] += base - ground
         Y[ssp, O["tip_ground_z"]] += base - terrain.height(x_w)
@@ -479,10 +485,12 @@ class HorizonProblem:
             dq[ssp, O["tip_ground_z"]] -= real_slope[:, None] * dq[ssp, O["tip_x"]]
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
-        if np.any(real_slope):  # on a slope the height above it changes at yd_e - slope xd_e
-            Y[ssp, O["tip_rise"]] -= real_slope * Y[ssp, O["tip_vx"]]
+        if np.any(slope):  # over a sloped ground y_e changes at yd_e - G'(x_e) xd_e
+            vx = Y[ssp, O["tip_vx"]]
+            Y[ssp, O["tip_rise"]] -= slope * vx
             if derivatives:
-                dY[ssp, O["tip_rise"]] -= real_slope[:, None] * dY[ssp, O["tip_vx"]]
+                dY[ssp, O["tip_rise"]] -= (slope[:, None] * dY[ssp, O["tip_vx"]]
+                                           + (curvature * vx)[:, None] * dY[ssp, O["tip_x"]])
         if not terrain.is_flat:
             self._hip_above_ground(Y, dY, rollout, ssp)
         rows = []
@@ -545,11 +553,10 @@ class HorizonProblem:
         def row(value, jac):
             return np.atleast_1d(value), (np.atleast_2d(jac) if d else None)
 
-        step_limit = cfg.fixed_step_length if cfg.mode == "fixed" else cfg.max_step_length
         rows = [row(v[0] - cfg.landing_speed_max, v_dU[0] if d else None),
                 row(-v[0] - cfg.landing_speed_max, -v_dU[0] if d else None),
                 row(-v[1] - cfg.landing_speed_max, -v_dU[1] if d else None),
-                row(impact.landing[0] - step_limit, impact.landing_dU[0] if d else None)]
+                row(impact.landing[0] - self.step_limit, impact.landing_dU[0] if d else None)]
         for impulse, jac in ((P, P_dU), (rear, rear_dU)):
             for sign in (1.0, -1.0):
                 rows.append(row((sign * impulse[0] - mu * impulse[1]) / unit,
@@ -691,10 +698,9 @@ class HorizonProblem:
             rows.append((Y[:, O["tip_x"]] - Y[:, O["com_x"]],
                          (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))
             return rows
-        step_limit = cfg.fixed_step_length if cfg.mode == "fixed" else cfg.max_step_length
         rows += [lower("com_x", 0.0), lower("tip_z", 0.0),
                  upper("tip_z", cfg.swing_height_max - cfg.swing_height_backoff),
-                 upper("tip_x", step_limit)]
+                 upper("tip_x", self.step_limit)]
         # Constraint 6: 2 xd_CoM sin(pi/2 y_e / h_m) <= xd_e.
         angle = 0.5 * math.pi * Y[:, O["tip_z"]] / cfg.swing_height_max
         pace = 2 * Y[:, O["com_vx"]] * np.sin(angle) - Y[:, O["tip_vx"]]

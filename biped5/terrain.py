@@ -200,7 +200,8 @@ class Terrain:
         return float(value) if value.ndim == 0 else value
 
     def swing_ground(self, x, foot_length: float, margin: float, ramp: float, lift: float, tilt: float = 0.0):
-        """The ground the NMPC's swing rows read [m] at world x [m], and its derivative [-].
+        """The ground the NMPC's swing rows read [m] at world x [m], its derivative [-] and its
+        second derivative [1/m] (0 on a piecewise-linear ground but in the ramps).
 
         Where a sole with its heel at x would cross an edge, widened by ``margin`` [m] on
         both sides, the ground is the edge's top plus ``lift`` [m], so the swing foot passes
@@ -211,20 +212,36 @@ class Terrain:
         without edges: ``height``."""
         x = np.asarray(x, float)
         ground, slope = np.asarray(self.height(x), float), np.asarray(self.slope(x), float)
-        value, derivative = ground.copy(), slope.copy()
+        value, derivative, curvature = ground.copy(), slope.copy(), np.zeros_like(ground)
         for edge_x, before, after in self.edges:
             low, high = edge_x - foot_length - margin, edge_x + margin
-            weight, weight_dx = _plateau(x, low, high, ramp)
+            weight, weight_dx, weight_dxx = _plateau(x, low, high, ramp)
             run = np.clip(high - x, 0.0, high - low)
             lifted = max(before, after) + lift + tilt * run - ground
             lifted_dx = np.where((x > low) & (x < high), -tilt, 0.0) - slope
             candidate = ground + weight * lifted
             candidate_dx = slope + weight_dx * lifted + weight * lifted_dx
+            candidate_dxx = weight_dxx * lifted + 2 * weight_dx * lifted_dx
             higher = candidate > value
             value, derivative = np.where(higher, candidate, value), np.where(higher, candidate_dx, derivative)
+            curvature = np.where(higher, candidate_dxx, curvature)
         if np.ndim(x) == 0:
-            return float(value), float(derivative)
-        return value, derivative
+            return float(value), float(derivative), float(curvature)
+        return value, derivative, curvature
+
+    def reachable_step(self, stance_ankle_x: float, step_limit: float, foot_length: float, margin: float,
+                       ramp: float) -> float:
+        """The step limit [m] shortened so that it ends where a landing is possible: if a
+        heel at ``stance_ankle_x + step_limit`` would be in an edge's landing zone (or its
+        entry ramp, ``swing_ground``), the limit moves back to before that zone's ramp; a
+        foot that may not go past the zone's far side must come down before it."""
+        reach = stance_ankle_x + step_limit
+        for edge_x in self.edges[::-1, 0]:  # the farthest first: moving back may enter the next one
+            low, high = edge_x - foot_length - margin - ramp, edge_x + margin
+            if low < reach < high:
+                reach = low
+                step_limit = reach - stance_ankle_x
+        return step_limit
 
     def clearance(self, stance_ankle_x: float, x, height):
         """Height above the ground under them [m] of points (x, height) given relative to
@@ -257,12 +274,13 @@ class Terrain:
 
 
 def _plateau(x, low: float, high: float, ramp: float):
-    """1 on [low, high], 0 beyond ``ramp`` [m] of it, smoothstep in between; and d/dx."""
+    """1 on [low, high], 0 beyond ``ramp`` [m] of it, smoothstep in between; d/dx, d2/dx2."""
     distance = np.maximum(low - x, x - high)  # > 0 outside the plateau
     u = np.clip(1.0 - distance / ramp, 0.0, 1.0)
     inside_ramp = (distance > 0) & (distance < ramp)
     sign = np.where(x < low, 1.0, -1.0)  # the weight rises towards the plateau
-    return u * u * (3 - 2 * u), np.where(inside_ramp, 6 * u * (1 - u) * sign / ramp, 0.0)
+    return (u * u * (3 - 2 * u), np.where(inside_ramp, 6 * u * (1 - u) * sign / ramp, 0.0),
+            np.where(inside_ramp, (6 - 12 * u) / ramp**2, 0.0))
 
 
 FLAT = Terrain()

@@ -886,7 +886,7 @@ def test_the_swing_rows_over_an_edge_have_their_derivatives(biped, states, name)
     ev = problem.evaluate(U, False)
     ssp = np.flatnonzero(ev.outputs[:, O["tip_x"]] > -1)[:3]  # the first predicted samples, in SSP
     x = state.stance_ankle_x + ev.outputs[ssp, O["tip_x"]]
-    lifted, slope = terrain.swing_ground(x, FOOT_LENGTH, cfg.edge_margin, cfg.edge_ramp, cfg.edge_lift, cfg.edge_tilt)
+    lifted, slope, _ = terrain.swing_ground(x, FOOT_LENGTH, cfg.edge_margin, cfg.edge_ramp, cfg.edge_lift, cfg.edge_tilt)
     assert np.all(lifted > 1e-3) and np.any(np.abs(slope) > 0.1)  # on the ramp
     np.testing.assert_allclose(ev.outputs[ssp, O["tip_z"]] + lifted,
                                ev.outputs[ssp, O["tip_ground_z"]] + terrain.height(x), atol=1e-12)

@@ -88,23 +88,32 @@ def test_a_sole_across_an_edge_and_a_toe_below_its_top():
     assert terrain.toe_clearance(0.5, 0.0, foot) == math.inf
 
 
-def test_the_swing_ground_lifts_over_each_edge_and_has_its_derivative():
+@pytest.mark.parametrize("tilt", [0.0, 0.15])
+def test_the_swing_ground_lifts_over_each_edge_and_has_its_derivatives(tilt):
     terrain, foot = Terrain("stairs:0.05,0.30,2@1.0"), 0.15
     margin, ramp, lift = 0.02, 0.04, 0.02
     x = np.linspace(0.5, 2.0, 1501)
-    value, slope = terrain.swing_ground(x, foot, margin, ramp, lift)
+    value, slope, curvature = terrain.swing_ground(x, foot, margin, ramp, lift, tilt)
     assert np.all(value >= terrain.height(x) - 1e-15)
-    zone = (x > 1.0 - foot - margin) & (x < 1.0 + margin)  # a heel here puts the sole across the first edge
-    np.testing.assert_allclose(value[zone], 0.05 + lift)
-    far = (x < 1.0 - foot - margin - ramp) | ((x > 1.0 + margin + ramp) & (x < 1.3 - foot - margin - ramp))
+    low, high = 1.0 - foot - margin, 1.0 + margin  # a heel here puts the sole across the first edge
+    zone = (x > low) & (x < high)
+    np.testing.assert_allclose(value[zone], 0.05 + lift + tilt * (high - x[zone]))  # falling forward
+    far = (x < low - ramp) | ((x > high + ramp) & (x < 1.3 - foot - margin - ramp))
     np.testing.assert_array_equal(value[far], terrain.height(x[far]))
-    eps = 1e-7
-    numeric = (terrain.swing_ground(x + eps, foot, margin, ramp, lift)[0]
-               - terrain.swing_ground(x - eps, foot, margin, ramp, lift)[0]) / (2 * eps)
-    smooth = np.abs(x[:, None] - np.array([1.0, 1.3])[None]).min(axis=1) > 1e-3  # not on an edge
-    np.testing.assert_allclose(slope[smooth], numeric[smooth], atol=1e-5)
-    flat_value, flat_slope = FLAT.swing_ground(x, foot, margin, ramp, lift)
-    assert not np.any(flat_value) and not np.any(flat_slope)
+    eps = 1e-6
+
+    def ground(x):
+        return terrain.swing_ground(x, foot, margin, ramp, lift, tilt)
+
+    edges = np.array([1.0, 1.3])
+    lows, highs = edges - foot - margin, edges + margin
+    kinks = np.concatenate((edges, lows, highs, lows - ramp, highs + ramp))
+    smooth = np.abs(x[:, None] - kinks[None]).min(axis=1) > 1e-3  # not at a kink of the ground or a ramp's end
+    np.testing.assert_allclose(slope[smooth], ((ground(x + eps)[0] - ground(x - eps)[0]) / (2 * eps))[smooth], atol=1e-5)
+    np.testing.assert_allclose(curvature[smooth], ((ground(x + eps)[1] - ground(x - eps)[1]) / (2 * eps))[smooth],
+                               atol=1e-3)
+    flat_value, flat_slope, flat_curvature = FLAT.swing_ground(x, foot, margin, ramp, lift, tilt)
+    assert not np.any(flat_value) and not np.any(flat_slope) and not np.any(flat_curvature)
 
 
 def test_a_terrain_table_and_the_plants_own_read_the_same_and_round_trip(tmp_path):
@@ -132,3 +141,14 @@ def test_the_walk_command_refuses_a_bad_terrain_naming_it(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["walk", "--terrain", "step:0.05", "--duration", "0.1"])
     assert exit_.value.code == 2 and "'@X'" in capsys.readouterr().err
+
+
+def test_the_reachable_step_ends_before_a_landing_zone_it_cannot_cross():
+    terrain, foot, margin, ramp = Terrain("stairs:0.05,0.30,3@1.0"), 0.15, 0.02, 0.04
+    # the first zone (heels that cross the edge at 1.0, with the margin and the entry ramp): [0.79, 1.02]
+    assert terrain.reachable_step(0.40, 0.42, foot, margin, ramp) == pytest.approx(0.79 - 0.40)
+    assert terrain.reachable_step(0.20, 0.42, foot, margin, ramp) == pytest.approx(0.42)  # reach 0.62: clear
+    assert terrain.reachable_step(0.62, 0.42, foot, margin, ramp) == pytest.approx(0.42)  # reach 1.04: past it
+    # moving back out of the second zone ([1.09, 1.32]) may not land in the first
+    assert terrain.reachable_step(0.85, 0.42, foot, margin, ramp) == pytest.approx(1.09 - 0.85)
+    assert FLAT.reachable_step(0.3, 0.42, foot, margin, ramp) == 0.42
