@@ -305,7 +305,7 @@ class NmpcConfig:
 
 #: Rows of the output vector evaluated at every predicted state.
 OUTPUTS = ("com_x", "com_vx", "hip_z", "tip_x", "tip_z", "tip_vx", "tip_vz", "torso", "knee1", "knee2", "hip_x",
-           "tip_ground_z", "tip_rise")
+           "tip_ground_z", "tip_rise", "tip_cap_z")
 O = {name: k for k, name in enumerate(OUTPUTS)}
 
 
@@ -426,8 +426,8 @@ class HorizonProblem:
 
     def outputs(self, q: np.ndarray, v: np.ndarray, derivatives: bool):
         """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
-        v (N, 13, 5) each (closed-form chain kinematics, vectorised over the states), tip_z,
-        tip_ground_z and hip_z from the stance ankle, tip_rise the world vertical speed
+        v (N, 14, 5) each (closed-form chain kinematics, vectorised over the states), tip_z,
+        tip_ground_z, tip_cap_z and hip_z from the stance ankle, tip_rise the world vertical speed
         (``evaluate`` makes them heights above the ground and the rate of the swing ankle's)."""
         chain = self.predictor.chain
         points = chain.evaluate(q, v, None, derivatives)
@@ -437,7 +437,8 @@ class HorizonProblem:
                              points.position[:, tip, 0], points.position[:, tip, 1],
                              points.velocity[:, tip, 0], points.velocity[:, tip, 1],
                              theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3],
-                             points.position[:, hip, 0], points.position[:, tip, 1], points.velocity[:, tip, 1]))
+                             points.position[:, hip, 0], points.position[:, tip, 1], points.velocity[:, tip, 1],
+                             points.position[:, tip, 1]))
         if not derivatives:
             return Y, None, None
         n = q.shape[0]
@@ -453,6 +454,7 @@ class HorizonProblem:
         dq[:, 10] = points.position_dq[:, hip, 0]
         dq[:, 11] = points.position_dq[:, tip, 1]
         dq[:, 12], dv[:, 12] = points.velocity_dq[:, tip, 1], points.velocity_dv[:, tip, 1]
+        dq[:, 13] = points.position_dq[:, tip, 1]
         return Y, dq, dv
 
     def evaluate(self, U: np.ndarray, derivatives: bool = True) -> Evaluation:
@@ -471,26 +473,31 @@ class HorizonProblem:
         ssp = rollout.phase == Phase.SSP
         # y_e: the swing ankle's height above the ground its swing rows read (the SSP samples
         # are all before a predicted touchdown, on the measured stance ankle)
-        # (the ground lifted over the landing zones of edges, ``Terrain.swing_ground``), tip_rise
-        # the rate of that height, and tip_ground_z the height above the ground itself
+        # (the ground lifted over the landing zones of edges, ``Terrain.swing_ground``),
+        # tip_ground_z the height above the ground itself, tip_cap_z the height above the
+        # edges' tops over their zones (the cap h_m's ground) and tip_rise its rate (constraint 7's)
         x_b, base = state.stance_ankle_x, terrain.height(state.stance_ankle_x)
         x_w = x_b + Y[ssp, O["tip_x"]]
-        ground, slope, curvature = terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin,
-                                                        cfg.edge_ramp, cfg.edge_lift, cfg.edge_tilt)
+        ground, slope, _ = terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin, cfg.edge_ramp,
+                                                cfg.edge_lift, cfg.edge_tilt)
         real_slope = terrain.slope(x_w)
         Y[ssp, O["tip_z"]] += base - ground
         Y[ssp, O["tip_ground_z"]] += base - terrain.height(x_w)
+        tops, tops_slope, tops_curvature = terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin,
+                                                                cfg.edge_ramp, 0.0)
+        Y[ssp, O["tip_cap_z"]] += base - tops
         if derivatives:
+            dq[ssp, O["tip_cap_z"]] -= tops_slope[:, None] * dq[ssp, O["tip_x"]]
             dq[ssp, O["tip_z"]] -= slope[:, None] * dq[ssp, O["tip_x"]]
             dq[ssp, O["tip_ground_z"]] -= real_slope[:, None] * dq[ssp, O["tip_x"]]
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
-        if np.any(slope):  # over a sloped ground y_e changes at yd_e - G'(x_e) xd_e
+        if np.any(tops_slope):  # over a sloped ground the height above it changes at yd_e - G'(x_e) xd_e
             vx = Y[ssp, O["tip_vx"]]
-            Y[ssp, O["tip_rise"]] -= slope * vx
+            Y[ssp, O["tip_rise"]] -= tops_slope * vx
             if derivatives:
-                dY[ssp, O["tip_rise"]] -= (slope[:, None] * dY[ssp, O["tip_vx"]]
-                                           + (curvature * vx)[:, None] * dY[ssp, O["tip_x"]])
+                dY[ssp, O["tip_rise"]] -= (tops_slope[:, None] * dY[ssp, O["tip_vx"]]
+                                           + (tops_curvature * vx)[:, None] * dY[ssp, O["tip_x"]])
         if not terrain.is_flat:
             self._hip_above_ground(Y, dY, rollout, ssp)
         rows = []
@@ -699,7 +706,7 @@ class HorizonProblem:
                          (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))
             return rows
         rows += [lower("com_x", 0.0), lower("tip_z", 0.0),
-                 upper("tip_z", cfg.swing_height_max - cfg.swing_height_backoff),
+                 upper("tip_cap_z", cfg.swing_height_max - cfg.swing_height_backoff),
                  upper("tip_x", self.step_limit)]
         # Constraint 6: 2 xd_CoM sin(pi/2 y_e / h_m) <= xd_e.
         angle = 0.5 * math.pi * Y[:, O["tip_z"]] / cfg.swing_height_max

@@ -148,8 +148,8 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     (5), the joint torques [N m] (8). On terrain the hip's height is measured from the ground's
     mean under it (``[nmpc] hip_ground_window``) and the swing ankle's from the highest ground
     under its sole (the ground under the ankle, the tops of the edges under the sole) for the
-    lower bound, from the ground the NMPC's swing rows read for the cap (``Terrain.swing_ground``:
-    over an edge's landing zone the foot is held above the edge's top). Constraints 6 and 7 shape the swing and are not bounds;
+    lower bound, for the cap from the ground with each edge's top over its landing zone
+    (``Terrain.swing_ground`` without lift), as the NMPC's cap row reads it. Constraints 6 and 7 shape the swing and are not bounds;
     they are not checked here."""
     a = log.arrays
     torso, torque = _nmpc_setting(log, "torso_limit"), _nmpc_setting(log, "torque_limit")
@@ -157,11 +157,11 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     terrain, swing, hip = log.terrain, a["points"][ssp, 5], a["points"][:, 2]  # world (x, height)
     foot_length = log.setting("plant", "foot_length", FOOT_LENGTH)
     # the swing ankle above the ground under its sole (>= 0: nothing touches) and, for the
-    # cap h_m, above the ground its NMPC rows read (lifted over each edge's landing zone)
+    # cap h_m, above the ground as the NMPC's cap reads it (an edge's top over its landing zone)
     clear = np.minimum(swing[:, 1] - terrain.height(swing[:, 0]),
                        terrain.toe_clearance(swing[:, 0], swing[:, 1], foot_length))
-    edges = [_nmpc_setting(log, name) for name in ("edge_margin", "edge_ramp", "edge_lift", "edge_tilt")]
-    capped = swing[:, 1] - terrain.swing_ground(swing[:, 0], foot_length, *edges)[0]
+    zones = [_nmpc_setting(log, name) for name in ("edge_margin", "edge_ramp")]
+    capped = swing[:, 1] - terrain.swing_ground(swing[:, 0], foot_length, *zones, 0.0)[0]
     hip_height = hip[:, 1] - terrain.mean_height(hip[:, 0], _nmpc_setting(log, "hip_ground_window"))[0]
     measured = {
         "torso": (theta[:, 2], (-torso, torso)),
