@@ -59,12 +59,13 @@ class NmpcConfig:
         w11, w21, w31: SSP weights while the swing ankle is behind the stance ankle (V=1).
             w21 < 0 rewards swing height (deviation D1, paper: 0).
         w12, w32: SSP weights once it has passed it (V=2); w22 from eq. 8 with h, s.
-        reach_weight: [-] V = 1: the solve's w22 (eq. 8 at the measured CoM; fixed mode: its
-            constant) times this on the swing ankle's signed distance behind the stance ankle,
+        reach_weight: [-] adaptive mode, V = 1: the solve's w22 (eq. 8 at the measured CoM)
+            times this on the swing ankle's signed distance behind the stance ankle,
             sum_i (x_b - x_e,i) [m] over the single-support samples (negative at samples
             predicted past it: the term rewards forward progress over the whole V = 1
             horizon), so that eq. 8's urgency to provide a new support acts before the pass
-            too (option D7; paper and default 0: V = 1 has no term for it).
+            too (deviation D7, default 1; the paper's 0: V = 1 has no term for it). Fixed
+            mode has no urgency (its w22 is constant): no term there.
         weight_h [-], weight_s [m]: eq. 8's h and s.
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
         swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).
@@ -163,7 +164,7 @@ class NmpcConfig:
     w31: float = 100.0
     w12: float = 0.001
     w32: float = 100.0
-    reach_weight: float = 0.0
+    reach_weight: float = 1.0
     weight_h: float = 500.0
     weight_s: float = 0.05
     torso_limit: float = math.radians(3.0)
@@ -673,7 +674,8 @@ class HorizonProblem:
         height = O["tip_ground_z"] if self.swing_passed else O["tip_z"]
         linear = w2 * Y[ssp, height].sum()
         linear_grad = (w2 * dY[ssp, height].sum(axis=0)) if d else None
-        if self.state.phase == Phase.SSP and not self.swing_passed and cfg.reach_weight > 0:  # D7
+        if (self.state.phase == Phase.SSP and not self.swing_passed and cfg.reach_weight > 0
+                and cfg.mode == "adaptive"):  # D7: eq. 8's urgency (fixed mode has none: its w22 is constant)
             reach = cfg.reach_weight * self.w22
             linear -= reach * Y[ssp, O["tip_x"]].sum()  # + reach sum (x_b - x_e), x_b = 0 here
             if d:
@@ -723,19 +725,20 @@ class HorizonProblem:
             slope = cfg.swing_height_max / cfg.fixed_step_length
             rows.append((cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],
                          (-slope * dY[:, O["tip_x"]] - dY[:, O["tip_z"]]) if d else None))
-        if self.lands:  # gentle touchdown: |xd_e|, -yd_e <= v_max + k y_e
-            bound = cfg.landing_speed_max + cfg.landing_speed_slope * Y[:, O["tip_z"]]
-            bound_jac = cfg.landing_speed_slope * dY[:, O["tip_z"]] if d else None
+        if self.lands:  # gentle touchdown: |xd_e|, -yd_e <= v_max + k y_e, y_e above the ground
+            # itself (where it lands: over an edge's lifted zone the foot is not landing)
+            bound = cfg.landing_speed_max + cfg.landing_speed_slope * Y[:, O["tip_ground_z"]]
+            bound_jac = cfg.landing_speed_slope * dY[:, O["tip_ground_z"]] if d else None
             for name, sign in (("tip_vx", 1.0), ("tip_vx", -1.0), ("tip_vz", -1.0)):
                 rows.append((sign * Y[:, O[name]] - bound, (sign * dY[:, O[name]] - bound_jac) if d else None))
             # it comes down: yd_e + v_min - v_min y_e / height <= 0 (no hovering)
             v_min, height = cfg.touchdown_speed_min, cfg.touchdown_height
-            rows.append((Y[:, O["tip_rise"]] + v_min - v_min / height * Y[:, O["tip_z"]],
-                         (dY[:, O["tip_rise"]] - v_min / height * dY[:, O["tip_z"]]) if d else None))
+            rows.append((Y[:, O["tip_rise"]] + v_min - v_min / height * Y[:, O["tip_ground_z"]],
+                         (dY[:, O["tip_rise"]] - v_min / height * dY[:, O["tip_ground_z"]]) if d else None))
             # the approach direction keeps the landing impulse in the friction cone
             tip_v = Y[:, [O["tip_vx"], O["tip_vz"]]]
             for a in self.approach_rows:
-                rows.append((tip_v @ a - cfg.approach_slope * Y[:, O["tip_z"]],
+                rows.append((tip_v @ a - cfg.approach_slope * Y[:, O["tip_ground_z"]],
                              (np.tensordot(a, dY[:, [O["tip_vx"], O["tip_vz"]]], axes=(0, 1))
-                              - cfg.approach_slope * dY[:, O["tip_z"]]) if d else None))
+                              - cfg.approach_slope * dY[:, O["tip_ground_z"]]) if d else None))
         return rows

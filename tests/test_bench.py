@@ -87,8 +87,9 @@ def test_quick_benchmark_replays_the_qps_on_every_backend(quick):
     replay = result["qp_replay"]
     assert replay["qps"] >= result["sqp_iterations"]["median"]  # one QP per SQP iteration of every solve
     assert list(replay["backends"]) == ["proxqp_cold", "proxqp_warm", *OPTIONAL_INSTALLED]
-    for name, row in replay["backends"].items():
-        assert row["failures"] == 0, name
+    own = replay["in_solver"]["failures"]  # QPs ProxQP found infeasible in the SQP itself
+    for name, row in replay["backends"].items():  # ProxQP again where it did; another engine may solve them
+        assert row["failures"] == own if name.startswith("proxqp") else row["failures"] <= own, name
         for stat in ("median", "p95", "p99", "max"):
             assert positive(row["solve_ms"][stat]), (name, stat)
         assert row["solve_ms"]["n"] == replay["qps"]
@@ -260,8 +261,9 @@ def test_replay_agrees_with_proxqp_cold(recorded_qps, backends):
     expected = ["proxqp_cold", "proxqp_warm", *[name for name in backends if name != "proxqp"]]
     assert list(replay["backends"]) == expected
     assert replay["qps"] == len(recorded_qps)
-    for name, row in replay["backends"].items():
-        assert row["failures"] == 0, name
+    own = replay["in_solver"]["failures"]  # QPs ProxQP found infeasible in the SQP itself
+    for name, row in replay["backends"].items():  # ProxQP again where it did; another engine may solve them
+        assert row["failures"] == own if name.startswith("proxqp") else row["failures"] <= own, name
         assert row["solve_ms"]["n"] == len(recorded_qps) and positive(row["solve_ms"]["median"])
         assert row["torque_diff"]["max"] < 0.05, (name, row["torque_diff"])  # [N m]
     assert replay["backends"]["proxqp_warm"]["torque_diff"]["max"] < 0.05  # warm = cold

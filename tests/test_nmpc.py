@@ -50,7 +50,8 @@ def states(biped):
         history.append(state)
         tip = biped.kinematics(state.q, state.v).swing_ankle
         if state.phase == Phase.SSP and tip[1] > 0.01:
-            found.setdefault("ssp_passed" if tip[0] >= 0.02 else "ssp_behind", state)
+            if tip[0] < 0 or tip[0] >= 0.05:  # (just past the pass, a V = 2 state is still rising)
+                found.setdefault("ssp_passed" if tip[0] >= 0 else "ssp_behind", state)
         assert state.t < 1.5, "the closed-loop run should take its first step"
     assert len(found) == 2, "the closed-loop run should swing its foot past the stance foot"
     # the last SSP state before the landing: its horizon crosses the touchdown
@@ -228,7 +229,9 @@ def test_the_reach_term_prices_the_distance_behind_the_stance_ankle(biped, state
     """D7: in V = 1, k w22 sum (x_b - x_e) over the single-support samples, with its gradient;
     nothing once the swing ankle has passed the stance ankle, nor in double support."""
     k = 0.7
-    plain, reaching = problem_at(biped, states[name]), HorizonProblem(biped, dataclasses.replace(CONFIG, reach_weight=k))
+    plain = HorizonProblem(biped, dataclasses.replace(CONFIG, reach_weight=0.0))
+    reaching = HorizonProblem(biped, dataclasses.replace(CONFIG, reach_weight=k))
+    plain.set_state(states[name])
     reaching.set_state(states[name])
     U = perturbed_guess(biped, states[name], seed=2)
     ev, base = reaching.evaluate(U), plain.evaluate(U)
@@ -320,7 +323,8 @@ def test_the_predicted_touchdown_is_where_the_foot_meets_the_ground_it_lands_on(
         impact = _landing(predictor, state, U, terrain=terrain).impact
         assert impact is not None
         recorder = LogRecorder()
-        run = Plant(biped, PlantConfig(contact="ideal", terrain=terrain)).simulate(
+        run = Plant(biped, PlantConfig(contact="ideal", terrain=terrain, fall_margin=1.0)).simulate(  # (the
+            # landing's time is the test: the paper's CoM rule would end the open-loop run after it)
             lambda t, s: U[5 * min(int((t - state.t) / CONFIG.dt + 1e-9), CONFIG.n_c - 1):][:5], state, 0.1,
             CONFIG.dt, recorder=recorder)
         assert not run.fell
@@ -441,12 +445,12 @@ def test_on_qp_hook_sees_every_sqp_iteration_and_changes_nothing(biped, states):
     assert np.array_equal(hooked.U, plain.U) and hooked.status == plain.status
 
 
-@pytest.mark.parametrize("name", ["dsp", "ssp_behind"])
+@pytest.mark.parametrize("name", ["dsp", "ssp_passed", "ssp_landing"])
 def test_full_steps_evaluated_with_derivatives_take_the_same_steps_in_fewer_evaluations(biped, states, name):
     """An accepted full step evaluated with derivatives is not evaluated again: the same
     QP steps and plan (the values of both evaluations agree to rounding), fewer evaluations.
-    Both states also reject such a full step at least once (then the shorter trials, and the
-    next full step, are evaluated without derivatives)."""
+    These states also reject such a full step at least once (then the shorter trials, and
+    the next full step, are evaluated without derivatives)."""
     guess = gravity_guess(biped, states[name])
     reports, steps, plain = {}, {}, {}
     for flag in (False, True):

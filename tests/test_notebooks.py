@@ -16,7 +16,8 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
 
 def test_notebooks_are_found_and_stored_without_outputs():
-    assert [p.name for p in NOTEBOOKS] == ["01_model.ipynb", "02_paper_walk.ipynb", "03_push_recovery.ipynb"]
+    assert [p.name for p in NOTEBOOKS] == ["01_model.ipynb", "02_paper_walk.ipynb", "03_push_recovery.ipynb",
+                                         "04_terrain.ipynb"]
     for path in NOTEBOOKS:
         nb = nbformat.read(path, as_version=4)
         nbformat.validate(nb)
@@ -55,3 +56,6 @@ def test_notebook_runs_without_errors(path, tmp_path, fast_env):
         written = {p.name for p in (tmp_path / "out" / "02_paper_walk").iterdir()}
         assert {"hip_swing_positions.png", "joint_torques.png", "com_support.png", "speed_steps.png",
                 "adaptive.html"} <= written, written
+    if path.stem == "04_terrain":
+        written = {p.name for p in (tmp_path / "out" / "04_terrain").iterdir()}
+        assert {"positions.png", "stairs.html"} <= written, written

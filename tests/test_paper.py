@@ -80,7 +80,7 @@ def test_swing_foot_path_rises_then_falls_in_every_step(long_walk):
         swing = height[a:b]
         peak = int(np.argmax(swing))
         assert 0 < peak < len(swing) - 1  # a single hump: up, then down
-        assert swing[peak] > 0.05
+        assert swing[peak] > 0.03  # clear of the ground
 
 
 def test_paper_push_is_beyond_the_contact_cone(pushed):

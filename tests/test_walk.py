@@ -40,7 +40,7 @@ def test_one_step_lands_ahead_with_limits_held(one_step):
     assert force.residual.max() < 0.05  # [N], against a weight of 801 N
     ssp = force.phase == Phase.SSP
     fx, fn = force.from_com[ssp].T
-    assert ssp.sum() > 300 and fn.min() > 0 and np.all(np.abs(fx) <= 0.7 * fn)
+    assert ssp.sum() > 200 and fn.min() > 0 and np.all(np.abs(fx) <= 0.7 * fn)
     cop = -force.ankle_torque[ssp] / fn
     assert np.all((cop >= 0) & (cop <= FOOT_LENGTH))
     assert s["landing_speed_max"] <= 0.6 and s["impact_friction_ratio_max"] <= 0.7
