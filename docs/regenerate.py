@@ -45,7 +45,8 @@ DOCUMENTS = {"README.md": ("summary",),  # which generated blocks each document 
              "docs/results.md": ("results", "runs", "benchmarks"),
              "docs/robustness.md": ("robustness",),
              "docs/model_choices.md": ("ablations",),
-             "docs/usage.md": ("settings", "summary_keys", "log_arrays")}
+             "docs/usage.md": ("settings", "summary_keys", "log_arrays"),
+             "docs/terrain.md": ("terrain",)}
 CODE_PATHS = ("biped5", "benchmarks", "models", "pyproject.toml", "hatch_build.py")  # what decides a run's numbers
 
 
@@ -97,7 +98,7 @@ SPEED_JOBS = {  # the issue's range, its ends and inside; the ends also without 
     "speed_0.5_close_start": ("--speed", "0.5", "--config", "docs/variants/start_feet_0.2.toml")}
 FIXED_SPEED_JOBS = {"fixed_0.2": ("--mode", "fixed", "--speed", "0.2"), "fixed_0.4": ("--mode", "fixed", "--speed", "0.4")}
 EQ8_H_JOBS = {f"eq8_h{h}": ("--config", f"docs/variants/eq8_h{h}.toml") for h in (200, 120, 50)}  # eq. 8's knob
-REACH = ("--config", "docs/variants/reach_1.toml")  # D7 on (an option, off by default)
+REACH = ("--config", "docs/ablations/d7_no_reach.toml")  # D7 off (the paper's V = 1 cost; D7 is on by default)
 REACH_JOBS = {"reach": REACH, "reach_0.15": ("--speed", "0.15", *REACH), "reach_0.4": ("--speed", "0.4", *REACH),
               "reach_0.45": ("--speed", "0.45", *REACH), "reach_control_2": ("--control-horizon", "2", *REACH),
               "reach_horizon_5": ("--horizon", "5", "--control-horizon", "3", *REACH),
@@ -112,6 +113,14 @@ HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p 
     "control_5": ("--control-horizon", "5")}
 #: body pushes at the torso's CoM for 0.2 s from 1.46 s: +-30 N s and +60 N s
 BODY_PUSH_JOBS = {"body_push_30": "150", "body_push_back_30": "-150", "body_push_60": "300"}
+#: issue 30's terrains, each walked 10 s: label, spec
+TERRAIN_JOBS = {"terrain_slope_up": ("slope 5 deg up from x = 0.6 m", "slope:5@0.6"),
+                "terrain_slope_down": ("slope 5 deg down from x = 0.6 m", "slope:-5@0.6"),
+                "terrain_step_up": ("step 5 cm up at x = 1 m", "step:0.05@1.0"),
+                "terrain_step_down": ("step 5 cm down at x = 1 m", "step:-0.05@1.0"),
+                "terrain_step_down_0.9": ("step 5 cm down at x = 0.9 m", "step:-0.05@0.9"),
+                "terrain_step_down_1.1": ("step 5 cm down at x = 1.1 m", "step:-0.05@1.1"),
+                "terrain_stairs": ("5 stairs of 5 cm every 0.30 m from x = 1 m", "stairs:0.05,0.30,5@1.0")}
 JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
@@ -125,6 +134,11 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
     *(_walk(name, "--duration", "10", "--push-force", force) for name, force in BODY_PUSH_JOBS.items()),
+    *(_walk(name, "--duration", "10", "--terrain", spec) for name, (_, spec) in TERRAIN_JOBS.items()
+      if name != "terrain_stairs"),
+    Job("terrain_stairs", (("biped5", "walk", "--quiet", "--duration", "10", "--terrain", TERRAIN_JOBS["terrain_stairs"][1],
+                            "--summary-json", "{json}", "--log", "{work}/terrain_stairs.npz"),
+                           ("biped5", "plot", "{work}/terrain_stairs.npz", "--out", str(FIGURES / "stairs")))),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -525,7 +539,7 @@ def render_runs(jobs: dict) -> str:
         (f"Fixed step, the baseline (L_fix {nmpc.fixed_step_length:g} m, 10 s)", ("walk_fixed", *FIXED_SPEED_JOBS)),
         (f"Eq. 8's h, the paper's step-length knob (default {nmpc.weight_h:g}, 10 s)", ("figures", *EQ8_H_JOBS)),
         (f"Euler substeps of the prediction per 20 ms (C8, default {nmpc.substeps}, 10 s)", ("figures", *SUBSTEP_JOBS)),
-        ("D7, eq. 8's urgency before the pass (`reach_weight = 1`; default 0, off; 10 s)", tuple(REACH_JOBS)),
+        ("D7 off, the paper's V = 1 cost (`reach_weight = 0`; default 1; 10 s)", tuple(REACH_JOBS)),
         (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m; 10 s)",
          ("figures", *HOVER_JOBS)),
         (f"Horizons (default n_p = {nmpc.n_p}, n_c = {nmpc.n_c}; the paper's n_p = 5, n_c = 3 first; 10 s)",
@@ -555,6 +569,7 @@ SUMMARY_ROWS = (
     ("body push 30 N s forward at the torso", "body_push_30"),
     ("body push 30 N s backward at the torso", "body_push_back_30"),
     ("60 s walk", "long_walk"),
+    *((f"{label}, 10 s", name) for name, (label, _) in TERRAIN_JOBS.items() if name[-1].isalpha()),
 )
 
 
@@ -749,6 +764,7 @@ def render_robustness(jobs: dict) -> str:
 
 ABLATIONS = (  # job, what is switched off, the run it is compared with
     ("ablation_D1", "D1 off: `w21 = 0`", "figures"),
+    ("reach", "D7 off: `reach_weight = 0`", "figures"),
     ("ablation_D3", "D3 off: `max_step_length = 0.6`", "figures"),
     ("ablation_D4", "D4 off: the paper's `--horizon 5 --control-horizon 3`", "figures"),
     ("ablation_C24", "C24 off: `predict_touchdown = false`", "figures"),
@@ -809,7 +825,7 @@ SETTINGS = {
     "nmpc.w31": "eq. 7, V = 1, CoM speed weight [s/m]",
     "nmpc.w12": "eq. 7, V = 2 (swing ankle passed), torque weight [1/(N m)^2]; w22 is eq. 8",
     "nmpc.w32": "eq. 7, V = 2, CoM speed weight [s/m]",
-    "nmpc.reach_weight": "D7 (an option): in V = 1, this times w22 on the swing ankle's distance behind the stance ankle [-]; 0: off",
+    "nmpc.reach_weight": "D7: in V = 1, this times w22 on the swing ankle's distance behind the stance ankle [-]; 0: off (the paper's)",
     "nmpc.weight_h": "eq. 8's h [-]",
     "nmpc.weight_s": "eq. 8's s [m]",
     "nmpc.torso_limit": "torso angle bound [rad] (SPEC constraint 1: 3 deg)",
@@ -843,6 +859,11 @@ SETTINGS = {
     "nmpc.kernel": "`\"compiled\"` (C++ substep loop, C36) or `\"python\"` (its reference)",
     "nmpc.post_touchdown_move": "after a predicted touchdown the torques get five decision variables of their own (C37)",
     "nmpc.post_touchdown_torque_limit": "rows hold the post-touchdown knee and hip torques within `torque_limit` (C37)",
+    "nmpc.hip_ground_window": "on terrain the hip band is measured from the ground's mean over this window under the hip [m] (C50)",
+    "nmpc.edge_margin": "an edge's landing zone (heels whose sole would cross it) widened by this on both sides [m] (C48)",
+    "nmpc.edge_ramp": "width of the smoothstep ramps joining a zone's lifted ground to the ground [m] (C48)",
+    "nmpc.edge_lift": "over a landing zone the swing rows' ground is the edge's top plus this [m] (C48)",
+    "nmpc.edge_tilt": "the lifted ground falls forward across the zone by this slope [-] (C48)",
     "nmpc.liftoff_offset": "dx: eq. 6's CoM target ahead of the stance ankle [m]",
     "nmpc.friction_coefficient": "mu the controller plans with [-]",
     "nmpc.impact_duration": "tau the controller assumes for an impact [s] (C25)",
@@ -865,6 +886,8 @@ SETTINGS = {
     "plant.end_dsp_on_pull": "end the double support when the rear foot would pull (always so in the physical mode)",
     "plant.baumgarte.alpha": "DSP drift control, Baumgarte's alpha [1/s] (C4)",
     "plant.baumgarte.beta": "DSP drift control, Baumgarte's beta [1/s] (C4)",
+    "plant.terrain.spec": "the ground: `flat`, `slope:DEG@X`, `step:H@X`, `stairs:RISE,RUN,N@X`, `points:X,H;...` (docs/terrain.md)",
+    "plant.terrain.points": "or the ground through these `[x, height]` points [m] (spec `flat` then)",
     "plant.contact": "`\"physical\"` (a reaction outside a foot's wrench cone is a fall) or `\"ideal\"` (pinned ankles)",
     "plant.friction_coefficient": "mu of the ground [-], which the controller plans with too (`--mu`)",
     "plant.foot_length": "F_L, heel (at the ankle) to toe [m]: the support area and the CoP range",
@@ -952,12 +975,14 @@ SUMMARY_KEYS = {
     "spec_limits": "per SPEC section 3 bound (torso, knee, com_speed, hip_height, com_support_margin, swing_height, "
                    "torque): `bound`, `range` reached over every 1 ms sample, `excess`, `non_finite` (SI units; C40)",
     "spec_limits_held": "every bound of `spec_limits` within 1e-4 of its unit, no non-finite sample",
-    "hip_height_min": "least hip height [m]",
-    "hip_height_max": "largest hip height [m]",
+    "hip_height_min": "least hip height above the ground under it [m] (on terrain: its mean under the hip, docs/terrain.md)",
+    "hip_height_max": "largest hip height above the ground under it [m]",
     "torso_angle_min": "least torso angle [rad]",
     "torso_angle_max": "largest torso angle [rad]",
-    "swing_height_max": "largest swing-ankle height in single support [m]",
-    "swing_height_min": "least swing-ankle height in single support [m] (negative: through the floor)",
+    "swing_height_max": "largest swing-ankle height above the ground in single support [m] (on terrain: as the cap reads it)",
+    "swing_height_min": "least swing-ankle clearance in single support [m] (negative: through the floor or below an edge's top)",
+    "terrain": "the ground's spec (`flat`, `slope:...`, ...; `points` for a list of points), docs/terrain.md",
+    "edge_landings": "landings whose sole lay across an edge of the terrain (a fall in the physical mode)",
     "com_support_margin_min": "least signed distance of the CoM inside the support area [m]",
     "push_impulse": "the body push's impulse, push_force x push_duration [N s] (0: none)",
     "impacts_pulling": "landings whose impulse would pull the foot (P_z <= 0: no friction ratio; a fall)",
@@ -1017,6 +1042,7 @@ LOG_ARRAYS = {
     "event_time": "[s]",
     "event_kind": "`liftoff`, `impact`, `push_start`, `push_end`, `fall`",
     "impact_time": "[s]",
+    "impact_landing_x": "world x of the landing ankle [m]",
     "impact_rule": "`dsp`: both feet stay (rule (a)); `ssp`: straight to single support (b)",
     "impact_landing_speed": "|swing ankle velocity| just before [m/s]",
     "impact_landing_velocity": "swing ankle velocity just before (x, vertical) [m/s]",
@@ -1054,7 +1080,20 @@ def render_log_arrays(jobs: dict) -> str:
     return "\n".join(lines)
 
 
-RENDERERS = {"summary": render_summary, "results": render_results, "runs": render_runs,
+def render_terrain(jobs: dict) -> str:
+    """docs/terrain.md: the terrain walks, one row each, with their landings across an edge."""
+    lines = ["| terrain | command | outcome | steps [m] | speed [m/s] | landings across an edge | SPEC bounds exceeded |",
+             "|---|---|---|---|---|---|---|"]
+    for name, (label, _) in TERRAIN_JOBS.items():
+        s = jobs[name]["result"]
+        outcome = f"falls at {s['fall_time']:.2f} s: {s['fall_reason']}" if s["fell"] else "walks 10 s"
+        lines.append(f"| {label} | `{_walk_command(jobs[name]['command'])}` | {outcome} | "
+                     f"{_step_range(s['step_lengths'], '')} | {s['mean_speed']:.3f} | {s['edge_landings']} | "
+                     f"{_exceeded(s)} |")
+    return "\n".join(lines)
+
+
+RENDERERS = {"terrain": render_terrain, "summary": render_summary, "results": render_results, "runs": render_runs,
              "benchmarks": render_benchmarks, "robustness": render_robustness, "ablations": render_ablations,
              "settings": render_settings, "summary_keys": render_summary_keys, "log_arrays": render_log_arrays}
 
