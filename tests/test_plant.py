@@ -467,3 +467,21 @@ def test_the_stance_foots_cone_is_written_across_the_slope_under_it(biped, degre
     measured = {**plant.measure(state, np.zeros(5), np.zeros(5)), "stance_force": np.array([0.3 * weight, weight]),
                 "ankle_torque": -0.05 * weight}
     assert plant.fall_reason(state, measured) == (FOOT_SLIPS if slips else None)
+
+
+@pytest.mark.parametrize("point", ["torso", "hip"])
+def test_a_body_pushs_generalized_torque_is_the_gradient_of_its_work(biped, point):
+    """tau = J(q)^T F: for a virtual displacement dq the push does the work F . dp(q); the
+    generalized torque is d(F . p(q))/dq, against central differences at a general posture."""
+    q = bm.q_from_theta(np.array([0.15, -0.2, 0.05, -0.3, -0.1]))
+    push = Push(0.0, 0.2, torque=(0.0,) * 5, force=150.0, point=point)
+    tau = push.generalized_force(0.1, biped, q)
+    force = push.force_at(0.1)
+
+    def work(q):
+        return force @ biped.body_point(q, point)[0]
+
+    h = 1e-6
+    numeric = np.array([(work(q + h * e) - work(q - h * e)) / (2 * h) for e in np.eye(5)])
+    np.testing.assert_allclose(tau, numeric, rtol=1e-7, atol=1e-6)
+    assert np.abs(tau).max() > 10  # a push that does work on the joints
