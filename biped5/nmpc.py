@@ -199,7 +199,7 @@ class NmpcConfig:
     post_touchdown_move: bool = True
     post_touchdown_torque_limit: bool = True
     hip_ground_window: float = 0.3
-    edge_margin: float = 0.02
+    edge_margin: float = 0.0
     edge_ramp: float = 0.04
     edge_lift: float = 0.02
     edge_tilt: float = 0.15
