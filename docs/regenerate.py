@@ -120,7 +120,12 @@ TERRAIN_JOBS = {"terrain_slope_up": ("slope 5 deg up from x = 0.6 m", "slope:5@0
                 "terrain_step_down": ("step 5 cm down at x = 1 m", "step:-0.05@1.0"),
                 "terrain_step_down_0.9": ("step 5 cm down at x = 0.9 m", "step:-0.05@0.9"),
                 "terrain_step_down_1.1": ("step 5 cm down at x = 1.1 m", "step:-0.05@1.1"),
-                "terrain_stairs": ("5 stairs of 5 cm every 0.30 m from x = 1 m", "stairs:0.05,0.30,5@1.0")}
+                "terrain_stairs": ("5 stairs of 5 cm every 0.30 m from x = 1 m", "stairs:0.05,0.30,5@1.0"),
+                "terrain_stairs_down": ("5 stairs of 5 cm down every 0.30 m from x = 1 m", "stairs:-0.05,0.30,5@1.0"),
+                "terrain_stairs_down_1.1": ("5 stairs of 5 cm down every 0.30 m from x = 1.1 m",
+                                            "stairs:-0.05,0.30,5@1.1")}
+#: the README's terrain rows: issue 30's five
+TERRAIN_README = ("terrain_slope_up", "terrain_slope_down", "terrain_step_up", "terrain_step_down", "terrain_stairs")
 JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
@@ -569,7 +574,7 @@ SUMMARY_ROWS = (
     ("body push 30 N s forward at the torso", "body_push_30"),
     ("body push 30 N s backward at the torso", "body_push_back_30"),
     ("60 s walk", "long_walk"),
-    *((f"{label}, 10 s", name) for name, (label, _) in TERRAIN_JOBS.items() if name[-1].isalpha()),
+    *((f"{TERRAIN_JOBS[name][0]}, 10 s", name) for name in TERRAIN_README),
 )
 
 
