@@ -125,8 +125,8 @@ def test_a_terrain_table_and_the_plants_own_read_the_same_and_round_trip(tmp_pat
     assert config.plant.terrain == Terrain("stairs:0.05,0.30,5@1.0")
     path.write_text(config_to_toml(config))
     assert load_config(path) == config
-    path.write_text('[terrain]\npoints = [[0, 0], [1, 0.1]]\n')
-    assert load_config(path).plant.terrain.height(0.5) == pytest.approx(0.05)
+    path.write_text('[terrain]\npoints = [[0.5, 0], [1.5, 0.1]]\n')
+    assert load_config(path).plant.terrain.height(1.0) == pytest.approx(0.05)
     path.write_text('[terrain]\nspec = "step:0.05@1"\n[plant.terrain]\nspec = "flat"\n')
     with pytest.raises(ConfigError, match="terrain once"):
         load_config(path)
@@ -152,3 +152,13 @@ def test_the_reachable_step_ends_before_a_landing_zone_it_cannot_cross():
     # moving back out of the second zone ([1.09, 1.32]) may not land in the first
     assert terrain.reachable_step(0.85, 0.42, foot, margin, ramp) == pytest.approx(1.09 - 0.85)
     assert FLAT.reachable_step(0.3, 0.42, foot, margin, ramp) == 0.42
+
+
+def test_a_walk_must_start_on_level_ground():
+    from biped5.plant import PlantConfig
+    from biped5.scenario import WalkConfig
+
+    WalkConfig(plant=PlantConfig(terrain=Terrain("step:0.05@0.2")))  # ahead of the front toe: fine
+    for spec in ("step:0.05@0.1", "slope:5@-0.1", "step:-0.05@-0.29"):
+        with pytest.raises(ConfigError, match="level under the initial feet"):
+            WalkConfig(plant=PlantConfig(terrain=Terrain(spec)))
