@@ -585,7 +585,8 @@ def render_summary(jobs: dict) -> str:
         s = jobs[name]["result"]
         shown = _step_range(s["step_lengths"], " m")
         falls = f"at {s['fall_time']:.2f} s: {s['fall_reason']}" if s["fell"] else "no"
-        lines.append(f"| {label} | `{jobs[name]['command']}` | {shown} | {s['mean_speed']:.3f} | {_exceeded(s)} | {falls} |")
+        lines.append(f"| {label} | `{_walk_command(jobs[name]['command'])}` | {shown} | {s['mean_speed']:.3f} | "
+                     f"{_exceeded(s)} | {falls} |")
     sweep, force, walk = jobs["sweep"], jobs["sweep_force"], jobs["walk"]["result"]
 
     def survived(job):
