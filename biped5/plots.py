@@ -175,15 +175,21 @@ def _positions_figure(logs, labels) -> Figure:
     else:
         fig = Figure(figsize=(9, 9), layout="constrained")
         ax_x, ax_hip, ax_ankle = fig.subplots(3, 1, sharex=True)
-    for ax, ylabel in ((ax_x, "x [m]"), (ax_hip, "hip height [m]"), (ax_ankle, "ankle height [m]")):
+    above = " above the ground" if on_terrain else ""
+    for ax, ylabel in ((ax_x, "x [m]"), (ax_hip, f"hip height{above} [m]"), (ax_ankle, f"ankle height{above} [m]")):
         _time_axis(ax, logs[0], ylabel)
     for log, label, ls in _runs(logs, labels):
         hip = log.points[:, _HIP]
         _curve(ax_x, log, hip[:, 0], f"hip x ({label})", color="tab:green", ls=ls)
-        _curve(ax_hip, log, hip[:, 1], f"hip ({label})", color="tab:green", ls=ls)
+        # heights as the bounds measure them: the hip's above the ground's mean under it, an
+        # ankle's above the ground under it (on flat ground the heights themselves)
+        window = log.setting("nmpc", "hip_ground_window", NmpcConfig().hip_ground_window)
+        _curve(ax_hip, log, hip[:, 1] - log.terrain.mean_height(hip[:, 0], window)[0], f"hip ({label})",
+               color="tab:green", ls=ls)
         for leg, (ankle, _) in log.leg_points().items():
             _curve(ax_x, log, ankle[:, 0], f"{leg} ankle x ({label})", color=LEG_COLORS[leg], ls=ls)
-            _curve(ax_ankle, log, ankle[:, 1], f"{leg} ankle ({label})", color=LEG_COLORS[leg], ls=ls)
+            _curve(ax_ankle, log, ankle[:, 1] - log.terrain.height(ankle[:, 0]), f"{leg} ankle ({label})",
+                   color=LEG_COLORS[leg], ls=ls)
     for k in range(2):
         _limit_lines(ax_hip, logs, labels, lambda lim: lim.hip_band[k], lambda y: "hip band")
     _limit_lines(ax_ankle, logs, labels, lambda lim: lim.swing_height_max, lambda y: "h_m (swing foot)")

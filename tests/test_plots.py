@@ -290,3 +290,22 @@ def test_side_view_labels_each_runs_ground_when_they_differ(tmp_path):
     one = walk_figures([stairs, _on(STAIRS)], labels=["a", "b"])[0].axes[3]
     assert [line.get_label() for line in _lines(one, "ground")] == ["ground"]
     assert_pngs(plot_walk([stairs, slope], tmp_path), tmp_path)
+
+
+def test_on_terrain_the_time_plots_show_heights_above_the_ground():
+    """The hip's height above the ground's mean under it and each ankle's above the ground
+    under it, as the SPEC bounds drawn beside them measure them."""
+    from biped5.nmpc import NmpcConfig
+
+    log = _on(STAIRS)
+    terrain, positions = log.terrain, walk_figures(log)[0]
+    ax_hip, ax_ankle = positions.axes[1], positions.axes[2]
+    (hip,) = _lines(ax_hip, "hip (")
+    expected = log.points[:, 2, 1] - terrain.mean_height(log.points[:, 2, 0], NmpcConfig().hip_ground_window)[0]
+    np.testing.assert_allclose(np.asarray(hip.get_ydata(), float), expected[:len(hip.get_ydata())], atol=1e-12)
+    assert "above the ground" in ax_hip.get_ylabel() and "above the ground" in ax_ankle.get_ylabel()
+    for leg, (ankle, _) in log.leg_points().items():
+        (line,) = _lines(ax_ankle, f"{leg} ankle (")
+        y = np.asarray(line.get_ydata(), float)
+        np.testing.assert_allclose(y, (ankle[:, 1] - terrain.height(ankle[:, 0]))[:len(y)], atol=1e-12)
+    assert np.ptp(terrain.height(log.points[:, 2, 0])) > 0  # (the synthetic walk crosses an edge)
