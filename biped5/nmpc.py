@@ -472,33 +472,29 @@ class HorizonProblem:
                                          terrain=terrain)
         Y, dq, dv = self.outputs(rollout.q, rollout.v, derivatives)
         ssp = rollout.phase == Phase.SSP
-        # y_e: the swing ankle's height above the ground its swing rows read (the SSP samples
-        # are all before a predicted touchdown, on the measured stance ankle)
-        # (the ground lifted over the landing zones of edges, ``Terrain.swing_ground``),
-        # tip_ground_z the height above the ground itself, tip_cap_z the height above the
-        # edges' tops over their zones (the cap h_m's ground) and tip_rise its rate (constraint 7's)
+        # the swing ankle's heights (the SSP samples are all before a predicted touchdown, on
+        # the measured stance ankle), each above its ground: tip_z (y_e) above the swing rows'
+        # ground (lifted over the edges' landing zones, ``Terrain.swing_ground``), tip_cap_z
+        # above the cap's (the edges' tops over their zones), tip_ground_z above the ground itself
         x_b, base = state.stance_ankle_x, terrain.height(state.stance_ankle_x)
         x_w = x_b + Y[ssp, O["tip_x"]]
-        ground, slope, _ = terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin, cfg.edge_ramp,
-                                                cfg.edge_lift, cfg.edge_tilt)
-        real_slope = terrain.slope(x_w)
-        Y[ssp, O["tip_z"]] += base - ground
-        Y[ssp, O["tip_ground_z"]] += base - terrain.height(x_w)
-        tops, tops_slope, tops_curvature = terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin,
-                                                                cfg.edge_ramp, 0.0)
-        Y[ssp, O["tip_cap_z"]] += base - tops
-        if derivatives:
-            dq[ssp, O["tip_cap_z"]] -= tops_slope[:, None] * dq[ssp, O["tip_x"]]
-            dq[ssp, O["tip_z"]] -= slope[:, None] * dq[ssp, O["tip_x"]]
-            dq[ssp, O["tip_ground_z"]] -= real_slope[:, None] * dq[ssp, O["tip_x"]]
+        cap, cap_slope, cap_curvature = terrain.cap_ground(x_w, self.plant.foot_length, cfg.edge_margin,
+                                                           cfg.edge_ramp)
+        grounds = {"tip_z": terrain.swing_ground(x_w, self.plant.foot_length, cfg.edge_margin, cfg.edge_ramp,
+                                                 cfg.edge_lift, cfg.edge_tilt)[:2],
+                   "tip_cap_z": (cap, cap_slope), "tip_ground_z": (terrain.height(x_w), terrain.slope(x_w))}
+        for name, (ground, slope) in grounds.items():
+            Y[ssp, O[name]] += base - ground
+            if derivatives:
+                dq[ssp, O[name]] -= slope[:, None] * dq[ssp, O["tip_x"]]
         dY = (np.einsum("nyj,nju->nyu", dq, rollout.dq_dU) + np.einsum("nyj,nju->nyu", dv, rollout.dv_dU)
               if derivatives else None)
-        if np.any(tops_slope):  # over a sloped ground the height above it changes at yd_e - G'(x_e) xd_e
+        if np.any(cap_slope):  # tip_rise, constraint 7's rate of tip_cap_z: yd_e - G'(x_e) xd_e
             vx = Y[ssp, O["tip_vx"]]
-            Y[ssp, O["tip_rise"]] -= tops_slope * vx
+            Y[ssp, O["tip_rise"]] -= cap_slope * vx
             if derivatives:
-                dY[ssp, O["tip_rise"]] -= (tops_slope[:, None] * dY[ssp, O["tip_vx"]]
-                                           + (tops_curvature * vx)[:, None] * dY[ssp, O["tip_x"]])
+                dY[ssp, O["tip_rise"]] -= (cap_slope[:, None] * dY[ssp, O["tip_vx"]]
+                                           + (cap_curvature * vx)[:, None] * dY[ssp, O["tip_x"]])
         if not terrain.is_flat:
             self._hip_above_ground(Y, dY, rollout, ssp)
         rows = []

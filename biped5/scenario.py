@@ -83,8 +83,8 @@ class WalkConfig:
         self.nmpc.check_against(self.plant)
         terrain = self.plant.terrain  # the initial double support stands on level ground
         under_feet = np.linspace(-self.feet_apart, self.plant.foot_length, 64)
-        if (np.ptp(terrain.height(under_feet)) > 0 or np.any(terrain.slope(under_feet))
-                or terrain.edge_under_sole(-self.feet_apart - 1e-9, self.feet_apart + self.plant.foot_length + 2e-9)):
+        if np.ptp(terrain.height(under_feet)) > 0 or np.any(terrain.slope(under_feet)):  # (an edge
+            # between the feet splits the samples, both ends included, into two heights)
             raise ConfigError(f"terrain must be level under the initial feet, x in [-{self.feet_apart:g}, "
                               f"{self.plant.foot_length:g}] m (feet_apart, foot_length); "
                               f"{terrain.spec if not terrain.points else 'the points profile'!r} is not: start it further ahead")

@@ -149,7 +149,7 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     mean under it (``[nmpc] hip_ground_window``) and the swing ankle's from the highest ground
     under its sole (the ground under the ankle, the tops of the edges under the sole) for the
     lower bound, for the cap from the ground with each edge's top over its landing zone
-    (``Terrain.swing_ground`` without lift), as the NMPC's cap row reads it. Constraints 6 and 7 shape the swing and are not bounds;
+    (``Terrain.cap_ground``), as the NMPC's cap row reads it. Constraints 6 and 7 shape the swing and are not bounds;
     they are not checked here."""
     a = log.arrays
     torso, torque = _nmpc_setting(log, "torso_limit"), _nmpc_setting(log, "torque_limit")
@@ -161,7 +161,7 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     clear = np.minimum(swing[:, 1] - terrain.height(swing[:, 0]),
                        terrain.toe_clearance(swing[:, 0], swing[:, 1], foot_length))
     zones = [_nmpc_setting(log, name) for name in ("edge_margin", "edge_ramp")]
-    capped = swing[:, 1] - terrain.swing_ground(swing[:, 0], foot_length, *zones, 0.0)[0]
+    capped = swing[:, 1] - terrain.cap_ground(swing[:, 0], foot_length, *zones)[0]
     hip_height = hip[:, 1] - terrain.mean_height(hip[:, 0], _nmpc_setting(log, "hip_ground_window"))[0]
     measured = {
         "torso": (theta[:, 2], (-torso, torso)),
@@ -188,8 +188,8 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
 def _edge_landings(log: WalkLog) -> int:
     """Landings whose sole lies across an edge of the terrain (a fall in the physical mode)."""
     foot_length = log.setting("plant", "foot_length", FOOT_LENGTH)
-    landings = log.arrays.get("impact_landing_x", np.array([]))
-    return sum(log.terrain.edge_under_sole(float(x), foot_length) is not None for x in landings)
+    terrain, landings = log.terrain, log.arrays.get("impact_landing_x", np.array([]))
+    return sum(terrain.edge_under_sole(float(x), foot_length) is not None for x in landings)
 
 
 def spec_limits_held(limits: dict[str, dict[str, Any]]) -> bool:

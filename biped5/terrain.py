@@ -192,6 +192,8 @@ class Terrain:
         arrays) to the toe ``foot_length`` ahead, parallel to the ground under the ankle;
         inf where no edge lies under it. Below 0 the toe stubs an edge."""
         ankle_x, ankle_height = np.broadcast_arrays(np.asarray(ankle_x, float), np.asarray(ankle_height, float))
+        if not self.edges.size:
+            return math.inf if ankle_x.ndim == 0 else np.full(ankle_x.shape, np.inf)
         edge_x, top = self.edges[:, 0], self.edges[:, 1:].max(axis=1)
         run = edge_x - ankle_x[..., None]
         under = (run > 1e-9) & (run < foot_length - 1e-9)
@@ -212,7 +214,7 @@ class Terrain:
         without edges: ``height``."""
         x = np.asarray(x, float)
         ground, slope = np.asarray(self.height(x), float), np.asarray(self.slope(x), float)
-        value, derivative, curvature = ground.copy(), slope.copy(), np.zeros_like(ground)
+        value, derivative, curvature = ground, slope, np.zeros_like(ground)
         for edge_x, before, after in self.edges:
             low, high = edge_x - foot_length - margin, edge_x + margin
             weight, weight_dx, weight_dxx = _plateau(x, low, high, ramp)
@@ -228,6 +230,12 @@ class Terrain:
         if np.ndim(x) == 0:
             return float(value), float(derivative), float(curvature)
         return value, derivative, curvature
+
+    def cap_ground(self, x, foot_length: float, margin: float, ramp: float):
+        """The ground the swing cap h_m is measured from [m] at world x [m], its derivative
+        [-] and second derivative [1/m]: ``swing_ground`` without lift or tilt, each edge's
+        top over its landing zone (the NMPC's cap row and the summary's cap read it)."""
+        return self.swing_ground(x, foot_length, margin, ramp, 0.0)
 
     def reachable_step(self, stance_ankle_x: float, step_limit: float, foot_length: float, margin: float,
                        ramp: float) -> float:
@@ -259,12 +267,17 @@ class Terrain:
         low, high = x - 0.5 * window, x + 0.5 * window
         return (self._integral(high) - self._integral(low)) / window, (self.height(high) - self.height(low)) / window
 
+    @functools.cached_property
+    def _vertex_integrals(self) -> np.ndarray:
+        """int_{xs[0]}^{xs[k]} height [m^2] at every vertex k: the segments' trapezoids summed."""
+        xs, hs, slopes = self._profile
+        widths = np.diff(xs)
+        return np.concatenate(([0.0], np.cumsum(widths * (hs[:-1] + 0.5 * slopes[1:-1] * widths))))
+
     def _integral(self, x):
         """int_0^x height [m^2] (exact: the profile is piecewise linear)."""
         xs, hs, slopes = self._profile
-        # at the vertices: the integral from xs[0]; the area of every segment, trapezoids
-        widths = np.diff(xs)
-        at_vertex = np.concatenate(([0.0], np.cumsum(widths * (hs[:-1] + 0.5 * slopes[1:-1] * widths))))
+        at_vertex = self._vertex_integrals
         k = self._segment(x)
         base = np.maximum(k - 1, 0)
         run = x - xs[base]
