@@ -14,7 +14,7 @@ from .cli_options import add_study_settings_options, build_from_options, finite_
 from .contact import CONTACT_MODES
 from .model import BODY_PUSH_POINTS
 from .errors import EXIT_INTERRUPTED, EXIT_USAGE, Biped5Error, ConfigError
-from .nmpc import MAX_DESIRED_SPEED, MODES
+from .nmpc import BALANCE_MODES, MAX_DESIRED_SPEED, MODES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,6 +34,8 @@ WALK_OPTIONS = (
     WalkOption("--duration", None, "duration", "simulated time [s]", "S"),
     WalkOption("--mode", "nmpc", "mode", "foot placement: adaptive (eq. 8) or a fixed step",
                type=str, choices=MODES),
+    WalkOption("--balance", "nmpc", "balance", "balance: static (the paper's: the CoM over the support area) or "
+               "dynamic (the capture point within reach of a step; physical contact)", type=str, choices=BALANCE_MODES),
     WalkOption("--speed", "nmpc", "desired_speed", f"desired CoM speed [m/s], in (0, {MAX_DESIRED_SPEED:g}]", "M_S"),
     WalkOption("--horizon", "nmpc", "n_p", "prediction horizon n_p [control steps of dt]", "N", int),
     WalkOption("--control-horizon", "nmpc", "n_c", "control horizon n_c [control steps]", "N", int),
@@ -288,7 +290,7 @@ def _add_walk_options(parser: argparse.ArgumentParser) -> None:
                         help="rerun a logged walk: its config (bit for bit on the same versions); options override it (default: none)")
     for option in WALK_OPTIONS:
         default = getattr(getattr(defaults, option.section) if option.section else defaults, option.field)
-        shown = "the packaged model" if default is None else default
+        shown = "the packaged model" if default is None else getattr(default, "spec", default)  # a Terrain by its spec
         parser.add_argument(option.flag, type=option.type, choices=option.choices, metavar=option.metavar,
                             help=f"{option.help} (default: {shown}, or the config file's)")
 

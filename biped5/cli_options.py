@@ -33,9 +33,14 @@ def build_from_options(build, fields_to_flags: dict[str, str]):
 
 
 def add_study_settings_options(parser: argparse.ArgumentParser) -> None:
-    """A study's ``--contact`` and ``--config`` (read back by ``study_base``)."""
+    """A study's ``--contact``, ``--balance`` and ``--config`` (read back by ``study_base``)."""
+    from .nmpc import BALANCE_MODES
+
     parser.add_argument("--contact", choices=CONTACT_MODES,
                         help="plant contact model (docs/contact.md) (default: physical, or the config file's)")
+    parser.add_argument("--balance", choices=BALANCE_MODES,
+                        help="the controller's balance: static (the paper's) or dynamic (the capture point; physical "
+                             "contact) (default: static, or the config file's)")
     parser.add_argument("--config", type=Path, metavar="FILE.toml",
                         help="TOML file of settings every run starts from (as biped5 walk --config: WalkConfig "
                              "keys, [nmpc] [sqp] [plant] tables); the study sets each run's mode, duration and "
@@ -43,12 +48,18 @@ def add_study_settings_options(parser: argparse.ArgumentParser) -> None:
 
 
 def study_base(args):
-    """A study's ``--config`` and ``--contact``: (the config file's WalkConfig or None, the
-    contact model its runs use, that config as a JSON-able dict for the report or None)."""
+    """A study's ``--config``, ``--balance`` and ``--contact``: (the config file's WalkConfig
+    (with ``--balance``'s mode) or None, the contact model its runs use, that config as a
+    JSON-able dict for the report or None)."""
+    import dataclasses
+
     from .config_io import load_config
-    from .scenario import config_dict
+    from .scenario import WalkConfig, config_dict
 
     base = load_config(args.config) if args.config is not None else None
+    if getattr(args, "balance", None) is not None:
+        base = base or WalkConfig()
+        base = dataclasses.replace(base, nmpc=dataclasses.replace(base.nmpc, balance=args.balance))
     contact = args.contact or (base.plant.contact if base is not None else "physical")
     return base, contact, config_dict(base) if base is not None else None
 

@@ -10,7 +10,7 @@ import numpy as np
 from . import dynamics
 from .log import LogRecorder
 from .model import Biped
-from .nmpc import O, HorizonProblem, NmpcConfig
+from .nmpc import O, HorizonProblem, NmpcConfig, capture_point
 from .observer import PushObserver
 from .plant import PlantConfig
 from .sqp import SolveReport, SolveStatus, SqpSettings, SqpSolver
@@ -60,6 +60,18 @@ class NmpcController:
         latest report's cost and violation are that problem's."""
         relaxed = self.relaxed is not None and self.push_margin < self.config.push_margin
         return self.relaxed.problem if relaxed else self.problem
+
+    @property
+    def decides_liftoff(self) -> bool:
+        """Dynamic balance (D8): the controller, not SPEC's CoM rule, lifts the rear foot off."""
+        return self.config.balance == "dynamic"
+
+    def lifts_off(self, state: PlantState) -> bool:
+        """Lift the rear foot off now (double support, dynamic balance): the capture point
+        is ``liftoff_offset`` past the front ankle, so the front foot's sole can carry the
+        robot (the DSP's eq. 6 drives it there)."""
+        kin = self.problem.biped.kinematics(state.q, state.v)
+        return bool(capture_point(kin.com[0], kin.com[1], kin.com_velocity[0]) >= self.problem.plant.liftoff_offset)
 
     def warm_start(self) -> np.ndarray:
         return shift_plan(self.plan, self.config.n_c)

@@ -79,7 +79,7 @@ IMPACT_FIELDS = {
 NMPC_FIELDS = {
     "nmpc_time": float,  # control instant [s]
     "nmpc_phase": np.int8,
-    "nmpc_status": np.int8,  # sqp.SolveStatus: 0 converged, 1 iteration cap, 2 failed (fallback used)
+    "nmpc_status": np.int8,  # sqp.SolveStatus: 0 converged, 1 iteration cap, 2 failed (fallback used), 3 stopped (a QP failed after an accepted step)
     "nmpc_iterations": np.int32,
     "nmpc_cost": float,
     "nmpc_violation": float,  # max constraint violation of the accepted plan

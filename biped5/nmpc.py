@@ -27,6 +27,15 @@ from .state import Phase, PlantState
 #: weight on the step; "fixed", a prescribed step length.
 MODES = ("adaptive", "fixed")
 
+#: Balance modes (``NmpcConfig.balance``): "static", the paper's constraint 4 (the CoM over
+#: the support area); "dynamic", the capture point within reach of the next step instead
+#: (``HorizonProblem._balance_rows``), eq. 8 on the capture point, lift-off by the controller.
+BALANCE_MODES = ("static", "dynamic")
+#: Eq. 8's h by balance mode (``NmpcConfig.weight_h``'s default): the paper's 500 on the CoM;
+#: 50 on the capture point, which runs xd / omega (~9 cm at 0.3 m/s) ahead of the CoM, so
+#: that the step is the paper's (h = 500 there: 0.26-0.29 m steps at 0.21 m/s; docs/results.md).
+WEIGHT_H = {"static": 500.0, "dynamic": 50.0}
+
 
 #: Fastest speed command accepted [m/s]: well past the speeds this controller walks (the
 #: speed rows of docs/results.md); a faster command is a typo, not a gait it has.
@@ -44,6 +53,14 @@ class NmpcConfig:
         desired_speed: xd_CoM^d [m/s], in (0, ``MAX_DESIRED_SPEED``] (the speeds walked:
             docs/results.md).
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
+        balance: "static" (the paper's constraint 4: the CoM over the support area; eq. 8
+            and the DSP's eq. 6 on the CoM) or "dynamic" (deviation D8: the capture point
+            xi = x_CoM + xd_CoM / omega, omega = sqrt(g / z_CoM), stays between the rear
+            ankle (the stance heel in SSP) and the reach of the next step, max_step_length +
+            F_L ahead of the stance ankle; eq. 8 and eq. 6 act on xi, and the controller lifts
+            the rear foot off once xi is liftoff_offset past the front ankle,
+            ``NmpcController.lifts_off``). Dynamic needs the physical contact model: the
+            feet's cones are what keeps the robot up there.
         fixed_w22_com_x: fixed mode's constant w22 is eq. 8's value at this CoM position
             ahead of the stance ankle [m] (choice C16; default the toe, F_L: as urgent
             throughout V = 2 as adaptive mode is at the edge of the support; 0 gives h e,
@@ -66,7 +83,8 @@ class NmpcConfig:
             horizon), so that eq. 8's urgency to provide a new support acts before the pass
             too (deviation D7, default 1; the paper's 0: V = 1 has no term for it). Fixed
             mode has no urgency (its w22 is constant): no term there.
-        weight_h [-], weight_s [m]: eq. 8's h and s.
+        weight_h [-], weight_s [m]: eq. 8's h and s; h unset (None) is the balance mode's,
+            ``WEIGHT_H[balance]`` (``eq8_h``): the paper's 500 in static balance, 50 in dynamic (D8).
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
         swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).
         constraint_penalty: weight of the L1 penalty on softened state constraints.
@@ -74,6 +92,8 @@ class NmpcConfig:
             (choice C17: between the 20 ms prediction samples and through prediction error
             the plant's foot rises above the predicted bound).
         torso_backoff: likewise for the torso angle [rad].
+        hip_backoff: likewise, the predicted hip height is held this far inside
+            [hip_min, hip_max] at both ends [m] (choice C17).
         rear_force_min: least normal force on every foot in contact [N] (deviation D2:
             the paper has no such constraint; without it the feet pull on the ground).
         stance_force_min: least normal force on the stance foot (SSP) / front foot (DSP)
@@ -153,6 +173,7 @@ class NmpcConfig:
     substeps: int = 2
     desired_speed: float = 0.3
     mode: str = "adaptive"
+    balance: str = "static"
     fixed_step_length: float = 0.24
     fixed_w22_com_x: float = FOOT_LENGTH
     max_step_length: float = 0.42
@@ -165,7 +186,7 @@ class NmpcConfig:
     w12: float = 0.001
     w32: float = 100.0
     reach_weight: float = 1.0
-    weight_h: float = 500.0
+    weight_h: float | None = None
     weight_s: float = 0.05
     torso_limit: float = math.radians(3.0)
     knee_min: float = 0.1
@@ -195,6 +216,7 @@ class NmpcConfig:
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
     torso_backoff: float = math.radians(0.3)
+    hip_backoff: float = 0.001
     kernel: str = "auto"
     post_touchdown_move: bool = True
     post_touchdown_torque_limit: bool = True
@@ -205,7 +227,10 @@ class NmpcConfig:
     edge_tilt: float = 0.15
 
     def __post_init__(self) -> None:
-        for name in ("dt", "weight_h", "weight_s", "swing_height_max",
+        require(self.balance in BALANCE_MODES, f"balance must be 'static' or 'dynamic', got {self.balance!r}")
+        require(self.weight_h is None or (is_finite_number(self.weight_h) and self.weight_h > 0),
+                f"weight_h must be a finite number > 0 (or unset: the balance mode's), got {self.weight_h!r}")
+        for name in ("dt", "weight_s", "swing_height_max",
                      "torque_limit", "constraint_penalty", "fixed_step_length", "torso_limit",
                      "max_step_length"):
             value = getattr(self, name)
@@ -230,6 +255,8 @@ class NmpcConfig:
         require(math.isfinite(self.torso_backoff) and 0 <= self.torso_backoff < self.torso_limit,
              f"torso_backoff must be in [0, torso_limit) rad, got {self.torso_backoff}")
         require(0 < self.hip_min < self.hip_max, f"need 0 < hip_min < hip_max, got {self.hip_min}, {self.hip_max}")
+        require(is_finite_number(self.hip_backoff) and 0 <= 2 * self.hip_backoff < self.hip_max - self.hip_min,
+                f"hip_backoff must be in [0, (hip_max - hip_min) / 2) m, got {self.hip_backoff!r}")
         require(is_finite_number(self.fixed_w22_com_x) and self.fixed_w22_com_x >= 0,
                 f"fixed_w22_com_x must be a finite number >= 0 m, got {self.fixed_w22_com_x!r}")
         require(is_finite_number(self.rear_force_min) and self.rear_force_min >= 0,
@@ -268,7 +295,8 @@ class NmpcConfig:
     def check_against(self, plant: PlantConfig) -> None:
         """Raise a ConfigError if a margin does not fit the plant's foot or ground: the
         friction margin below its mu, the CoP margin below half its sole, fixed mode's CoM
-        position on its sole."""
+        position on its sole, dynamic balance on pinned ankles (the ideal contact model ends a
+        run whose CoM leaves the support area: the paper's rule, which dynamic balance drops)."""
         require(self.friction_margin < plant.friction_coefficient,
                 f"friction_margin must be in [0, {plant.friction_coefficient}) (the plant's friction_coefficient), "
                 f"got {self.friction_margin!r}")
@@ -278,6 +306,8 @@ class NmpcConfig:
         require(self.fixed_w22_com_x <= plant.foot_length,
                 f"fixed_w22_com_x must be in [0, {plant.foot_length}] m (the plant's foot_length), "
                 f"got {self.fixed_w22_com_x!r}")
+        require(self.balance == "static" or plant.contact == "physical",
+                f"balance 'dynamic' needs contact 'physical' (the plant's), got contact {plant.contact!r}")
 
     @property
     def n_u(self) -> int:
@@ -296,18 +326,30 @@ class NmpcConfig:
 
     def w22(self, com_x: float, foot_length: float = FOOT_LENGTH) -> float:
         """Eq. (8) as printed: h exp((F_L + s) / (F_L + s - x_CoM)), x_CoM from the stance
-        ankle [m] (h e at x_CoM = 0), F_L = foot_length [m] (the plant's,
+        ankle [m] (h e at x_CoM = 0; dynamic balance passes the capture point), F_L = foot_length [m] (the plant's,
         ``PlantConfig.foot_length``). Fixed mode: the constant eq. (8) at fixed_w22_com_x."""
         if self.mode == "fixed":
             com_x = self.fixed_w22_com_x
         denominator = max(foot_length + self.weight_s - com_x, 1e-3)
-        return self.weight_h * math.exp(min((foot_length + self.weight_s) / denominator, 50.0))
+        return self.eq8_h * math.exp(min((foot_length + self.weight_s) / denominator, 50.0))
+
+    @property
+    def eq8_h(self) -> float:
+        """Eq. 8's h [-] the controller uses: ``weight_h``, or the balance mode's if unset."""
+        return WEIGHT_H[self.balance] if self.weight_h is None else self.weight_h
 
 
 #: Rows of the output vector evaluated at every predicted state.
 OUTPUTS = ("com_x", "com_vx", "hip_z", "tip_x", "tip_z", "tip_vx", "tip_vz", "torso", "knee1", "knee2", "hip_x",
-           "tip_ground_z", "tip_rise", "tip_cap_z")
+           "tip_ground_z", "tip_rise", "tip_cap_z", "capture_x")
 O = {name: k for k, name in enumerate(OUTPUTS)}
+
+
+def capture_point(com_x, com_height, com_speed):
+    """The capture point xi = x + xd / omega, omega = sqrt(g / z) [1/s] (the linear inverted
+    pendulum's, at the CoM's height z above the stance ankle [m]): where the CoP must be for
+    the CoM at x [m], moving at xd [m/s], to come to rest over it."""
+    return com_x + com_speed * np.sqrt(com_height / GRAVITY)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -395,7 +437,9 @@ class HorizonProblem:
         kin = self.biped.kinematics(state.q, state.v)
         self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
         self.measured_com_x = float(kin.com[0])
-        self.w22 = self.config.w22(self.measured_com_x, self.plant.foot_length)
+        self.measured_capture_x = float(capture_point(kin.com[0], kin.com[1], kin.com_velocity[0]))
+        balance_x = self.measured_capture_x if self.config.balance == "dynamic" else self.measured_com_x
+        self.w22 = self.config.w22(balance_x, self.plant.foot_length)
         # the swing ankle's reach: the step limit, ending before an edge's landing zone it
         # could not get past (``Terrain.reachable_step``)
         cfg = self.config
@@ -429,7 +473,8 @@ class HorizonProblem:
         """Output vectors (OUTPUTS) at N states q, v (N, 5), and their Jacobians w.r.t. q and
         v (N, 14, 5) each (closed-form chain kinematics, vectorised over the states), tip_z,
         tip_ground_z, tip_cap_z and hip_z from the stance ankle, tip_rise the world vertical speed
-        (``evaluate`` makes them heights above the ground and the rate of the swing ankle's)."""
+        (``evaluate`` makes them heights above the ground and the rate of the swing ankle's),
+        capture_x the capture point (``capture_point``) from the stance ankle."""
         chain = self.predictor.chain
         points = chain.evaluate(q, v, None, derivatives)
         com, hip, tip = chain.index("com"), chain.index("hip"), chain.index("swing_ankle")
@@ -439,7 +484,9 @@ class HorizonProblem:
                              points.velocity[:, tip, 0], points.velocity[:, tip, 1],
                              theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3],
                              points.position[:, hip, 0], points.position[:, tip, 1], points.velocity[:, tip, 1],
-                             points.position[:, tip, 1]))
+                             points.position[:, tip, 1],
+                             capture_point(points.position[:, com, 0], points.position[:, com, 1],
+                                           points.velocity[:, com, 0])))
         if not derivatives:
             return Y, None, None
         n = q.shape[0]
@@ -456,6 +503,12 @@ class HorizonProblem:
         dq[:, 11] = points.position_dq[:, tip, 1]
         dq[:, 12], dv[:, 12] = points.velocity_dq[:, tip, 1], points.velocity_dv[:, tip, 1]
         dq[:, 13] = points.position_dq[:, tip, 1]
+        # xi = x + xd sqrt(z / g): d xi = dx + sqrt(z / g) d xd + xd / (2 sqrt(z g)) dz
+        z, speed = points.position[:, com, 1], points.velocity[:, com, 0]
+        root = np.sqrt(z / GRAVITY)[:, None]
+        dq[:, 14] = (dq[:, 0] + root * dq[:, 1]
+                     + (speed / (2 * np.sqrt(z * GRAVITY)))[:, None] * points.position_dq[:, com, 1])
+        dv[:, 14] = root * dv[:, 1]
         return Y, dq, dv
 
     def evaluate(self, U: np.ndarray, derivatives: bool = True) -> Evaluation:
@@ -659,9 +712,10 @@ class HorizonProblem:
         speed_jac = dY[:, O["com_vx"]] if d else None
         w1_ssp, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
         w1 = cfg.w1_dsp if self.state.phase == Phase.DSP else w1_ssp
-        position_error = Y[dsp, O["com_x"]] - self.plant.liftoff_offset
+        balance = O["capture_x"] if cfg.balance == "dynamic" else O["com_x"]  # where lift-off comes
+        position_error = Y[dsp, balance] - self.plant.liftoff_offset
         abs_residual = np.concatenate((position_error, speed_error))
-        abs_jac = np.vstack((dY[dsp, O["com_x"]], speed_jac)) if d else None
+        abs_jac = np.vstack((dY[dsp, balance], speed_jac)) if d else None
         abs_weight = np.concatenate((np.full(dsp.sum(), cfg.w2_dsp), np.where(dsp, cfg.w3_dsp, w3)))
         abs_smoothing = np.concatenate((np.full(dsp.sum(), cfg.position_smoothing),
                                         np.full(Y.shape[0], cfg.speed_smoothing)))
@@ -680,6 +734,22 @@ class HorizonProblem:
         return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight, abs_smoothing,
                           constraint, constraint_jac, Y, push_rows)
 
+    def _balance_rows(self, Y, dY, phase, lower, upper):
+        """Static balance (constraint 4): the CoM over the support area, x_CoM <= F_L and, in
+        DSP, x_CoM >= the rear ankle, in SSP x_CoM >= 0 (the stance ankle). Dynamic (D8): the
+        capture point between the same back end and the reach of the next step,
+        max_step_length + F_L ahead of the stance (front) ankle: a CoP in the soles that
+        keeps the robot up exists (the contact rows hold it there) and a step can catch it."""
+        name = "capture_x" if self.config.balance == "dynamic" else "com_x"
+        front = self.plant.foot_length + (self.config.max_step_length if name == "capture_x" else 0.0)
+        rows = [upper(name, front)]
+        if phase == Phase.DSP:  # ahead of the rear ankle
+            rows.append((Y[:, O["tip_x"]] - Y[:, O[name]],
+                         (dY[:, O["tip_x"]] - dY[:, O[name]]) if dY is not None else None))
+        else:
+            rows.append(lower(name, 0.0))
+        return rows
+
     def _constraint_rows(self, Y, dY, phase):
         """List of (values, jacobian) blocks, each block one constraint over the samples
         Y (outputs) predicted in ``phase``."""
@@ -697,13 +767,11 @@ class HorizonProblem:
                 lower("knee1", cfg.knee_min), upper("knee1", cfg.knee_max),
                 lower("knee2", cfg.knee_min), upper("knee2", cfg.knee_max),
                 lower("com_vx", 0.0),
-                lower("hip_z", cfg.hip_min), upper("hip_z", cfg.hip_max),
-                upper("com_x", self.plant.foot_length)]
-        if phase == Phase.DSP:  # CoM ahead of the rear ankle
-            rows.append((Y[:, O["tip_x"]] - Y[:, O["com_x"]],
-                         (dY[:, O["tip_x"]] - dY[:, O["com_x"]]) if d else None))
+                lower("hip_z", cfg.hip_min + cfg.hip_backoff), upper("hip_z", cfg.hip_max - cfg.hip_backoff)]
+        rows += self._balance_rows(Y, dY, phase, lower, upper)
+        if phase == Phase.DSP:
             return rows
-        rows += [lower("com_x", 0.0), lower("tip_z", 0.0),
+        rows += [lower("tip_z", 0.0),
                  upper("tip_cap_z", cfg.swing_height_max - cfg.swing_height_backoff),
                  upper("tip_x", self.step_limit)]
         # Constraint 6: 2 xd_CoM sin(pi/2 y_e / h_m) <= xd_e.

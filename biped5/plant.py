@@ -179,6 +179,10 @@ class PlantConfig:
             require(is_finite_number(value) and value >= 0, f"baumgarte.{name} must be a finite number >= 0 [1/s], got {value!r}")
 
 
+#: ``(t, state) -> torques`` [N m]. A controller with ``decides_liftoff`` true also decides
+#: the lift-off: the plant asks its ``lifts_off(state) -> bool`` in double support at each
+#: control instant, in place of SPEC's rule x_CoM >= x_b + dx (a rear foot that would pull
+#: lifts off in either case).
 Controller = Callable[[float, PlantState], np.ndarray]
 
 
@@ -230,6 +234,7 @@ class Plant:
         self.config = config
         self.terrain = config.terrain
         self._floating: contact.FloatingBiped | None = None
+        self._controller_lifts_off = False  # set by ``simulate`` from its controller
 
     @property
     def physical(self) -> bool:
@@ -287,7 +292,10 @@ class Plant:
     # ------------------------------------------------------------------- events
     def event_value(self, state: PlantState, q, v) -> float:
         """Sign change marks the phase's event: SSP impact (-tip height above the ground
-        while the tip is ahead and descending), DSP lift-off (x_CoM - x_b - dx)."""
+        while the tip is ahead and descending), DSP lift-off (x_CoM - x_b - dx; -1 when the
+        controller decides the lift-off)."""
+        if state.phase == Phase.DSP and self._controller_lifts_off:
+            return -1.0
         kin = self.biped.kinematics(q, v)
         if state.phase == Phase.SSP:
             clearance = self.terrain.clearance(state.stance_ankle_x, *kin.swing_ankle)[0]
@@ -437,6 +445,7 @@ class Plant:
         t0 = state.t
         t_end = t0 + n_steps * h
         push_edges = sorted({p.start for p in pushes} | {p.end for p in pushes})
+        self._controller_lifts_off = bool(getattr(controller, "decides_liftoff", False))
         for p in pushes:
             if p.start >= state.t:
                 recorder.event(p.start, "push_start")
@@ -450,6 +459,9 @@ class Plant:
             # belongs to the old phase (and, after an impact, to the old leg labels), so
             # the controller is asked again at once.
             if step_index % steps_per_control == 0 or event_happened:
+                if state.phase == Phase.DSP and self._controller_lifts_off and controller.lifts_off(state):
+                    recorder.event(state.t, "liftoff")
+                    state = dataclasses.replace(state, phase=Phase.SSP, rear_anchor=None)
                 tau = _ask(controller, state)
             disturbance = sum((p.generalized_force(state.t, self.biped, state.q) for p in pushes), np.zeros(5))
             external = sum((p.force_at(state.t) for p in pushes), np.zeros(2))  # the body pushes' net force

@@ -47,6 +47,7 @@ class SolveStatus(enum.IntEnum):
     CONVERGED = 0  # a stopping test met
     ITERATION_CAP = 1  # max_iterations reached; the last iterate is used
     FAILED = 2  # no usable plan: the controller applies its shifted previous plan
+    STOPPED = 3  # a QP failed after an accepted step: the last accepted iterate is used
 
 
 TORQUE_SCALE = 100.0  # [N m]: QP torque unit
@@ -366,16 +367,18 @@ class SqpSolver:
         iterations = 0
         full_steps_taken = s.full_step_derivatives
         for iterations in range(1, s.max_iterations + 1):
+            # a QP that fails ends the solve: with no plan (FAILED) on the first iteration, at
+            # the last accepted iterate, which the line search found better than the guess, after
+            failed = SolveStatus.FAILED if iterations == 1 else SolveStatus.STOPPED
             try:
                 dU, decrease, solution = self.qp_step(ev)
             except SolverError as error:
-                return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations, str(error), evaluations)
+                return self._report(ev, failed, iterations, start, qp_iterations, str(error), evaluations)
             if self.on_qp is not None:
                 self.on_qp(self.last_qp, solution)
             qp_iterations += solution.iterations
             if not solution.solved and not (np.all(np.isfinite(dU)) and decrease > 0):
-                return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations, f"QP {solution.status}",
-                                    evaluations)
+                return self._report(ev, failed, iterations, start, qp_iterations, f"QP {solution.status}", evaluations)
             # An elastic QP stopped at its iteration cap still gives a finite step that lowers
             # the merit model: take it (the line search checks it) rather than drop the
             # solve; a single dropped solve at a lift-off can let the swing foot sink.
@@ -402,7 +405,7 @@ class SqpSolver:
                 if finite and (trial_phi <= phi - s.armijo * alpha * decrease or alpha < 1e-3):
                     break
                 if alpha < 1e-3:  # no finite point along the step: keep the current iterate
-                    return self._report(ev, SolveStatus.FAILED, iterations, start, qp_iterations,
+                    return self._report(ev, failed, iterations, start, qp_iterations,
                                         "non-finite evaluation in the line search", evaluations)
                 alpha *= 0.5
             U, phi = trial.U, trial_phi

@@ -144,7 +144,7 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
     (a run that ended on a non-finite state logs one; it counts as not held). The torso angle
     [rad] and the knee flexions [rad] (constraint 1), the CoM's forward speed [m/s] (2), the
     hip's height above the stance ankle, which is on the ground [m] (3), the CoM's margin inside
-    the support area [m] (4), the swing ankle's clearance above the ground under it in SSP [m]
+    the support area [m] (4; in dynamic balance no bound, its range reported), the swing ankle's clearance above the ground under it in SSP [m]
     (5), the joint torques [N m] (8). On terrain the hip's height is measured from the ground's
     mean under it (``[nmpc] hip_ground_window``) and the swing ankle's from the highest ground
     under its sole (the ground under the ankle, the tops of the edges under the sole) for the
@@ -169,7 +169,9 @@ def _spec_limits(log: WalkLog, theta: np.ndarray) -> dict[str, dict[str, Any]]:
                  (_nmpc_setting(log, "knee_min"), _nmpc_setting(log, "knee_max"))),
         "com_speed": (a["com_velocity"][:, 0], (0.0, None)),
         "hip_height": (hip_height, (_nmpc_setting(log, "hip_min"), _nmpc_setting(log, "hip_max"))),
-        "com_support_margin": (a["support_margin"], (0.0, None)),
+        # constraint 4, which dynamic balance replaces (D8): there the margin is reported, unbounded
+        "com_support_margin": (a["support_margin"], (0.0 if log.setting("nmpc", "balance", "static") == "static"
+                                                      else None, None)),
         "swing_height": ((clear, capped), (0.0, _nmpc_setting(log, "swing_height_max"))),
         "torque": (a["torque"].ravel(), (-torque, torque)),
     }

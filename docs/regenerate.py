@@ -113,6 +113,15 @@ HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p 
     "control_5": ("--control-horizon", "5")}
 #: body pushes at the torso's CoM for 0.2 s from 1.46 s: +-30 N s and +60 N s
 BODY_PUSH_JOBS = {"body_push_30": "150", "body_push_back_30": "-150", "body_push_60": "300"}
+#: D8, dynamic balance (an option): issue 29's 16 s walk, eq. 8's h at the static default,
+#: other speeds, and torso pushes of +30 N s and -15 N s (0.2 s) at 1.46 s
+DYNAMIC = ("--balance", "dynamic")
+DYNAMIC_JOBS = {"dynamic": ("--duration", "16", *DYNAMIC),
+                "dynamic_h500": ("--duration", "10", "--config", "docs/variants/dynamic_h500.toml"),
+                "dynamic_0.2": ("--duration", "10", "--speed", "0.2", *DYNAMIC),
+                "dynamic_0.4": ("--duration", "10", "--speed", "0.4", *DYNAMIC),
+                "dynamic_body_push_30": ("--duration", "10", "--push-force", "150", *DYNAMIC),
+                "dynamic_body_push_back_15": ("--duration", "10", "--push-force", "-75", *DYNAMIC)}
 #: issue 30's terrains, each walked 10 s: label, spec
 TERRAIN_JOBS = {"terrain_slope_up": ("slope 5 deg up from x = 0.6 m", "slope:5@0.6"),
                 "terrain_slope_down": ("slope 5 deg down from x = 0.6 m", "slope:-5@0.6"),
@@ -139,6 +148,7 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
     *(_walk(name, "--duration", "10", "--push-force", force) for name, force in BODY_PUSH_JOBS.items()),
+    *(_walk(name, *options) for name, options in DYNAMIC_JOBS.items()),
     *(_walk(name, "--duration", "10", "--terrain", spec) for name, (_, spec) in TERRAIN_JOBS.items()
       if name != "terrain_stairs"),
     Job("terrain_stairs", (("biped5", "walk", "--quiet", "--duration", "10", "--terrain", TERRAIN_JOBS["terrain_stairs"][1],
@@ -179,6 +189,9 @@ JOBS = (
     Job("sweep_force", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--magnitudes=-400,-200,200,400,600",
                          "--out", "{work}/sweep_force",
                          "--json", "{json}", "--png", str(FIGURES / "push_envelope_force.png")),), alone=True),
+    Job("sweep_force_dynamic", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--balance", "dynamic",
+                                 "--magnitudes=-200,-75,150,300", "--out", "{work}/sweep_force_dynamic", "--json", "{json}",
+                                 "--png", str(FIGURES / "push_envelope_force_dynamic.png")),), alone=True),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
     Job("solve_classes", (("python", "benchmarks/solve_classes.py", "--duration", "4", "--json", "{json}"),),
@@ -542,7 +555,7 @@ def render_runs(jobs: dict) -> str:
     groups = [
         ("Speed commands (adaptive, 10 s; default 0.3 m/s)", ("figures", *SPEED_JOBS)),
         (f"Fixed step, the baseline (L_fix {nmpc.fixed_step_length:g} m, 10 s)", ("walk_fixed", *FIXED_SPEED_JOBS)),
-        (f"Eq. 8's h, the paper's step-length knob (default {nmpc.weight_h:g}, 10 s)", ("figures", *EQ8_H_JOBS)),
+        (f"Eq. 8's h, the paper's step-length knob (default {nmpc.eq8_h:g}, 10 s)", ("figures", *EQ8_H_JOBS)),
         (f"Euler substeps of the prediction per 20 ms (C8, default {nmpc.substeps}, 10 s)", ("figures", *SUBSTEP_JOBS)),
         ("D7 off, the paper's V = 1 cost (`reach_weight = 0`; default 1; 10 s)", tuple(REACH_JOBS)),
         (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m; 10 s)",
@@ -550,6 +563,8 @@ def render_runs(jobs: dict) -> str:
         (f"Horizons (default n_p = {nmpc.n_p}, n_c = {nmpc.n_c}; the paper's n_p = 5, n_c = 3 first; 10 s)",
          ("ablation_D4", *HORIZON_JOBS)),
         ("Pushes on joint 1 (0.2 s long)", ("push_100", "push_back_100", "push_adaptive", "push_fixed")),
+        (f"Dynamic balance (D8, `--balance dynamic`; eq. 8's h {NmpcConfig(balance='dynamic').eq8_h:g} there, "
+         "the static default 500 second; torso pushes for 0.2 s at 1.46 s last)", tuple(DYNAMIC_JOBS)),
     ]
     lines = []
     for title, names in groups:
@@ -573,6 +588,9 @@ SUMMARY_ROWS = (
     ("the paper's 400 N m push, fixed step", "push_fixed"),
     ("body push 30 N s forward at the torso", "body_push_30"),
     ("body push 30 N s backward at the torso", "body_push_back_30"),
+    ("dynamic balance (`--balance dynamic`), 16 s", "dynamic"),
+    ("dynamic balance, body push 30 N s forward", "dynamic_body_push_30"),
+    ("dynamic balance, body push 15 N s backward", "dynamic_body_push_back_15"),
     ("60 s walk", "long_walk"),
     *((f"{TERRAIN_JOBS[name][0]}, 10 s", name) for name in TERRAIN_README),
 )
@@ -588,12 +606,14 @@ def render_summary(jobs: dict) -> str:
         lines.append(f"| {label} | `{_walk_command(jobs[name]['command'])}` | {shown} | {s['mean_speed']:.3f} | "
                      f"{_exceeded(s)} | {falls} |")
     sweep, force, walk = jobs["sweep"], jobs["sweep_force"], jobs["walk"]["result"]
+    dynamic = jobs["sweep_force_dynamic"]
 
     def survived(job):
         return ", ".join(f"{m} {c['survived']} of {sum(c.values())}" for m, c in job["result"]["counts"].items())
 
     lines += ["", f"Push envelope (`{sweep['command']}`): survived {survived(sweep)} pushes;",
-              f"in body pushes (`{force['command']}`) {survived(force)}.",
+              f"in body pushes (`{force['command']}`) {survived(force)};",
+              f"in dynamic balance (`{dynamic['command']}`) {survived(dynamic)}.",
               f"NMPC time per control step of the 20 s walk: median {walk['nmpc_ms']['median']:.1f} ms, "
               f"p99 {walk['nmpc_ms']['p99']:.0f} ms; {walk['violated_solves']} of {walk['nmpc_solves']} solves end "
               f"with a row violated, {walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
@@ -722,6 +742,28 @@ def capture_bound(walk: dict) -> dict:
     return {"mass": biped.total_mass, "com_height": z, "omega": w, "step": step, "swing": swing, "bound": bound}
 
 
+def _share_of_bound(force: dict, bound: dict) -> str:
+    """Each mode's largest survived body-push impulse as a share of J_max ("adaptive 56%, ...")."""
+    def largest(entry):
+        return max(abs(entry["positive"] or 0), abs(entry["negative"] or 0))
+
+    return ", ".join(f"{mode} {max(map(largest, slots.values())) / bound['bound']:.0%}"
+                     for mode, slots in force["max_survivable_impulse"].items())
+
+
+def _dynamic_envelope(job: dict) -> list[str]:
+    """docs/robustness.md: the body-push envelope in dynamic balance (D8)."""
+    from biped5.studies.push_sweep import sweep_markdown
+
+    force = job["result"]
+    impulses = ", ".join(f"{t * force['push_duration']:+g}" for t in force["magnitudes"])
+    return [f"**Body-push envelope in dynamic balance** (`{job['command']}`, {job['wall_s']:.0f} s wall; D8): "
+            f"the onsets over each mode's own dynamic gait, forces {', '.join(f'{t:+g}' for t in force['magnitudes'])} N "
+            f"(impulses {impulses} N s).", "",
+            "![body-push envelope, dynamic balance](figures/push_envelope_force_dynamic.png)", "",
+            sweep_markdown(force).rstrip("\n"), ""]
+
+
 def render_robustness(jobs: dict) -> str:
     from biped5.studies.mismatch import mismatch_markdown
     from biped5.studies.push_sweep import sweep_markdown
@@ -748,16 +790,14 @@ def render_robustness(jobs: dict) -> str:
         f"{impulses} N s).", "",
         "![body-push envelope](figures/push_envelope_force.png)", "",
         sweep_markdown(force).rstrip("\n"), "",
+        *_dynamic_envelope(jobs["sweep_force_dynamic"]),
         f"**The bound beside the envelope**: one step recovers at most J_max = m w (l e^(-w dt_s) + r), "
         f"w = sqrt(g / z) (capturability of the linear inverted pendulum with a finite foot). For this robot "
         f"(m = {bound['mass']:.2f} kg, z = {bound['com_height']:.3f} m in the initial posture, w = {bound['omega']:.2f} 1/s) "
         f"with the 20 s default walk's longest step l = {bound['step']:.3f} m and shortest single support "
         f"dt_s = {bound['swing']:.3f} s, and the sole r = 0.15 m: J_max = {bound['bound']:.0f} N s. The body-push "
-        f"envelope's largest survived impulse is " + ", ".join(
-            f"{m} {max(abs(v['positive'] or 0), abs(v['negative'] or 0)) / bound['bound']:.0%}"
-            for m, v in ((m, max(slots.values(), key=lambda e: max(abs(e['positive'] or 0), abs(e['negative'] or 0))))
-                         for m, slots in force["max_survivable_impulse"].items()))
-        + " of it.", "",
+        f"envelope's largest survived impulse is {_share_of_bound(force, bound)} of it; in dynamic balance "
+        f"{_share_of_bound(jobs['sweep_force_dynamic']['result'], bound)}.", "",
         f"**Long walk** (`{jobs['long_walk']['command']}`, {jobs['long_walk']['wall_s']:.0f} s wall): "
         + (_outcome(longw) if longw["fell"] else "**no fall**")
         + f", {longw['n_steps']} steps of {_f(L['mean'], '.4f')} +- {_f(L['std'], '.4f')} m "
@@ -832,7 +872,8 @@ SETTINGS = {
     "nmpc.w12": "eq. 7, V = 2 (swing ankle passed), torque weight [1/(N m)^2]; w22 is eq. 8",
     "nmpc.w32": "eq. 7, V = 2, CoM speed weight [s/m]",
     "nmpc.reach_weight": "D7: in V = 1, this times w22 on the swing ankle's distance behind the stance ankle [-]; 0: off (the paper's)",
-    "nmpc.weight_h": "eq. 8's h [-]",
+    "nmpc.weight_h": "eq. 8's h [-]; unset: the balance mode's (500 static, 50 dynamic: D8)",
+    "nmpc.balance": "`\"static\"` (constraint 4: the CoM over the support area) or `\"dynamic\"` (the capture point within reach of a step, lift-off by the controller: D8; physical contact only)",
     "nmpc.weight_s": "eq. 8's s [m]",
     "nmpc.torso_limit": "torso angle bound [rad] (SPEC constraint 1: 3 deg)",
     "nmpc.knee_min": "least knee flexion [rad] (constraint 1)",
@@ -862,6 +903,7 @@ SETTINGS = {
     "nmpc.speed_smoothing": "eps of the smoothed speed |.| of eqs. 6-7 [m/s] (C20)",
     "nmpc.swing_height_backoff": "the predicted swing height is held this far below h_m [m] (C17)",
     "nmpc.torso_backoff": "the predicted torso angle is held this far inside its bound [rad]",
+    "nmpc.hip_backoff": "the predicted hip height is held this far inside [`hip_min`, `hip_max`] [m] (C17)",
     "nmpc.kernel": "`\"compiled\"` (C++ substep loop, C36) or `\"python\"` (its reference)",
     "nmpc.post_touchdown_move": "after a predicted touchdown the torques get five decision variables of their own (C37)",
     "nmpc.post_touchdown_torque_limit": "rows hold the post-touchdown knee and hip torques within `torque_limit` (C37)",
@@ -996,7 +1038,7 @@ SUMMARY_KEYS = {
     "dsp_constraint_error_max": "largest |Phi| of the rear-foot constraint in double support [m]",
     "nmpc_ms": "NMPC wall time per control step: `median`, `p95`, `p99`, `max` [ms]",
     "nmpc_solves": "control steps solved",
-    "nmpc_status_counts": "solves by status: `converged`, `iteration_cap`, `failed`",
+    "nmpc_status_counts": "solves by status: `converged`, `iteration_cap`, `failed` (the shifted previous plan applied), `stopped` (a QP failed after an accepted step: the last accepted iterate applied)",
     "qp_failures": "failed solves (the shifted previous plan was applied)",
     "max_constraint_violation": "largest constraint violation of an applied plan (in the rows' units)",
     "violated_solves": "solves whose applied plan breaks a constraint row by more than 1e-6 (in the row's unit)",

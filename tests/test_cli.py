@@ -158,7 +158,9 @@ def test_biped5_config_prints_the_effective_config(capsys):
     data = tomllib.loads(capsys.readouterr().out)
     assert data["nmpc"]["desired_speed"] == 0.25 and data["nmpc"]["n_p"] == 2 and data["nmpc"]["n_c"] == 2
     assert data["plant"]["friction_coefficient"] == 0.5 and "friction_coefficient" not in data["nmpc"]
-    assert set(data["nmpc"]) == {f.name for f in dataclasses.fields(NmpcConfig)}
+    unset = {f.name for f in dataclasses.fields(NmpcConfig) if getattr(NmpcConfig(), f.name) is None}
+    assert unset == {"weight_h"}  # (written as a comment: the balance mode's h)
+    assert set(data["nmpc"]) == {f.name for f in dataclasses.fields(NmpcConfig)} - unset
 
 
 def test_a_relative_urdf_in_a_toml_is_taken_from_the_toml_folder(tmp_path, monkeypatch):

@@ -248,6 +248,38 @@ def test_liftoff_when_com_reaches_front_foot(biped, dx):
     assert log.rear_force[first, 1] == 0 and log.constraint_error[first] == 0
 
 
+class LiftingWhenTold:
+    """The PD controller of these tests, deciding the lift-off itself: at its first control
+    instant at or after ``lift_time`` [s] (a controller with ``decides_liftoff``)."""
+
+    decides_liftoff = True
+
+    def __init__(self, controller, lift_time: float) -> None:
+        self.controller, self.lift_time, self.asked = controller, lift_time, []
+
+    def __call__(self, t, state):
+        return self.controller(t, state)
+
+    def lifts_off(self, state) -> bool:
+        self.asked.append(state.t)
+        return state.t >= self.lift_time - 1e-12
+
+
+def test_a_controller_that_decides_the_liftoff_lifts_the_rear_foot_when_it_says(biped):
+    """With ``decides_liftoff`` the CoM rule is off (the CoM passes x_b + dx in double
+    support) and the rear foot lifts off at the control instant the controller says so."""
+    def reference(t):
+        return bm.double_support_posture(-0.08 + 0.2 * min(t / 0.6, 1.0), 0.70, 0.3)
+
+    controller = LiftingWhenTold(pd_controller(biped, reference), lift_time=0.6)
+    result, log = run(biped, dsp_state(biped, reference(0.0)), 1.0, controller, contact="ideal")
+    assert log.events("liftoff") == pytest.approx([0.6], abs=1e-12)
+    dsp = log.t < 0.6
+    assert np.all(log.phase[dsp] == Phase.DSP) and np.all(log.phase[~dsp] == Phase.SSP)
+    assert log.com[dsp, 0].max() > PlantConfig().liftoff_offset + 0.02  # well past SPEC's rule
+    assert controller.asked == pytest.approx(np.arange(0.0, 0.61, 0.02), abs=1e-9)  # each DSP control instant
+
+
 def test_zero_torque_from_upright_dsp_falls(biped):
     state = dsp_state(biped, bm.double_support_posture(-0.15, 0.70, 0.3))
     result, log = run(biped, state, 3.0, contact="ideal")

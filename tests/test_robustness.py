@@ -130,23 +130,29 @@ def every(k: int):
 
 
 def assert_failures_reported(result, expected: int | None = None, message: str = "") -> int:
-    """The run went on to the end; its failed solves are counted the same way everywhere."""
+    """The run went on to the end; its failed solves (no plan: the shifted one applied) and
+    stopped ones (the last accepted iterate applied) are counted the same way everywhere.
+    Returns the number of solves a failure ended, either way."""
     log, summary, controller = result.log, result.summary, result.controller
     assert not summary["fell"], summary["fall_reason"]
     assert log.t[-1] == pytest.approx(SHORT - 1e-3)  # the whole run, no early stop
     assert np.all(np.isfinite(log.torque))
     failed = [r for r in controller.reports if r.status == SolveStatus.FAILED]
-    assert controller.failures == len(failed) >= 1
+    stopped = [r for r in controller.reports if r.status == SolveStatus.STOPPED]
+    assert controller.failures == len(failed) and len(failed) + len(stopped) >= 1
     assert summary["qp_failures"] == controller.failures
     assert summary["nmpc_status_counts"]["failed"] == controller.failures
+    assert summary["nmpc_status_counts"]["stopped"] == len(stopped)
     assert int(np.sum(log.nmpc_status == SolveStatus.FAILED)) == controller.failures
+    assert int(np.sum(log.nmpc_status == SolveStatus.STOPPED)) == len(stopped)
     assert summary["nmpc_solves"] == len(controller.reports)
     # every failure is the injected kind, or (rarely) a QP the solver could not finish
-    assert any(message in r.message for r in failed), [r.message for r in failed]
-    assert all(message in r.message or r.message.startswith("QP ") for r in failed), [r.message for r in failed]
+    ended = failed + stopped
+    assert any(message in r.message for r in ended), [r.message for r in ended]
+    assert all(message in r.message or r.message.startswith("QP ") for r in ended), [r.message for r in ended]
     if expected is not None:
-        assert controller.failures == expected
-    return controller.failures
+        assert len(ended) == expected
+    return len(ended)
 
 
 def inject_qp_faults(monkeypatch, fault):
@@ -184,9 +190,10 @@ def test_raising_qps_fall_back_and_the_cli_summary_reports_them(monkeypatch, tmp
     assert main(["walk", "--duration", str(SHORT), "--contact", "ideal", "--quiet", "--summary-json",
                  str(summary_path)]) == 0
     summary = json.loads(summary_path.read_text())
-    assert summary["qp_failures"] == len(injected) >= 1
-    assert summary["nmpc_status_counts"]["failed"] == len(injected)
-    assert f"failed solves {len(injected)}" in capsys.readouterr().out
+    ended = summary["nmpc_status_counts"]["failed"] + summary["nmpc_status_counts"]["stopped"]
+    assert ended == len(injected) >= 1  # each raise ends its solve: with no plan or at its last iterate
+    assert summary["nmpc_status_counts"]["failed"] == summary["qp_failures"]
+    assert f"failed solves {summary['qp_failures']}" in capsys.readouterr().out
 
 
 def nan_problem_jacobians(monkeypatch):
@@ -373,6 +380,10 @@ def test_cli_ctrl_c_saves_partial_outputs_in_one_line_and_exits_130(monkeypatch,
     (lambda: NmpcConfig(w32="100"), r"w32 must be finite"),
     (lambda: NmpcConfig(mode="Adaptive"), r"mode must be 'adaptive' or 'fixed', got 'Adaptive'"),
     (lambda: NmpcConfig(mode=None), r"mode must be 'adaptive' or 'fixed'"),
+    (lambda: NmpcConfig(balance="Dynamic"), r"balance must be 'static' or 'dynamic', got 'Dynamic'"),
+    (lambda: WalkConfig(nmpc=NmpcConfig(balance="dynamic"), plant=PlantConfig(contact="ideal")),
+     r"balance 'dynamic' needs contact 'physical' \(the plant's\), got contact 'ideal'"),
+    (lambda: NmpcConfig(hip_backoff=0.03), r"hip_backoff must be in \[0, \(hip_max - hip_min\) / 2\) m, got 0.03"),
     (lambda: NmpcConfig(desired_speed=0.0), r"desired_speed must be in \(0, 1\] m/s"),
     (lambda: NmpcConfig(desired_speed=1.2), r"desired_speed must be in \(0, 1\] m/s"),
     (lambda: NmpcConfig(torque_limit=-1.0), r"torque_limit must be a finite number > 0"),

@@ -51,7 +51,8 @@ def test_one_step_lands_ahead_with_limits_held(one_step):
 def test_phase_and_status_enums_keep_the_logged_ints():
     """Logs store the enums as these ints (NPZ format unchanged, old logs read the same)."""
     assert [(p.name, int(p)) for p in Phase] == [("DSP", 0), ("SSP", 1)]
-    assert [(s.name, int(s)) for s in SolveStatus] == [("CONVERGED", 0), ("ITERATION_CAP", 1), ("FAILED", 2)]
+    assert [(s.name, int(s)) for s in SolveStatus] == [("CONVERGED", 0), ("ITERATION_CAP", 1), ("FAILED", 2),
+                                                       ("STOPPED", 3)]
 
 
 @pytest.mark.slow
@@ -65,7 +66,7 @@ def test_logged_phase_and_status_are_the_enums_values(one_step):
     assert log.phase[0] == Phase.DSP
     assert np.all(log.phase[(log.t > liftoff) & (log.t < impact)] == Phase.SSP)
     counts = one_step.summary["nmpc_status_counts"]
-    assert list(counts) == ["converged", "iteration_cap", "failed"]
+    assert list(counts) == ["converged", "iteration_cap", "failed", "stopped"]
     assert counts == {s.name.lower(): sum(r.status == s for r in reports) for s in SolveStatus}
 
 
