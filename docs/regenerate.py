@@ -189,8 +189,9 @@ JOBS = (
     Job("sweep_force", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--magnitudes=-400,-200,200,400,600",
                          "--out", "{work}/sweep_force",
                          "--json", "{json}", "--png", str(FIGURES / "push_envelope_force.png")),), alone=True),
+    # adaptive only: fixed mode in dynamic balance stalls in its first double support (docs/robustness.md)
     Job("sweep_force_dynamic", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--balance", "dynamic",
-                                 "--magnitudes=-200,-75,150,300", "--out", "{work}/sweep_force_dynamic", "--json", "{json}",
+                                 "--modes", "adaptive", "--magnitudes=-200,-75,150,300", "--out", "{work}/sweep_force_dynamic", "--json", "{json}",
                                  "--png", str(FIGURES / "push_envelope_force_dynamic.png")),), alone=True),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
@@ -430,6 +431,16 @@ def _single_supports(summary: dict) -> str:
             + ", ".join(span([s["com"][k] for s in done], "m", 3) for k in ("start", "passed", "end")))
 
 
+def _force_envelope(force: dict) -> str:
+    """A body-push sweep in one cell: runs survived per mode, largest impulses survived."""
+    return ("survived: " + ", ".join(f"{m} {n['survived']} of {sum(n.values())}" for m, n in force["counts"].items())
+            + "; largest impulse survived in any slot: "
+            + ", ".join(f"{m} {min((v['negative'] or 0) for v in slots.values()):+.0f} / "
+                        f"{max((v['positive'] or 0) for v in slots.values()):+.0f} N s"
+                        for m, slots in force["max_survivable_impulse"].items())
+            + " ([robustness.md](robustness.md))")
+
+
 def render_results(jobs: dict) -> str:
     """docs/results.md: the default walk on both contact models against the paper, the
     pushes, the push envelope in one line, the 60 s walk and the NMPC time."""
@@ -446,6 +457,9 @@ def render_results(jobs: dict) -> str:
         ("undisturbed walk", "2 steps shown", f"20 s: {_outcome(walk)}", f"10 s: {_outcome(ideal)}",
          f"`{c['walk']}` (`{c['walk_ideal']}`)"),
         ("step length", "0.43 m", _steps(walk), _steps(ideal), "same"),
+        ("dynamic balance (D8), 16 s", "-", f"{_outcome(r['dynamic'])}, {_steps(r['dynamic'])}, {r['dynamic']['mean_speed']:.3f} m/s; SPEC bounds {_exceeded(r['dynamic'])} "
+         "(constraint 4 replaced by the capture point's rows)", "-",
+         f"`{c['dynamic']}`"),
         ("single support: behind (V = 1), passed (V = 2); CoM from the stance ankle at lift-off, pass, touchdown",
          "-", _single_supports(walk), _single_supports(ideal), "same (`single_supports` of the summary)"),
         ("forward speed (command 0.3 m/s)", "~0.3 m/s", f"{walk['mean_speed']:.3f} m/s", f"{ideal['mean_speed']:.3f} m/s",
@@ -481,12 +495,9 @@ def render_results(jobs: dict) -> str:
            _after_push(r[name], 1.46) + (f", {len(r[name]['step_lengths'])} steps" if not r[name]["fell"] else ""), "-",
            f"`{c[name]}`") for name in BODY_PUSH_JOBS),
         ("body-push envelope, forces at the torso's CoM x the paper grid's onsets", "-",
-         "survived: " + ", ".join(f"{m} {n['survived']} of {sum(n.values())}" for m, n in r["sweep_force"]["counts"].items())
-         + "; largest impulse survived in any slot: "
-         + ", ".join(f"{m} {min((v['negative'] or 0) for v in slots.values()):+.0f} / "
-                     f"{max((v['positive'] or 0) for v in slots.values()):+.0f} N s"
-                     for m, slots in r["sweep_force"]["max_survivable_impulse"].items())
-         + " ([robustness.md](robustness.md))", "-", f"`{c['sweep_force']}`"),
+         _force_envelope(r["sweep_force"]), "-", f"`{c['sweep_force']}`"),
+        ("the same in dynamic balance (D8)", "-", _force_envelope(r["sweep_force_dynamic"]), "-",
+         f"`{c['sweep_force_dynamic']}`"),
         ("60 s walk", "-", (_outcome(longw) if longw["fell"] else "no fall")
          + f", {longw['n_steps']} steps, {_f(steady['mean'], '.4f')} +- {_f(steady['std'], '.4f')} m (steady), "
          f"{longw['mean_speed']:.3f} m/s", "-", f"`{c['long_walk']}`"),
