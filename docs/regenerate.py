@@ -625,6 +625,7 @@ def render_summary(jobs: dict) -> str:
     lines += ["", f"Push envelope (`{sweep['command']}`): survived {survived(sweep)} pushes;",
               f"in body pushes (`{force['command']}`) {survived(force)};",
               f"in dynamic balance (`{dynamic['command']}`) {survived(dynamic)}.",
+              paper_push_trace(jobs),
               f"NMPC time per control step of the 20 s walk: median {walk['nmpc_ms']['median']:.1f} ms, "
               f"p99 {walk['nmpc_ms']['p99']:.0f} ms; {walk['violated_solves']} of {walk['nmpc_solves']} solves end "
               f"with a row violated, {walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
@@ -751,6 +752,27 @@ def capture_bound(walk: dict) -> dict:
     swing = min(ss["end"] - ss["start"] for ss in walk["single_supports"] if ss.get("end") is not None)
     bound = biped.total_mass * w * (step * math.exp(-w * swing) + FOOT_LENGTH)
     return {"mass": biped.total_mass, "com_height": z, "omega": w, "step": step, "swing": swing, "bound": bound}
+
+
+def paper_push_trace(jobs: dict) -> str:
+    """Why the paper's 400 N m push ends both modes on the ideal plant: the single support
+    after it, from its lift-off to the fall, against the 20 s walk's shortest one."""
+    shortest = min(ss["end"] - ss["start"] for ss in jobs["walk"]["result"]["single_supports"] if ss.get("end") is not None)
+    parts = []
+    for name, mode in (("push_adaptive_ideal", "adaptive"), ("push_fixed_ideal", "fixed")):
+        s = jobs[name]["result"]
+        last = s["single_supports"][-1] if s["single_supports"] else None
+        if not s["fell"] or last is None or last["end"] is not None:
+            parts.append(f"{mode} {_outcome(s)}")
+            continue
+        parts.append(f"{mode}: lift-off {last['start']:.3f} s, fall {s['fall_time']:.3f} s ({s['fall_time'] - last['start']:.3f} s, "
+                     f"the swing foot at most {1e3 * last['swing_height_max']:.0f} mm up)")
+    return "\n".join([  # (lines of at most 300 characters: the README's rule)
+        f"The paper's 400 N m push on the ideal plant, traced (`{jobs['push_adaptive_ideal']['command']}`, `--mode fixed`):",
+        "; ".join(parts) + ".",
+        f"The single support after the pushed double support ends with the CoM past the toe sooner than the 20 s walk's "
+        f"shortest single support, {shortest:.3f} s: no swing of this controller lands in time, and on pinned ankles "
+        "constraint 4 left is a fall."])
 
 
 def _share_of_bound(force: dict, bound: dict) -> str:
