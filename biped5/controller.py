@@ -71,7 +71,7 @@ class NmpcController:
         is ``liftoff_offset`` past the front ankle, so the front foot's sole can carry the
         robot (the DSP's eq. 6 drives it there)."""
         kin = self.problem.biped.kinematics(state.q, state.v)
-        return bool(capture_point(kin.com[0], kin.com[1], kin.com_velocity[0]) >= self.problem.plant.liftoff_offset)
+        return bool(capture_point(kin.com, kin.com_velocity) >= self.problem.plant.liftoff_offset)
 
     def warm_start(self) -> np.ndarray:
         return shift_plan(self.plan, self.config.n_c)

@@ -334,6 +334,12 @@ class NmpcConfig:
         return self.eq8_h * math.exp(min((foot_length + self.weight_s) / denominator, 50.0))
 
     @property
+    def balance_output(self) -> str:
+        """The output the balance rows and the DSP's eq. 6 hold: the CoM's x (static) or the
+        capture point's (dynamic)."""
+        return "capture_x" if self.balance == "dynamic" else "com_x"
+
+    @property
     def eq8_h(self) -> float:
         """Eq. 8's h [-] the controller uses: ``weight_h``, or the balance mode's if unset."""
         return WEIGHT_H[self.balance] if self.weight_h is None else self.weight_h
@@ -345,11 +351,13 @@ OUTPUTS = ("com_x", "com_vx", "hip_z", "tip_x", "tip_z", "tip_vx", "tip_vz", "to
 O = {name: k for k, name in enumerate(OUTPUTS)}
 
 
-def capture_point(com_x, com_height, com_speed):
-    """The capture point xi = x + xd / omega, omega = sqrt(g / z) [1/s] (the linear inverted
-    pendulum's, at the CoM's height z above the stance ankle [m]): where the CoP must be for
-    the CoM at x [m], moving at xd [m/s], to come to rest over it."""
-    return com_x + com_speed * np.sqrt(com_height / GRAVITY)
+def capture_point(com, com_velocity):
+    """The capture point xi = x + xd / omega [m], omega = sqrt(g / z) [1/s] (the linear
+    inverted pendulum's), of the CoM at ``com`` (..., 2) = (x, z) [m] from the stance ankle,
+    moving at ``com_velocity`` (..., 2) [m/s]: where the CoP must be for the CoM to come to
+    rest over it."""
+    com, com_velocity = np.asarray(com), np.asarray(com_velocity)
+    return com[..., 0] + com_velocity[..., 0] * np.sqrt(com[..., 1] / GRAVITY)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -436,9 +444,7 @@ class HorizonProblem:
         self.state = state
         kin = self.biped.kinematics(state.q, state.v)
         self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
-        self.measured_com_x = float(kin.com[0])
-        self.measured_capture_x = float(capture_point(kin.com[0], kin.com[1], kin.com_velocity[0]))
-        balance_x = self.measured_capture_x if self.config.balance == "dynamic" else self.measured_com_x
+        balance_x = float(capture_point(kin.com, kin.com_velocity)) if self.config.balance == "dynamic" else kin.com[0]
         self.w22 = self.config.w22(balance_x, self.plant.foot_length)
         # the swing ankle's reach: the step limit, ending before an edge's landing zone it
         # could not get past (``Terrain.reachable_step``)
@@ -485,8 +491,7 @@ class HorizonProblem:
                              theta[:, 2], theta[:, 0] - theta[:, 1], theta[:, 4] - theta[:, 3],
                              points.position[:, hip, 0], points.position[:, tip, 1], points.velocity[:, tip, 1],
                              points.position[:, tip, 1],
-                             capture_point(points.position[:, com, 0], points.position[:, com, 1],
-                                           points.velocity[:, com, 0])))
+                             capture_point(points.position[:, com], points.velocity[:, com])))
         if not derivatives:
             return Y, None, None
         n = q.shape[0]
@@ -712,7 +717,7 @@ class HorizonProblem:
         speed_jac = dY[:, O["com_vx"]] if d else None
         w1_ssp, w2, w3 = (cfg.w12, self.w22, cfg.w32) if self.swing_passed else (cfg.w11, cfg.w21, cfg.w31)
         w1 = cfg.w1_dsp if self.state.phase == Phase.DSP else w1_ssp
-        balance = O["capture_x"] if cfg.balance == "dynamic" else O["com_x"]  # where lift-off comes
+        balance = O[cfg.balance_output]  # (dynamic: the capture point) where lift-off comes
         position_error = Y[dsp, balance] - self.plant.liftoff_offset
         abs_residual = np.concatenate((position_error, speed_error))
         abs_jac = np.vstack((dY[dsp, balance], speed_jac)) if d else None
@@ -740,7 +745,7 @@ class HorizonProblem:
         capture point between the same back end and the reach of the next step,
         max_step_length + F_L ahead of the stance (front) ankle: a CoP in the soles that
         keeps the robot up exists (the contact rows hold it there) and a step can catch it."""
-        name = "capture_x" if self.config.balance == "dynamic" else "com_x"
+        name = self.config.balance_output
         front = self.plant.foot_length + (self.config.max_step_length if name == "capture_x" else 0.0)
         rows = [upper(name, front)]
         if phase == Phase.DSP:  # ahead of the rear ankle

@@ -749,15 +749,25 @@ def capture_bound(walk: dict) -> dict:
     z = float(biped.kinematics(state.q, state.v).com[1])
     w = math.sqrt(GRAVITY / z)
     step = max(walk["step_lengths"])
-    swing = min(ss["end"] - ss["start"] for ss in walk["single_supports"] if ss.get("end") is not None)
+    swing = _shortest_single_support(walk)
     bound = biped.total_mass * w * (step * math.exp(-w * swing) + FOOT_LENGTH)
     return {"mass": biped.total_mass, "com_height": z, "omega": w, "step": step, "swing": swing, "bound": bound}
+
+
+def _shortest_single_support(walk: dict) -> float:
+    """The shortest completed single support of a walk (a summary) [s]."""
+    return min(ss["end"] - ss["start"] for ss in walk["single_supports"] if ss.get("end") is not None)
+
+
+def _impulses(force: dict) -> str:
+    """A body-push sweep's impulses, force x duration [N s] ("-40, +40")."""
+    return ", ".join(f"{t * force['push_duration']:+g}" for t in force["magnitudes"])
 
 
 def paper_push_trace(jobs: dict) -> str:
     """Why the paper's 400 N m push ends both modes on the ideal plant: the single support
     after it, from its lift-off to the fall, against the 20 s walk's shortest one."""
-    shortest = min(ss["end"] - ss["start"] for ss in jobs["walk"]["result"]["single_supports"] if ss.get("end") is not None)
+    shortest = _shortest_single_support(jobs["walk"]["result"])
     parts = []
     for name, mode in (("push_adaptive_ideal", "adaptive"), ("push_fixed_ideal", "fixed")):
         s = jobs[name]["result"]
@@ -789,10 +799,9 @@ def _dynamic_envelope(job: dict) -> list[str]:
     from biped5.studies.push_sweep import sweep_markdown
 
     force = job["result"]
-    impulses = ", ".join(f"{t * force['push_duration']:+g}" for t in force["magnitudes"])
     return [f"**Body-push envelope in dynamic balance** (`{job['command']}`, {job['wall_s']:.0f} s wall; D8): "
             f"the onsets over each mode's own dynamic gait, forces {', '.join(f'{t:+g}' for t in force['magnitudes'])} N "
-            f"(impulses {impulses} N s).", "",
+            f"(impulses {_impulses(force)} N s).", "",
             "![body-push envelope, dynamic balance](figures/push_envelope_force_dynamic.png)", "",
             sweep_markdown(force).rstrip("\n"), ""]
 
@@ -802,7 +811,6 @@ def render_robustness(jobs: dict) -> str:
     from biped5.studies.push_sweep import sweep_markdown
 
     sweep, force, cycles = jobs["sweep"]["result"], jobs["sweep_force"]["result"], []
-    impulses = ", ".join(f"{t * force['push_duration']:+g}" for t in force["magnitudes"])
     bound = capture_bound(jobs["walk"]["result"])
     for mode, g in sweep["gait"].items():
         period = g["next_impact"] - g["impact"]
@@ -820,7 +828,7 @@ def render_robustness(jobs: dict) -> str:
         f"**Body-push envelope** (`{jobs['sweep_force']['command']}`, {jobs['sweep_force']['wall_s']:.0f} s wall): "
         f"the same onsets, a horizontal force at the torso's centre of mass for {force['push_duration']} s, forces "
         f"{', '.join(f'{t:+g}' for t in force['magnitudes'])} N (impulses "
-        f"{impulses} N s).", "",
+        f"{_impulses(force)} N s).", "",
         "![body-push envelope](figures/push_envelope_force.png)", "",
         sweep_markdown(force).rstrip("\n"), "",
         *_dynamic_envelope(jobs["sweep_force_dynamic"]),

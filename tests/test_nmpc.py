@@ -12,7 +12,7 @@ from biped5 import qp as qp_module
 from biped5.controller import NmpcController
 from biped5.dynamics import bias_forces
 from biped5.errors import ConfigError, SolverError
-from biped5.model import FOOT_LENGTH, double_support_posture, load_model
+from biped5.model import FOOT_LENGTH, GRAVITY, double_support_posture, load_model
 from biped5.nmpc import BALANCE_MODES, WEIGHT_H, O, HorizonProblem, NmpcConfig, capture_point
 from biped5.plant import Plant, PlantConfig, Push
 from biped5.prediction import MOTORS_AFTER_IMPACT, Predictor, torque_index
@@ -240,8 +240,9 @@ def test_dynamic_balance_holds_the_capture_point_where_constraint_4_held_the_com
                                         False, CONFIG.predict_touchdown, stance_ankle_x=states[name].stance_ankle_x)
     for i, (q, v) in enumerate(zip(rollout.q, rollout.v)):
         kin = biped.kinematics(q, v)
-        assert ev.outputs[i, O["capture_x"]] == pytest.approx(capture_point(kin.com[0], kin.com[1], kin.com_velocity[0]),
-                                                              abs=1e-12)
+        expected = kin.com[0] + kin.com_velocity[0] * math.sqrt(kin.com[1] / GRAVITY)  # x + xd / omega
+        assert ev.outputs[i, O["capture_x"]] == pytest.approx(expected, abs=1e-12)
+        assert capture_point(kin.com, kin.com_velocity) == pytest.approx(expected, abs=1e-15)
     assert np.array_equal(ev.outputs, base.outputs)
     ahead = ev.outputs[:, O["capture_x"]] - ev.outputs[:, O["com_x"]]  # xd sqrt(z / g)
     moved = ev.constraint - base.constraint
