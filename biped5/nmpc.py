@@ -33,7 +33,7 @@ MODES = ("adaptive", "fixed")
 BALANCE_MODES = ("static", "dynamic")
 #: Eq. 8's h by balance mode (``NmpcConfig.weight_h``'s default): the paper's 500 on the CoM;
 #: 50 on the capture point, which runs xd / omega (~9 cm at 0.3 m/s) ahead of the CoM, so
-#: that the step is the paper's (h = 500 there: 0.26-0.29 m steps at 0.21 m/s; docs/results.md).
+#: that the step is the paper's (h = 500 there gives shorter, slower steps: docs/results.md, D8).
 WEIGHT_H = {"static": 500.0, "dynamic": 50.0}
 
 
@@ -64,14 +64,14 @@ class NmpcConfig:
         fixed_w22_com_x: fixed mode's constant w22 is eq. 8's value at this CoM position
             ahead of the stance ankle [m] (choice C16; default the toe, F_L: as urgent
             throughout V = 2 as adaptive mode is at the edge of the support; 0 gives h e,
-            with which the undisturbed fixed walk let the CoM run 10 mm past the toe and fell).
+            with which the undisturbed fixed walk let the CoM run past the toe and fell).
         fixed_step_length: L_fix of fixed mode [m] (default: the undisturbed adaptive
             walk's step length, as SPEC asks). In fixed mode the swing ankle may not pass
             L_fix, and once past the stance ankle it keeps above the corridor
             y_e >= h_m (1 - x_e / L_fix), so it lands at L_fix.
         max_step_length: SSP, the swing ankle stays within this distance ahead of the
-            stance ankle [m] (deviation D3: beyond ~0.435 m the next DSP cannot bring
-            the CoM over the front foot within the hip-height band).
+            stance ankle [m] (deviation D3: after a longer step the next DSP cannot bring
+            the CoM over the front foot within the hip-height band; docs/model_choices.md).
         w1_dsp, w2_dsp, w3_dsp: DSP weights (eq. 6).
         w11, w21, w31: SSP weights while the swing ankle is behind the stance ankle (V=1).
             w21 < 0 rewards swing height (deviation D1, paper: 0).
@@ -687,7 +687,7 @@ class HorizonProblem:
             rows += foot(F[dsp, 2:], dF[dsp, 2:] if d else None, cfg.rear_force_min)
         ssp = ~dsp
         if ssp.any():  # the swing foot stays above the ground at every substep (the plant
-            # allows 1 mm: a foot released at ground level sits ~1e-5 m below it)
+            # allows 1 mm: a foot released at ground level sits slightly below it)
             rows.append((-rollout.swing_height[ssp] - 0.5 * GROUND_TOLERANCE,
                          -rollout.swing_height_dU[ssp] if d else None))
         return rows, robust

@@ -35,10 +35,10 @@ def _import_proxsuite():
     16 bytes (``SimdAlignedSystemAlloc::min_align`` is min(alignof(max_align_t), SIMD
     width)), while the vectorised kernels of its AVX2/AVX-512 builds split their loops at
     32/64-byte boundaries. The factor's address modulo 64, i.e. wherever malloc happens to
-    put a ~0.6 MB block (an mmap at page + 16, or a spot in the heap, which glibc picks by
+    put that block (an mmap at page + 16, or a spot in the heap, which glibc picks by
     a threshold that grows whenever a large block is freed), thus changes the rounding of
     every solve by ~1e-16; warm starts and the closed loop grow that into different torques
-    (the second ``run_walk`` in a process differed from the first by up to 300 N m). In
+    (two ``run_walk`` calls in one process differed: docs/model_choices.md, C19). In
     the portable build the vector width is 16 bytes, which every allocation meets, so
     results no longer depend on memory placement, at little cost in time for QPs of this
     size (``biped5 bench`` times them).
@@ -210,8 +210,8 @@ class QpWorkspace:
             raise SolverError(f"QP of size ({self.n}, {self.n_in}) given H {H.shape}, C {C.shape}")
         qp = self._qp
         H, g, C, l, u, l_box, u_box = (np.asarray(x, dtype=float) for x in (H, g, C, l, u, l_box, u_box))
-        # ProxQP does not check: on a NaN it runs to max_iter x max_iter_in (1.5 million
-        # inner iterations, over a minute) and returns NaN. Bounds may be +-inf, not NaN.
+        # ProxQP does not check: on a NaN it runs to max_iter x max_iter_in inner
+        # iterations and returns NaN. Bounds may be +-inf, not NaN.
         # (one sum per kind first: finite data sum to a finite number, bounds without NaN to
         # a number; only otherwise the arrays are searched, for the message)
         with np.errstate(invalid="ignore", over="ignore"):  # (inf - inf: searched below)
@@ -242,8 +242,8 @@ class QpWorkspace:
                         C, results.x, l, u, results.z[:self.n_in], l_box, u_box, results.z[self.n_in:])
                         <= self.complementarity_tolerance):  # (a NaN retries too)
                     # a fresh init: after a failed solve ProxQP's proximal parameters are spent
-                    # (a plain cold solve() of the same workspace can take a hundred times the
-                    # iterations a new one needs)
+                    # (a plain cold solve() of the same workspace can take far more
+                    # iterations than a new one needs)
                     qp.settings.initial_guess = guess.NO_INITIAL_GUESS
                     qp.init(H, g, None, None, C, l, u, l_box, u_box)
                     qp.solve()

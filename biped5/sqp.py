@@ -15,7 +15,7 @@ H the Gauss-Newton Hessian of f plus a proximal term rho I. Only when the linear
 constraints cannot be met does it switch to the elastic QP, one slack s_i >= 0 per row of
 the working set, c + A dU <= s, price mu each: the violation goes where it is cheapest
 (one slack for all rows, tried first, let every row be violated as much as the worst
-one: the hip row's 7 mm freed the contact rows too). That QP is solved on fewer
+one: the hip row's violation freed the contact rows too). That QP is solved on fewer
 variables with the same optimum (choice C34): slacks first only on the rows violated at
 the current iterate, the others hard (dU = 0 stays feasible); a hard row whose multiplier
 exceeds a slack's price would be violated in the full elastic QP, so it gets its slack
@@ -59,7 +59,7 @@ SLACK_PRICE = 100.0
 #: near 0 (nearly an LP) ProxQP can run out of iterations; 1 adds 0.5 s^2 to 100 s,
 #: immaterial for the small violations it prices.
 ELASTIC_CURVATURE = 1.0
-#: Elastic-QP workspaces an SqpSolver keeps (the newest; ~0.6 MB each at 300 rows).
+#: Elastic-QP workspaces an SqpSolver keeps (the newest; each holds a dense KKT factor).
 ELASTIC_WORKSPACES = 16
 
 
@@ -76,7 +76,8 @@ class SqpSettings:
         proximal: rho, the proximal weight on dU [1/(N m)^2].
         trust_radius: bound on each torque change per iteration [N m].
         qp_eps_abs: ProxQP absolute tolerance, in the QP's scaled units (torques in
-            100 N m): 1e-8 keeps warm and cold solves within 1e-4 N m.
+            100 N m): 1e-8 keeps warm and cold solves close (``biped5 bench`` reports
+            their torque difference).
         armijo: sufficient-decrease fraction of the line search [-].
         qp_backend: name of the QP backend (``qp.BACKENDS``; "proxqp" is the default and
             the only one always installed).
@@ -244,7 +245,7 @@ class SqpSolver:
         infeasible linearisation runs ProxQP long before it says so; the
         elastic QP, always feasible, then solves it. Elastic QPs come in many sizes (C34)
         and are solved cold, which gives the same bits in a new workspace as in a used one
-        (checked on 160 recorded QPs): only the ``ELASTIC_WORKSPACES`` newest are kept."""
+        (checked on recorded QPs): only the ``ELASTIC_WORKSPACES`` newest are kept."""
         key = (n, n_in, elastic)
         if elastic and key not in self._workspaces:
             stale = [k for k in self._workspaces if k[2]]

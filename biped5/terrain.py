@@ -137,7 +137,7 @@ class Terrain:
         slopes = np.divide(np.diff(hs), widths, out=np.zeros_like(widths), where=widths > 0)
         return xs, hs, np.concatenate(([0.0], slopes, [end_slope]))
 
-    @property
+    @functools.cached_property
     def is_flat(self) -> bool:
         """The profile is 0 everywhere (then every query is the flat ground's, bit for bit)."""
         xs, hs, slopes = self._profile
@@ -149,6 +149,8 @@ class Terrain:
 
     def height(self, x):
         """Ground height [m] at world x [m] (a float, or an array of them)."""
+        if self.is_flat:  # (the plant asks at every step: no search on the flat ground)
+            return 0.0 if np.ndim(x) == 0 else np.zeros(np.shape(x))
         xs, hs, slopes = self._profile
         k = self._segment(x)
         base = np.maximum(k - 1, 0)
@@ -157,6 +159,8 @@ class Terrain:
 
     def slope(self, x):
         """d height / dx [-] at world x [m] (right-continuous at a kink; 0 on an edge's riser)."""
+        if self.is_flat:
+            return 0.0 if np.ndim(x) == 0 else np.zeros(np.shape(x))
         value = self._profile[2][self._segment(x)]
         return float(value) if np.ndim(x) == 0 else value
 
