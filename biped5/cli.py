@@ -199,10 +199,12 @@ def cmd_walk(args) -> int:
     status = f"fell at {s['fall_time']:.3f} s: {s['fall_reason']}" if s["fell"] else "walked"
     steps = ", ".join(f"{x:.3f}" for x in s["step_lengths"]) or "none"
     qps = s["qp_solves_per_iteration"]  # (None where no SQP iteration ran)
+    rows = s.get("violated_rows") or {}
+    worst = f" (most in {next(iter(rows))}: {next(iter(rows.values()))})" if rows else ""
     print(f"{config.nmpc.mode}, {config.plant.contact} contact: {status}; steps [m]: {steps}; "
           f"mean speed {s['mean_speed']:.3f} m/s; "
           f"NMPC median {s['nmpc_ms']['median']:.2f} ms, p99 {s['nmpc_ms']['p99']:.1f} ms; failed solves "
-          f"{s['qp_failures']}, violated solves {s['violated_solves']}, QPs per SQP iteration "
+          f"{s['qp_failures']}, violated solves {s['violated_solves']}{worst}, QPs per SQP iteration "
           f"{'n/a' if qps is None else f'{qps:.2f}'}")
     if not s.get("spec_limits_held", True):
         from .summary import spec_verdict

@@ -58,8 +58,12 @@ class NmpcController:
     def applied_problem(self) -> HorizonProblem:
         """The problem the applied plan solves (the relaxed one when C39 took it): the
         latest report's cost and violation are that problem's."""
+        return self._applied_solver.problem
+
+    @property
+    def _applied_solver(self) -> SqpSolver:
         relaxed = self.relaxed is not None and self.push_margin < self.config.push_margin
-        return self.relaxed.problem if relaxed else self.problem
+        return self.relaxed if relaxed else self.solver
 
     @property
     def decides_liftoff(self) -> bool:
@@ -109,6 +113,7 @@ class NmpcController:
                                nmpc_iterations=report.iterations, nmpc_cost=report.cost,
                                nmpc_violation=report.violation, nmpc_ms=report.wall_ms,
                                nmpc_qp_solves=report.qp_solves,
+                               nmpc_violated_row=self._applied_solver.last_evaluation.most_violated(),
                                nmpc_push_estimate=self.observer.value, nmpc_push_margin=self.push_margin)
         return self.plan[:5].copy()
 

@@ -85,6 +85,7 @@ NMPC_FIELDS = {
     "nmpc_violation": float,  # max constraint violation of the accepted plan
     "nmpc_ms": float,  # wall time of the solve [ms]
     "nmpc_qp_solves": np.int32,  # QPs the solve solved (sqp.SolveReport.qp_solves)
+    "nmpc_violated_row": "<U64",  # the constraint block of the applied plan's largest violated row ("" none; Evaluation.most_violated)
     "nmpc_push_estimate": float,  # the observer's external torque on joint 1 [N m] (in the prediction only with estimate_push)
     "nmpc_push_margin": float,  # the push margin the applied plan holds [N m] (C39: the full one or the relaxed one;
     # with the relaxed one, cost and violation are the relaxed problem's, iterations both solves')

@@ -383,6 +383,7 @@ class Evaluation:
     constraint_jac: np.ndarray | None
     outputs: np.ndarray  # (n_p, len(OUTPUTS)) predicted outputs
     push_rows: slice  # the push-robust rows (C32) in ``constraint``
+    blocks: tuple = ()  # (name, start, stop) of each constraint block in ``constraint``
 
     def push_margin_binds(self, tolerance: float = 1e-4) -> bool:
         """Whether a push-robust row is active (within ``tolerance`` of its bound, in its
@@ -411,6 +412,14 @@ class Evaluation:
 
     def violation(self) -> float:
         return float(max(0.0, self.constraint.max(initial=0.0)))
+
+    def most_violated(self) -> str:
+        """The name of the constraint block that holds the largest row, if that row is
+        violated (> 0; e.g. "SSP tip_rise max", constraint 7 after the pass), else ""."""
+        if self.violation() == 0.0:
+            return ""
+        row = int(np.argmax(self.constraint))
+        return next(name for name, start, stop in self.blocks if start <= row < stop)
 
 
 class HorizonProblem:
@@ -558,7 +567,8 @@ class HorizonProblem:
         rows = []
         for phase, mask in ((Phase.SSP, ssp), (Phase.DSP, ~ssp)):
             if mask.any():
-                rows += self._constraint_rows(Y[mask], dY[mask] if derivatives else None, phase)
+                rows += [(f"{phase.name} {name}", value, jac) for name, value, jac
+                         in self._constraint_rows(Y[mask], dY[mask] if derivatives else None, phase)]
         first_contact = len(rows)
         contact, robust = self._contact_rows(U, rollout)
         rows += contact
@@ -566,11 +576,12 @@ class HorizonProblem:
             rows += self._impact_rows(rollout)
             if cfg.post_touchdown_move and cfg.post_touchdown_torque_limit:
                 rows += self._torque_rows_after_impact(U, rollout.impact, derivatives)
-        constraint = np.concatenate([r[0] for r in rows])
-        constraint_jac = np.vstack([r[1] for r in rows]) if derivatives else None
-        offsets = np.cumsum([0] + [r[0].size for r in rows])  # of each block in ``constraint``
+        constraint = np.concatenate([r[1] for r in rows])
+        constraint_jac = np.vstack([r[2] for r in rows]) if derivatives else None
+        offsets = np.cumsum([0] + [r[1].size for r in rows])  # of each block in ``constraint``
         push_rows = slice(int(offsets[first_contact + robust.start]), int(offsets[first_contact + robust.stop]))
-        return self._cost(U, Y, dY, ssp, constraint, constraint_jac, push_rows)
+        blocks = tuple((r[0], int(offsets[k]), int(offsets[k + 1])) for k, r in enumerate(rows))
+        return self._cost(U, Y, dY, ssp, constraint, constraint_jac, push_rows, blocks)
 
     def _hip_above_ground(self, Y, dY, rollout, ssp) -> None:
         """Make hip_z (from the stance ankle) the hip's height above the ground's mean under
@@ -612,16 +623,16 @@ class HorizonProblem:
         if d:
             P_dU, rear_dU = in_ground_frame(P_dU, landing_slope), in_ground_frame(rear_dU, stance_slope)
 
-        def row(value, jac):
-            return np.atleast_1d(value), (np.atleast_2d(jac) if d else None)
+        def row(name, value, jac):
+            return f"touchdown {name}", np.atleast_1d(value), (np.atleast_2d(jac) if d else None)
 
-        rows = [row(v[0] - cfg.landing_speed_max, v_dU[0] if d else None),
-                row(-v[0] - cfg.landing_speed_max, -v_dU[0] if d else None),
-                row(-v[1] - cfg.landing_speed_max, -v_dU[1] if d else None),
-                row(impact.landing[0] - self.step_limit, impact.landing_dU[0] if d else None)]
-        for impulse, jac in ((P, P_dU), (rear, rear_dU)):
-            for sign in (1.0, -1.0):
-                rows.append(row((sign * impulse[0] - mu * impulse[1]) / unit,
+        rows = [row("landing vx max", v[0] - cfg.landing_speed_max, v_dU[0] if d else None),
+                row("landing vx min", -v[0] - cfg.landing_speed_max, -v_dU[0] if d else None),
+                row("landing vz min", -v[1] - cfg.landing_speed_max, -v_dU[1] if d else None),
+                row("step limit", impact.landing[0] - self.step_limit, impact.landing_dU[0] if d else None)]
+        for foot, impulse, jac in (("landing", P, P_dU), ("rear", rear, rear_dU)):
+            for sign, way in ((1.0, "forward"), (-1.0, "backward")):
+                rows.append(row(f"{foot} impulse friction {way}", (sign * impulse[0] - mu * impulse[1]) / unit,
                                 (sign * jac[0] - mu * jac[1]) / unit if d else None))
         return rows
 
@@ -632,14 +643,16 @@ class HorizonProblem:
         bound. In N m: a violation of 1 N m costs as much as 1 m of a state row."""
         maps = self.predictor.torque_maps_after(impact)[:, 1:].reshape(-1, self.n_u)
         tau, limit = maps @ U, self.config.torque_limit
-        return [(tau - limit, maps if derivatives else None), (-tau - limit, -maps if derivatives else None)]
+        return [("torque after touchdown max", tau - limit, maps if derivatives else None),
+                ("torque after touchdown min", -tau - limit, -maps if derivatives else None)]
 
     def _contact_rows(self, U, rollout):
         """The contact wrench cone at every substep (issue 9), in units of 1 % of the weight:
         normal force >= rear_force_min on each foot in contact (stance_force_min on the
         stance/front foot), |F_t| <= (mu - margin) F_n, and the stance foot's CoP -T1 / F_n
         within [cop_margin, F_L - cop_margin]; and the push-robust rows (``push_margin``).
-        Returns the list of row blocks and the slice of it that holds the push-robust ones."""
+        Returns the list of (name, values, jacobian) row blocks and the slice of it that
+        holds the push-robust ones."""
         cfg = self.config
         d = rollout.contact_force_dU is not None
         F, W = rollout.contact_force, self.weight
@@ -649,16 +662,19 @@ class HorizonProblem:
         dsp = rollout.force_phase == Phase.DSP
         low, high = cfg.cop_margin, self.plant.foot_length - cfg.cop_margin
 
-        def foot(F, dF, floor, T1=None, dT1=None):
-            """Rows of one foot from its reactions F (n, 2) (x, normal), dF (n, 2, n_u):
-            the normal force floor (none if ``floor`` is None), the two friction faces and,
-            with T1, the CoP."""
-            rows = [] if floor is None else [((floor - F[:, 1]) / W, -dF[:, 1] / W if d else None)]
-            rows += [((F[:, 0] - mu * F[:, 1]) / W, (dF[:, 0] - mu * dF[:, 1]) / W if d else None),
-                     ((-F[:, 0] - mu * F[:, 1]) / W, (-dF[:, 0] - mu * dF[:, 1]) / W if d else None)]
+        def foot(name, F, dF, floor, T1=None, dT1=None):
+            """Rows of one foot (``name`` in the rows' names) from its reactions F (n, 2)
+            (x, normal), dF (n, 2, n_u): the normal force floor (none if ``floor`` is None),
+            the two friction faces and, with T1, the CoP."""
+            rows = [] if floor is None else [(f"{name} normal force min", (floor - F[:, 1]) / W,
+                                              -dF[:, 1] / W if d else None)]
+            rows += [(f"{name} friction forward", (F[:, 0] - mu * F[:, 1]) / W,
+                      (dF[:, 0] - mu * dF[:, 1]) / W if d else None),
+                     (f"{name} friction backward", (-F[:, 0] - mu * F[:, 1]) / W,
+                      (-dF[:, 0] - mu * dF[:, 1]) / W if d else None)]
             if T1 is not None:
-                rows += [((T1 + low * F[:, 1]) / W, (dT1 + low * dF[:, 1]) / W if d else None),
-                         ((-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
+                rows += [(f"{name} CoP heel", (T1 + low * F[:, 1]) / W, (dT1 + low * dF[:, 1]) / W if d else None),
+                         (f"{name} CoP toe", (-T1 - high * F[:, 1]) / W, (-dT1 - high * dF[:, 1]) / W if d else None)]
             return rows
 
         # each foot's reactions across the ground under it (on flat ground, and on steps, as they are)
@@ -667,7 +683,7 @@ class HorizonProblem:
         if d:
             dF = np.concatenate((in_ground_frame(dF[:, :2], front_slope), in_ground_frame(dF[:, 2:], rear_slope)),
                                 axis=1)
-        rows = foot(F[:, :2], dF[:, :2] if d else None, cfg.stance_force_min, T1, dT1)
+        rows = foot("stance", F[:, :2], dF[:, :2] if d else None, cfg.stance_force_min, T1, dT1)
         first_robust = len(rows)
         if cfg.push_margin > 0:  # the held moves' samples, in the measured phase
             held = np.flatnonzero(rollout.force_phase[:cfg.push_robust_moves * self.predictor.substeps]
@@ -677,18 +693,19 @@ class HorizonProblem:
                                        in_ground_frame(response[2:], rear_slope[0])))
             for sign in (1.0, -1.0):
                 pushed = F[held] + sign * cfg.push_margin * response
-                rows += foot(pushed[:, :2], dF[held, :2] if d else None, cfg.rear_force_min, T1[held],
-                             dT1[held] if d else None)
+                rows += foot(f"pushed {'+' if sign > 0 else '-'} stance", pushed[:, :2], dF[held, :2] if d else None,
+                             cfg.rear_force_min, T1[held], dT1[held] if d else None)
                 if self.state.phase == Phase.DSP:  # the rear foot must not slip (its friction
                     # faces; they keep it loaded too, a conservative side of "lifts or holds")
-                    rows += foot(pushed[:, 2:], dF[held, 2:] if d else None, None)
+                    rows += foot(f"pushed {'+' if sign > 0 else '-'} rear", pushed[:, 2:],
+                                 dF[held, 2:] if d else None, None)
         robust = slice(first_robust, len(rows))
         if dsp.any():  # the rear foot, at the DSP samples only
-            rows += foot(F[dsp, 2:], dF[dsp, 2:] if d else None, cfg.rear_force_min)
+            rows += foot("rear", F[dsp, 2:], dF[dsp, 2:] if d else None, cfg.rear_force_min)
         ssp = ~dsp
         if ssp.any():  # the swing foot stays above the ground at every substep (the plant
             # allows 1 mm: a foot released at ground level sits slightly below it)
-            rows.append((-rollout.swing_height[ssp] - 0.5 * GROUND_TOLERANCE,
+            rows.append(("swing above ground", -rollout.swing_height[ssp] - 0.5 * GROUND_TOLERANCE,
                          -rollout.swing_height_dU[ssp] if d else None))
         return rows, robust
 
@@ -707,7 +724,7 @@ class HorizonProblem:
             rear[after] = terrain.slope(state.stance_ankle_x)
         return front, rear
 
-    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, push_rows: slice) -> Evaluation:
+    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, push_rows: slice, blocks: tuple) -> Evaluation:
         """Eq. 6 on the samples predicted in DSP, eq. 7 on those in SSP; w1 of the measured
         phase on the torques."""
         cfg = self.config
@@ -737,7 +754,7 @@ class HorizonProblem:
                 linear_grad = linear_grad - reach * dY[ssp, O["tip_x"]].sum(axis=0)
         quad_weight = np.full(self.n_u, w1)
         return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight, abs_smoothing,
-                          constraint, constraint_jac, Y, push_rows)
+                          constraint, constraint_jac, Y, push_rows, blocks)
 
     def _balance_rows(self, Y, dY, phase, lower, upper):
         """Static balance (constraint 4): the CoM over the support area, x_CoM <= F_L and, in
@@ -749,23 +766,23 @@ class HorizonProblem:
         front = self.plant.foot_length + (self.config.max_step_length if name == "capture_x" else 0.0)
         rows = [upper(name, front)]
         if phase == Phase.DSP:  # ahead of the rear ankle
-            rows.append((Y[:, O["tip_x"]] - Y[:, O[name]],
+            rows.append((f"{name} min (rear ankle)", Y[:, O["tip_x"]] - Y[:, O[name]],
                          (dY[:, O["tip_x"]] - dY[:, O[name]]) if dY is not None else None))
         else:
             rows.append(lower(name, 0.0))
         return rows
 
     def _constraint_rows(self, Y, dY, phase):
-        """List of (values, jacobian) blocks, each block one constraint over the samples
+        """List of (name, values, jacobian) blocks, each block one constraint over the samples
         Y (outputs) predicted in ``phase``."""
         cfg = self.config
         d = dY is not None
 
         def upper(name, bound):  # y <= bound
-            return Y[:, O[name]] - bound, (dY[:, O[name]] if d else None)
+            return f"{name} max", Y[:, O[name]] - bound, (dY[:, O[name]] if d else None)
 
         def lower(name, bound):  # y >= bound
-            return bound - Y[:, O[name]], (-dY[:, O[name]] if d else None)
+            return f"{name} min", bound - Y[:, O[name]], (-dY[:, O[name]] if d else None)
 
         torso = cfg.torso_limit - cfg.torso_backoff
         rows = [upper("torso", torso), lower("torso", -torso),
@@ -787,27 +804,28 @@ class HorizonProblem:
             pace_jac = (2 * np.sin(angle)[:, None] * dY[:, O["com_vx"]]
                         + (2 * Y[:, O["com_vx"]] * np.cos(angle) * 0.5 * math.pi / cfg.swing_height_max)[:, None]
                         * dY[:, O["tip_z"]] - dY[:, O["tip_vx"]])
-        rows.append((pace, pace_jac))
+        rows.append(("swing pace (constraint 6)", pace, pace_jac))
         # Constraint 7: the swing ankle rises while behind the stance ankle, then descends.
         rows.append(upper("tip_rise", 0.0) if self.swing_passed else lower("tip_rise", 0.0))
         if self.places_foot:  # y_e >= h_m (1 - x_e / L_fix): no touch-down before L_fix
             slope = cfg.swing_height_max / cfg.fixed_step_length
-            rows.append((cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],
+            rows.append(("fixed-step corridor", cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],
                          (-slope * dY[:, O["tip_x"]] - dY[:, O["tip_z"]]) if d else None))
         if self.lands:  # gentle touchdown: |xd_e|, -yd_e <= v_max + k y_e, y_e above the ground
             # itself (where it lands: over an edge's lifted zone the foot is not landing)
             bound = cfg.landing_speed_max + cfg.landing_speed_slope * Y[:, O["tip_ground_z"]]
             bound_jac = cfg.landing_speed_slope * dY[:, O["tip_ground_z"]] if d else None
             for name, sign in (("tip_vx", 1.0), ("tip_vx", -1.0), ("tip_vz", -1.0)):
-                rows.append((sign * Y[:, O[name]] - bound, (sign * dY[:, O[name]] - bound_jac) if d else None))
+                rows.append((f"landing {name} {'max' if sign > 0 else 'min'}", sign * Y[:, O[name]] - bound,
+                             (sign * dY[:, O[name]] - bound_jac) if d else None))
             # it comes down: yd_e + v_min - v_min y_e / height <= 0 (no hovering)
             v_min, height = cfg.touchdown_speed_min, cfg.touchdown_height
-            rows.append((Y[:, O["tip_rise"]] + v_min - v_min / height * Y[:, O["tip_ground_z"]],
+            rows.append(("no hover", Y[:, O["tip_rise"]] + v_min - v_min / height * Y[:, O["tip_ground_z"]],
                          (dY[:, O["tip_rise"]] - v_min / height * dY[:, O["tip_ground_z"]]) if d else None))
             # the approach direction keeps the landing impulse in the friction cone
             tip_v = Y[:, [O["tip_vx"], O["tip_vz"]]]
-            for a in self.approach_rows:
-                rows.append((tip_v @ a - cfg.approach_slope * Y[:, O["tip_ground_z"]],
+            for k, a in enumerate(self.approach_rows):
+                rows.append((f"landing approach {k}", tip_v @ a - cfg.approach_slope * Y[:, O["tip_ground_z"]],
                              (np.tensordot(a, dY[:, [O["tip_vx"], O["tip_vz"]]], axes=(0, 1))
                               - cfg.approach_slope * dY[:, O["tip_ground_z"]]) if d else None))
         return rows

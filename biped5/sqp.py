@@ -327,8 +327,9 @@ class SqpSolver:
         Working set: the ``working_rows`` rows closest to active (largest c) enter the QP.
         If the step would violate a row left out, those rows join the set and the QP is
         solved again (at most twice). The merit and the line search use every row. If the
-        hard QP has no solution, or its step raises the l1 model (its trust box or a row
-        left out made it so), the elastic QP is solved instead (``_solve_elastic``), on
+        hard QP has no solution, or its step raises the l1 model by more than the stopping
+        tolerance (its trust box or a row left out made it so; less is the QP's accuracy at
+        a converged plan), the elastic QP is solved instead (``_solve_elastic``), on
         every row if its step still raises the model; an elastic step that holds every
         row it would violate can raise it only by its slacks' small curvature term (dU = 0
         is feasible for it).
@@ -340,7 +341,9 @@ class SqpSolver:
             dU, solution, rows = self._solve_hard(ev, rows)
             if solution.solved:
                 decrease = self._predicted_decrease(ev, dU)
-                if decrease >= 0:
+                # a decrease below the stopping tolerance, either side of 0, is convergence
+                # (the QP's own accuracy), not a step the elastic QP must replace
+                if decrease >= -self.settings.tolerance * (1 + abs(self.merit(ev))):
                     return dU, decrease, solution
         self._elastic = True  # an infeasible linearisation tends to stay so this solve
         dU, solution, rows = self._solve_elastic(ev, rows)

@@ -48,6 +48,17 @@ def _qp_solves_per_iteration(arrays) -> float | None:
     return float(arrays["nmpc_qp_solves"].sum() / arrays["nmpc_iterations"].sum())
 
 
+def _violated_rows(arrays) -> dict[str, int] | None:
+    """The violated solves by the constraint block of their largest row, most frequent first
+    (None: a log without the names)."""
+    if "nmpc_violated_row" not in arrays:
+        return None
+    names = arrays["nmpc_violated_row"][arrays["nmpc_violation"] > VIOLATION_TOLERANCE]
+    found, counts = np.unique(names, return_counts=True)
+    order = np.lexsort((found, -counts))
+    return {str(found[k]): int(counts[k]) for k in order}
+
+
 def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
     """The figures of a run (issue #3's summary keys); units in docs/usage.md (Outputs)."""
     a = log.arrays
@@ -98,6 +109,7 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "qp_failures": int(qp_failures if qp_failures is not None else np.sum(a["nmpc_status"] == SolveStatus.FAILED)),
         "max_constraint_violation": extreme(np.max, a["nmpc_violation"]),
         "violated_solves": int(np.sum(a["nmpc_violation"] > VIOLATION_TOLERANCE)),
+        "violated_rows": _violated_rows(a),
         "qp_solves_per_iteration": _qp_solves_per_iteration(a),
         # C39: control steps whose applied plan held the relaxed push margin (None: a log
         # from before C39)

@@ -628,8 +628,14 @@ def render_summary(jobs: dict) -> str:
               paper_push_trace(jobs),
               f"NMPC time per control step of the 20 s walk: median {walk['nmpc_ms']['median']:.1f} ms, "
               f"p99 {walk['nmpc_ms']['p99']:.0f} ms; {walk['violated_solves']} of {walk['nmpc_solves']} solves end "
-              f"with a row violated, {walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
+              f"with a row violated{_most_violated(walk)}, {walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
     return "\n".join(lines)
+
+
+def _most_violated(summary: dict, shown: int = 3) -> str:
+    """" (most in: NAME n, ...)" from the summary's ``violated_rows`` ("" if it has none)."""
+    rows = list((summary.get("violated_rows") or {}).items())[:shown]
+    return f" (most in: {', '.join(f'`{name}` {count}' for name, count in rows)})" if rows else ""
 
 
 def bench_iterations_cap(b: dict) -> str:
@@ -1083,6 +1089,7 @@ SUMMARY_KEYS = {
     "qp_failures": "failed solves (the shifted previous plan was applied)",
     "max_constraint_violation": "largest constraint violation of an applied plan (in the rows' units)",
     "violated_solves": "solves whose applied plan breaks a constraint row by more than 1e-6 (in the row's unit)",
+    "violated_rows": "`{block: count}`: the violated solves by the constraint block of their largest row (phase, output, `max`/`min`; `SSP tip_rise max` is constraint 7 after the pass)",
     "qp_solves_per_iteration": "QPs solved per SQP iteration (hard, working-set and elastic QPs, cold retries)",
     "relaxed_push_margin_steps": "control steps whose applied plan held the relaxed push margin (C39)",
     "contact": "the plant's contact model",
@@ -1141,12 +1148,13 @@ LOG_ARRAYS = {
     "impact_rear_velocity": "old stance ankle velocity just after [m/s] (0 for `dsp`)",
     "nmpc_time": "control instant [s]",
     "nmpc_phase": "0 DSP, 1 SSP",
-    "nmpc_status": "0 converged, 1 iteration cap, 2 failed (the shifted previous plan applied)",
+    "nmpc_status": "0 converged, 1 iteration cap, 2 failed (the shifted previous plan applied), 3 stopped (the last accepted iterate applied)",
     "nmpc_iterations": "SQP iterations",
     "nmpc_cost": "cost of the applied plan",
     "nmpc_violation": "largest constraint violation of the applied plan",
     "nmpc_ms": "wall time of the solve [ms]",
     "nmpc_qp_solves": "QPs the solve solved",
+    "nmpc_violated_row": "the constraint block of the applied plan's largest violated row (empty: none), e.g. `SSP tip_rise max`",
     "nmpc_push_estimate": "the push observer's torque on joint 1 [N m] (C33)",
     "nmpc_push_margin": "the push margin the applied plan holds [N m] (C39)",
 }

@@ -681,7 +681,9 @@ def test_stance_foot_floor_is_its_own(biped, states):
         rollout = problem.predictor.rollout(state.phase, state.q, state.v, U, None, False,
                                             stance_ankle_x=state.stance_ankle_x)
         rows, _ = problem._contact_rows(U, rollout)
-        np.testing.assert_allclose(rows[0][0], (floor - rollout.contact_force[:, 1]) / problem.weight)
+        name, value, _ = rows[0]
+        assert name == "stance normal force min"
+        np.testing.assert_allclose(value, (floor - rollout.contact_force[:, 1]) / problem.weight)
 
 
 def test_sqp_step_never_raises_the_l1_model(biped, states):
@@ -697,6 +699,51 @@ def test_sqp_step_never_raises_the_l1_model(biped, states):
     assert np.sum(ev.constraint > 0) > SqpSettings().working_rows
     _, decrease, _ = solver.qp_step(ev)
     assert decrease >= -1e-6 * (1 + abs(solver.merit(ev))), decrease
+
+
+@pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
+def test_constraint_blocks_tile_the_rows_and_name_the_most_violated(biped, states, name):
+    """Evaluation.blocks cover the constraint vector in order, once each, under distinct
+    names; the named blocks hold what they say; most_violated names the block of the
+    largest row when it is violated, "" when no row is."""
+    state = states[name]
+    problem = problem_at(biped, state)
+    U = gravity_guess(biped, state) + np.random.default_rng(1).normal(0.0, 20.0, problem.n_u)
+    ev = problem.evaluate(U)
+    names, starts, stops = zip(*ev.blocks)
+    assert starts[0] == 0 and stops[-1] == ev.constraint.size and starts[1:] == stops[:-1]
+    assert len(set(names)) == len(names) and all(b > a for a, b in zip(starts, stops))
+    block = {n: ev.constraint[a:b] for n, a, b in ev.blocks}
+    phase = state.phase.name
+    ahead = ev.outputs[:block[f"{phase} torso max"].size]  # the samples in the measured phase come first
+    np.testing.assert_allclose(block[f"{phase} torso max"],
+                               ahead[:, O["torso"]] - (CONFIG.torso_limit - CONFIG.torso_backoff))
+    np.testing.assert_allclose(block[f"{phase} knee1 min"], CONFIG.knee_min - ahead[:, O["knee1"]])
+    rollout = problem.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, False,
+                                        stance_ankle_x=state.stance_ankle_x)
+    np.testing.assert_allclose(block["stance normal force min"],
+                               (CONFIG.stance_force_min - rollout.contact_force[:, 1]) / problem.weight)
+    row = int(np.argmax(ev.constraint))
+    assert ev.constraint[row] > 0  # (perturbed: some row is violated)
+    assert next(n for n, a, b in ev.blocks if a <= row < b) == ev.most_violated()
+    relaxed = dataclasses.replace(ev, constraint=np.minimum(ev.constraint, -1e-3))
+    assert relaxed.most_violated() == ""
+
+
+def test_a_hard_step_within_the_stopping_tolerance_is_convergence_not_elastic(biped, states, monkeypatch):
+    """A hard QP step whose predicted merit change is below the stopping tolerance, even
+    slightly negative (the QP's own accuracy, at a converged plan), is taken: the solve
+    converges on it instead of switching to the elastic QP; beyond the tolerance a
+    negative decrease still goes elastic."""
+    state = states["ssp_behind"]
+    solver = SqpSolver(problem_at(biped, state))
+    ev = solver.problem.evaluate(solver.solve(gravity_guess(biped, state)).U)
+    tolerance = solver.settings.tolerance * (1 + abs(solver.merit(ev)))
+    for factor, elastic in ((-0.5, False), (-2.0, True)):
+        monkeypatch.setattr(solver, "_predicted_decrease", lambda ev, dU: factor * tolerance)
+        solver._elastic = False
+        solver.qp_step(ev)
+        assert solver._elastic is elastic, factor
 
 
 @pytest.mark.parametrize("name", ("dsp", "ssp_passed"))

@@ -76,6 +76,9 @@ def test_solve_figures_are_the_reports(one_step):
     as logged: the solves whose plan breaks a row by more than 1e-6, the QPs per SQP iteration."""
     s, reports = one_step.summary, one_step.controller.reports
     assert s["violated_solves"] == sum(r.violation > 1e-6 for r in reports)
+    assert sum(s["violated_rows"].values()) == s["violated_solves"]  # each named by its worst block
+    assert all(name.split()[0] in ("SSP", "DSP", "stance", "rear", "pushed", "swing", "touchdown", "torque")
+               for name in s["violated_rows"])
     assert s["qp_solves_per_iteration"] == pytest.approx(sum(r.qp_solves for r in reports)
                                                          / sum(r.iterations for r in reports))
     assert all(r.qp_solves >= r.iterations for r in reports if r.status != SolveStatus.FAILED)
