@@ -634,7 +634,7 @@ def render_summary(jobs: dict) -> str:
 
 def _most_violated(summary: dict, shown: int = 3) -> str:
     """" (most in: NAME n, ...)" from the summary's ``violated_rows`` ("" if it has none)."""
-    rows = list((summary.get("violated_rows") or {}).items())[:shown]
+    rows = sorted((summary.get("violated_rows") or {}).items(), key=lambda row: (-row[1], row[0]))[:shown]
     return f" (most in: {', '.join(f'`{name}` {count}' for name, count in rows)})" if rows else ""
 
 
