@@ -593,6 +593,26 @@ def test_summary_measures_each_spec_bound_against_the_runs_own_settings(biped):
                                                                 "non_finite": 0}
 
 
+def test_summary_counts_the_violated_solves_by_their_worst_block(biped):
+    """violated_rows: the solves above the violation tolerance, by the block of their largest
+    row, most frequent first; a log written before the names has None."""
+    log = synthetic_log(biped)
+    a = log.arrays
+    a["nmpc_violation"] = np.array([0.0, 0.5, 1e-7, 2.0, 0.1])
+    a["nmpc_violated_row"] = np.array(["", "SSP tip_rise max", "stance CoP toe", "SSP tip_rise max",
+                                       "rear friction forward"])
+    for key in ("nmpc_time", "nmpc_ms", "nmpc_cost"):
+        a[key] = np.zeros(5)
+    for key in ("nmpc_phase", "nmpc_status", "nmpc_iterations", "nmpc_qp_solves"):
+        a[key] = np.ones(5, dtype=a[key].dtype)
+    s = summarize(log)
+    assert s["violated_rows"] == {"SSP tip_rise max": 2, "rear friction forward": 1}
+    assert list(s["violated_rows"]) == ["SSP tip_rise max", "rear friction forward"]
+    assert sum(s["violated_rows"].values()) == s["violated_solves"] == 3
+    del a["nmpc_violated_row"]
+    assert summarize(log)["violated_rows"] is None
+
+
 def test_summary_of_a_log_without_impact_rows(biped, tmp_path):
     log = synthetic_log(biped, impacts=False)
     old = WalkLog({k: v for k, v in log.arrays.items() if not k.startswith("impact_")}, {})
