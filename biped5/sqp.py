@@ -240,6 +240,10 @@ class SqpSolver:
         """Exact l1 merit [-]: cost plus mu times the summed constraint violation."""
         return ev.cost() + self.problem.config.constraint_penalty * float(np.maximum(ev.constraint, 0).sum())
 
+    def stopping_tolerance(self, phi: float) -> float:
+        """The predicted merit decrease [-] below which a step at merit phi is convergence."""
+        return self.settings.tolerance * (1 + abs(phi))
+
     def _workspace(self, n: int, n_in: int, elastic: bool) -> QpWorkspace:
         """One workspace per QP size and kind. The hard QP's iterations are capped low: an
         infeasible linearisation runs ProxQP long before it says so; the
@@ -343,7 +347,7 @@ class SqpSolver:
                 decrease = self._predicted_decrease(ev, dU)
                 # a decrease below the stopping tolerance, either side of 0, is convergence
                 # (the QP's own accuracy), not a step the elastic QP must replace
-                if decrease >= -self.settings.tolerance * (1 + abs(self.merit(ev))):
+                if decrease >= -self.stopping_tolerance(self.merit(ev)):
                     return dU, decrease, solution
         self._elastic = True  # an infeasible linearisation tends to stay so this solve
         dU, solution, rows = self._solve_elastic(ev, rows)
@@ -392,7 +396,7 @@ class SqpSolver:
                     return self._report(ev, SolveStatus.FAILED, 1, start, qp_iterations,
                                         "non-finite evaluation after the step", evaluations + 1)
                 return self._report(trial, SolveStatus.CONVERGED, 1, start, qp_iterations, "rti", evaluations + 1)
-            if decrease <= s.tolerance * (1 + abs(phi)):
+            if decrease <= self.stopping_tolerance(phi):
                 status, message = SolveStatus.CONVERGED, "merit decrease below tolerance"
                 break
             alpha = 1.0

@@ -150,7 +150,7 @@ class Terrain:
     def height(self, x):
         """Ground height [m] at world x [m] (a float, or an array of them)."""
         if self.is_flat:  # (the plant asks at every step: no search on the flat ground)
-            return 0.0 if np.ndim(x) == 0 else np.zeros(np.shape(x))
+            return _zero_like(x)
         xs, hs, slopes = self._profile
         k = self._segment(x)
         base = np.maximum(k - 1, 0)
@@ -160,7 +160,7 @@ class Terrain:
     def slope(self, x):
         """d height / dx [-] at world x [m] (right-continuous at a kink; 0 on an edge's riser)."""
         if self.is_flat:
-            return 0.0 if np.ndim(x) == 0 else np.zeros(np.shape(x))
+            return _zero_like(x)
         value = self._profile[2][self._segment(x)]
         return float(value) if np.ndim(x) == 0 else value
 
@@ -288,6 +288,11 @@ class Terrain:
         after = at_vertex[base] + run * (hs[base] + 0.5 * slopes[k] * run)
         before = (x - xs[0]) * hs[0]
         return np.where(k == 0, before, after) + xs[0] * hs[0]
+
+
+def _zero_like(x):
+    """0.0 for a float x, zeros of its shape for an array: the flat ground's answer."""
+    return 0.0 if np.ndim(x) == 0 else np.zeros(np.shape(x))
 
 
 def _plateau(x, low: float, high: float, ramp: float):
