@@ -11,6 +11,7 @@ import numpy as np
 
 from .controller import NmpcController
 from .errors import ConfigError, is_finite_number
+from .interrupt import interrupt_between_steps
 from .log import LogRecorder, WalkLog
 from .model import BODY_PUSH_POINTS, Biped, double_support_posture, load_model
 from .nmpc import NmpcConfig
@@ -138,6 +139,10 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
     Args:
         config: the run. progress: show a tqdm bar on stderr.
         recorder: pass one in to keep the partial log if the run is interrupted.
+
+    Ctrl-C (SIGINT, a notebook's interrupt) stops the run after the plant step under way
+    (``biped5.interrupt``); that KeyboardInterrupt, like any error the run raises, carries
+    the run so far as ``partial_result`` (a WalkResult).
         plant_biped: the "real robot" when it differs from the controller's model
             (model-mismatch studies); default: the same model as the controller.
     """
@@ -147,23 +152,24 @@ def run_walk(config: WalkConfig, progress: bool = False, recorder: LogRecorder |
     controller = NmpcController(biped, config.nmpc, config.sqp, recorder=recorder, plant=config.plant)
     plant = Plant(plant_biped, config.plant)
     bar = None
-    callback = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=round(config.duration, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
-
-        def callback(t: float) -> None:
-            done = min(round(t, 2), bar.total)
-            if done > bar.n:
-                bar.update(done - bar.n)
     meta = {"mode": config.nmpc.mode, "contact": config.plant.contact, "config": config_dict(config),
             "plant_total_mass": plant_biped.total_mass, "controller_total_mass": biped.total_mass,
             "versions": software_versions(), "platform": numeric_platform(),
             "urdf_sha256": file_sha256(biped.urdf_path) if biped.urdf_path is not None else None}
     try:
-        result = plant.simulate(controller, initial_state(plant_biped, config), config.duration,
-                                config.nmpc.dt, config.pushes, recorder, callback)
+        with interrupt_between_steps() as interrupt:
+
+            def callback(t: float) -> None:  # after every plant step
+                interrupt.check()
+                if bar is not None and (done := min(round(t, 2), bar.total)) > bar.n:
+                    bar.update(done - bar.n)
+
+            result = plant.simulate(controller, initial_state(plant_biped, config), config.duration,
+                                    config.nmpc.dt, config.pushes, recorder, callback)
     except BaseException as error:  # Ctrl-C or a failing callback: keep what was recorded
         meta.update(fell=False, fall_time=None, fall_reason=None, interrupted=repr(error))
         log = recorder.finish(meta)

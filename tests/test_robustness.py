@@ -365,6 +365,79 @@ def test_cli_ctrl_c_saves_partial_outputs_in_one_line_and_exits_130(monkeypatch,
     assert log.n_samples == 60 and "KeyboardInterrupt" in log.meta["interrupted"]
 
 
+@pytest.fixture
+def python_sigint():
+    """SIGINT with Python's own handler for the test (a background job may start with it ignored)."""
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield signal.SIGINT
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_a_sigint_is_raised_at_the_check_a_second_at_once_and_the_handler_restored(python_sigint):
+    import signal
+
+    from biped5.interrupt import interrupt_between_steps
+
+    with interrupt_between_steps() as interrupt:
+        os.kill(os.getpid(), python_sigint)
+        time.sleep(0.01)  # the handler has run: noted, nothing raised
+        assert interrupt.pending
+        with pytest.raises(KeyboardInterrupt):
+            interrupt.check()
+        interrupt.check()  # once only
+        os.kill(os.getpid(), python_sigint)
+        time.sleep(0.01)
+        with pytest.raises(KeyboardInterrupt):  # a second Ctrl-C before a check: at once
+            os.kill(os.getpid(), python_sigint)
+            time.sleep(0.01)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with pytest.raises(KeyboardInterrupt):  # one after the last check: when the block ends
+        with interrupt_between_steps():
+            os.kill(os.getpid(), python_sigint)
+            time.sleep(0.01)
+
+
+def test_a_sigint_outside_the_main_thread_or_under_another_handler_is_left_alone(python_sigint):
+    import signal
+    import threading
+
+    from biped5.interrupt import interrupt_between_steps
+
+    seen = []
+    thread = threading.Thread(target=lambda: seen.append(interrupt_between_steps().__enter__().pending is False
+                                                         and signal.getsignal(signal.SIGINT)))
+    thread.start()
+    thread.join()
+    assert seen == [signal.default_int_handler]
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with interrupt_between_steps() as interrupt:
+        os.kill(os.getpid(), python_sigint)
+        time.sleep(0.01)
+        interrupt.check()  # ignored, as the user asked
+    assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+
+@pytest.mark.slow
+def test_a_ctrl_c_that_a_library_swallows_still_stops_the_walk_at_the_next_step(monkeypatch, python_sigint):
+    """Python's handler raises wherever the interpreter checks, also inside a call that
+    clears the errors it sees; the run's handler only notes it, the loop raises it."""
+    def swallowing_library(self, t, state):
+        os.kill(os.getpid(), python_sigint)
+        try:
+            time.sleep(0.01)  # the signal is handled in here
+        except KeyboardInterrupt:
+            pass
+        return np.zeros(5)
+
+    patch_controller(monkeypatch, 3, swallowing_library)
+    with pytest.raises(KeyboardInterrupt) as info:
+        run_walk(WalkConfig(duration=1.0))
+    log = info.value.partial_result.log
+    assert log.n_samples == 3 * 20 + 1 and log.t[-1] == pytest.approx(0.060)  # the step the torque was for
+
+
 # ===================================================================== bad input
 @pytest.mark.parametrize("make, message", [
     (lambda: NmpcConfig(dt=0.2), r"dt must be in \(0, 0.1\] s"),
