@@ -244,12 +244,14 @@ class Terrain:
     def reachable_step(self, stance_ankle_x: float, step_limit: float, foot_length: float, margin: float,
                        ramp: float) -> float:
         """The step limit [m] shortened so that it ends where a landing is possible: if a
-        heel at ``stance_ankle_x + step_limit`` would be in an edge's landing zone (or its
-        entry ramp, ``swing_ground``), the limit moves back to before that zone's ramp; a
-        foot that may not go past the zone's far side must come down before it."""
+        heel at ``stance_ankle_x + step_limit`` would be in an edge's landing zone or one of
+        its ramps (``swing_ground``: over the exit ramp the swing rows' floor is not yet down
+        on the ground, so no touchdown there either), the limit moves back to before the
+        zone's entry ramp; a foot that may not go past the zone's far side must come down
+        before it."""
         reach = stance_ankle_x + step_limit
         for edge_x in self.edges[::-1, 0]:  # the farthest first: moving back may enter the next one
-            low, high = edge_x - foot_length - margin - ramp, edge_x + margin
+            low, high = edge_x - foot_length - margin - ramp, edge_x + margin + ramp
             if low < reach < high:
                 reach = low
                 step_limit = reach - stance_ankle_x

@@ -145,11 +145,15 @@ def test_the_walk_command_refuses_a_bad_terrain_naming_it(capsys):
 
 def test_the_reachable_step_ends_before_a_landing_zone_it_cannot_cross():
     terrain, foot, margin, ramp = Terrain("stairs:0.05,0.30,3@1.0"), 0.15, 0.02, 0.04
-    # the first zone (heels that cross the edge at 1.0, with the margin and the entry ramp): [0.79, 1.02]
+    # the first zone (heels that cross the edge at 1.0, with the margin and both ramps): [0.79, 1.06]
     assert terrain.reachable_step(0.40, 0.42, foot, margin, ramp) == pytest.approx(0.79 - 0.40)
     assert terrain.reachable_step(0.20, 0.42, foot, margin, ramp) == pytest.approx(0.42)  # reach 0.62: clear
-    assert terrain.reachable_step(0.62, 0.42, foot, margin, ramp) == pytest.approx(0.42)  # reach 1.04: past it
-    # moving back out of the second zone ([1.09, 1.32]) may not land in the first
+    assert terrain.reachable_step(0.65, 0.42, foot, margin, ramp) == pytest.approx(0.42)  # reach 1.07: past it
+    # reach 1.04: past the edge but in the exit ramp, where the swing rows' floor is above the
+    # ground (no touchdown): as inside the zone
+    assert terrain.swing_ground(1.04, foot, margin, ramp, 0.02)[0] > terrain.height(1.04) + 1e-3
+    assert terrain.reachable_step(0.62, 0.42, foot, margin, ramp) == pytest.approx(0.79 - 0.62)
+    # moving back out of the second zone ([1.09, 1.36]) may not land in the first
     assert terrain.reachable_step(0.85, 0.42, foot, margin, ramp) == pytest.approx(1.09 - 0.85)
     assert FLAT.reachable_step(0.3, 0.42, foot, margin, ramp) == 0.42
 
