@@ -46,7 +46,7 @@ DOCUMENTS = {"README.md": ("summary",),  # which generated blocks each document 
              "docs/robustness.md": ("robustness",),
              "docs/model_choices.md": ("ablations",),
              "docs/usage.md": ("settings", "summary_keys", "log_arrays"),
-             "docs/terrain.md": ("terrain",)}
+             "docs/terrain.md": ("terrain", "terrain_onsets")}
 CODE_PATHS = ("biped5", "benchmarks", "models", "pyproject.toml", "hatch_build.py")  # what decides a run's numbers
 
 
@@ -133,6 +133,22 @@ TERRAIN_JOBS = {"terrain_slope_up": ("slope 5 deg up from x = 0.6 m", "slope:5@0
                 "terrain_stairs_down": ("5 stairs of 5 cm down every 0.30 m from x = 1 m", "stairs:-0.05,0.30,5@1.0"),
                 "terrain_stairs_down_1.1": ("5 stairs of 5 cm down every 0.30 m from x = 1.1 m",
                                             "stairs:-0.05,0.30,5@1.1")}
+#: the edge terrains walked from six onsets each (x of the first edge [m]): how often a
+#: terrain is walked, where one run is one draw; a spec already in TERRAIN_JOBS is that job
+TERRAIN_ONSETS = ("0.9", "0.95", "1.0", "1.05", "1.1", "1.15")
+TERRAIN_ONSET_KINDS = {"stairs_up": ("5 stairs of 5 cm up every 0.30 m", "stairs:0.05,0.30,5@{}"),
+                       "stairs_down": ("5 stairs of 5 cm down every 0.30 m", "stairs:-0.05,0.30,5@{}"),
+                       "step_up": ("a 5 cm step up", "step:0.05@{}"),
+                       "step_down": ("a 5 cm step down", "step:-0.05@{}")}
+
+
+def terrain_onset_jobs() -> dict[str, dict[str, str]]:
+    """{kind's label: {spec: the job that walks it}} for every kind and onset."""
+    by_spec = {spec: name for name, (_, spec) in TERRAIN_JOBS.items()}
+    return {label: {form.format(x): by_spec.get(form.format(x), f"terrain_{kind}_{x}") for x in TERRAIN_ONSETS}
+            for kind, (label, form) in TERRAIN_ONSET_KINDS.items()}
+
+
 #: the README's terrain rows: issue 30's five
 TERRAIN_README = ("terrain_slope_up", "terrain_slope_down", "terrain_step_up", "terrain_step_down", "terrain_stairs")
 JOBS = (
@@ -154,6 +170,8 @@ JOBS = (
     Job("terrain_stairs", (("biped5", "walk", "--quiet", "--duration", "10", "--terrain", TERRAIN_JOBS["terrain_stairs"][1],
                             "--summary-json", "{json}", "--log", "{work}/terrain_stairs.npz"),
                            ("biped5", "plot", "{work}/terrain_stairs.npz", "--out", str(FIGURES / "stairs")))),
+    *(_walk(name, "--duration", "10", "--terrain", spec) for jobs in terrain_onset_jobs().values()
+      for spec, name in jobs.items() if name not in TERRAIN_JOBS),
     _walk("push_adaptive", "--duration", "3.5", "--push-torque", "400"),
     _walk("push_100", "--duration", "10", "--push-torque", "100"),
     _walk("push_fixed", "--duration", "3.5", "--push-torque", "400", "--mode", "fixed"),
@@ -1190,7 +1208,22 @@ def render_terrain(jobs: dict) -> str:
     return "\n".join(lines)
 
 
-RENDERERS = {"terrain": render_terrain, "summary": render_summary, "results": render_results, "runs": render_runs,
+def render_terrain_onsets(jobs: dict) -> str:
+    """docs/terrain.md: each edge terrain walked from TERRAIN_ONSETS, counted."""
+    lines = [f"| terrain, first edge at x = {', '.join(TERRAIN_ONSETS)} m | walks 10 s | walks with every SPEC bound "
+             "held | falls |", "|---|---|---|---|"]
+    for label, runs in terrain_onset_jobs().items():
+        results = {spec.rpartition("@")[2]: jobs[name]["result"] for spec, name in runs.items()}
+        walked = [x for x, s in results.items() if not s["fell"]]
+        held = [x for x in walked if _exceeded(results[x]) == "held"]
+        falls = "; ".join(f"x = {x}: {s['fall_reason']} at {s['fall_time']:.2f} s" for x, s in results.items()
+                          if s["fell"]) or "none"
+        lines.append(f"| {label} | {len(walked)} of {len(results)} | {len(held)} of {len(results)}"
+                     f"{' (x = ' + ', '.join(held) + ')' if held else ''} | {falls} |")
+    return "\n".join(lines)
+
+
+RENDERERS = {"terrain": render_terrain, "terrain_onsets": render_terrain_onsets, "summary": render_summary, "results": render_results, "runs": render_runs,
              "benchmarks": render_benchmarks, "robustness": render_robustness, "ablations": render_ablations,
              "settings": render_settings, "summary_keys": render_summary_keys, "log_arrays": render_log_arrays}
 
