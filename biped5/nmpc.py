@@ -325,13 +325,23 @@ class NmpcConfig:
         return self.n_c if self.push_margin_every_move else 1
 
     def w22(self, com_x: float, foot_length: float = FOOT_LENGTH) -> float:
-        """Eq. (8) as printed: h exp((F_L + s) / (F_L + s - x_CoM)), x_CoM from the stance
-        ankle [m] (h e at x_CoM = 0; dynamic balance passes the capture point), F_L = foot_length [m] (the plant's,
-        ``PlantConfig.foot_length``). Fixed mode: the constant eq. (8) at fixed_w22_com_x."""
+        """Eq. (8) as printed, h exp((F_L + s) / (F_L + s - x_CoM)) [1/m], at most the
+        constraint penalty mu (D9); x_CoM from the stance ankle [m] (h e at x_CoM = 0; dynamic
+        balance passes the capture point), F_L = foot_length [m] (the plant's,
+        ``PlantConfig.foot_length``). Fixed mode: the constant eq. (8) at fixed_w22_com_x.
+
+        Eq. 8 has a pole at x_CoM = F_L + s. A metre of swing height (or reach, D7) at one
+        sample weighs w22 in the merit, a unit of constraint violation mu: above mu the
+        urgency would buy its landing with violated rows, and the QP, whose objective is
+        scaled by SLACK_PRICE / mu, would carry weights up to 1e20 (the capture point passes
+        the pole after a push)."""
         if self.mode == "fixed":
             com_x = self.fixed_w22_com_x
-        denominator = max(foot_length + self.weight_s - com_x, 1e-3)
-        return self.eq8_h * math.exp(min((foot_length + self.weight_s) / denominator, 50.0))
+        cap = self.constraint_penalty
+        denominator = foot_length + self.weight_s - com_x
+        if denominator <= 0 or (foot_length + self.weight_s) / denominator >= math.log(cap / self.eq8_h):
+            return cap
+        return self.eq8_h * math.exp((foot_length + self.weight_s) / denominator)
 
     @property
     def balance_output(self) -> str:

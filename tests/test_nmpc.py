@@ -556,12 +556,22 @@ def test_adaptive_weight_eq8():
     x = 0.07
     s = config.weight_s
     assert config.w22(x) == pytest.approx(config.eq8_h * math.exp((FOOT_LENGTH + s) / (FOOT_LENGTH + s - x)))
+    dynamic = dataclasses.replace(config, balance="dynamic")
     fixed = NmpcConfig(mode="fixed")
     assert {fixed.w22(x) for x in xs} == {fixed.w22(0.0)}  # constant: no adaptive term
     assert fixed.w22(0.0) == config.w22(FOOT_LENGTH) == pytest.approx(config.eq8_h * math.exp(4.0))
     assert NmpcConfig(mode="fixed", fixed_w22_com_x=0.0).w22(0.1) == config.w22(0.0)  # the paper's h e
+    # D9: at most the constraint penalty, reached continuously before the pole at F_L + s,
+    # and held past it (the capture point passes the pole after a push)
+    pole = FOOT_LENGTH + s
+    mu = config.constraint_penalty
+    x_cap = pole - pole / math.log(mu / config.eq8_h)  # where eq. 8 reaches mu
+    assert config.w22(x_cap - 1e-6) == pytest.approx(mu, rel=1e-3) and config.w22(x_cap - 1e-6) < mu
+    past = np.linspace(x_cap + 1e-9, pole + 0.5, 50)
+    assert {config.w22(x) for x in past} == {mu}
+    assert dynamic.w22(pole + 0.01) == mu == NmpcConfig(constraint_penalty=mu).w22(1.0)
+    assert NmpcConfig(constraint_penalty=1e3).w22(0.1) == 1e3  # a smaller penalty caps lower
     # h unset follows the balance mode; a set h stays through a change of mode
-    dynamic = dataclasses.replace(config, balance="dynamic")
     assert config.weight_h is None and (config.eq8_h, dynamic.eq8_h) == (WEIGHT_H["static"], WEIGHT_H["dynamic"])
     assert dataclasses.replace(NmpcConfig(weight_h=70.0), balance="dynamic").eq8_h == 70.0
 
