@@ -466,11 +466,14 @@ class HorizonProblem:
         balance_x = float(capture_point(kin.com, kin.com_velocity)) if self.config.balance == "dynamic" else kin.com[0]
         self.w22 = self.config.w22(balance_x, self.plant.foot_length)
         # the swing ankle's reach: the step limit, ending before an edge's landing zone it
-        # could not get past (``Terrain.reachable_step``)
+        # could not get past (``Terrain.reachable_step``), and never behind the swing ankle
+        # (C51: a foot past it would be pulled back as it lands, and slip)
         cfg = self.config
         limit = cfg.fixed_step_length if cfg.mode == "fixed" else cfg.max_step_length
         self.step_limit = self.plant.terrain.reachable_step(state.stance_ankle_x, limit, self.plant.foot_length,
                                                             cfg.edge_margin, cfg.edge_ramp)
+        if state.phase == Phase.SSP:
+            self.step_limit = max(self.step_limit, float(kin.swing_ankle[0]))
         self.approach_rows = None
         self.disturbance = disturbance
         # (d qdd, d reactions) / d tau_1 here: the push-robust rows' and the observer's

@@ -277,6 +277,23 @@ def test_the_reach_term_prices_the_distance_behind_the_stance_ankle(biped, state
                                                               U, 1e-3)[0])
 
 
+def test_the_step_limit_never_sends_a_swing_ankle_past_it_back(biped, states):
+    """C51: in SSP the step limit is D3's (or the terrain's) reach or, if the swing ankle is
+    already past it, the ankle's own x; so the tip_x rows hold the foot where it is instead
+    of pulling it back as it lands (a foot moving back at touchdown slips)."""
+    state = states["ssp_passed"]
+    ankle_x = biped.kinematics(state.q, state.v).swing_ankle[0]
+    assert ankle_x > 0.04
+    default = problem_at(biped, state)
+    assert default.step_limit == CONFIG.max_step_length
+    short = problem_at(biped, state, config=dataclasses.replace(CONFIG, max_step_length=0.02))
+    assert short.step_limit == ankle_x
+    ev = short.evaluate(gravity_guess(biped, state), False)
+    start, stop = next((a, b) for name, a, b in ev.blocks if name == "SSP tip_x max")
+    np.testing.assert_allclose(ev.constraint[start:stop], ev.outputs[:stop - start, O["tip_x"]] - ankle_x, atol=1e-15)
+    assert problem_at(biped, states["dsp"], config=dataclasses.replace(CONFIG, max_step_length=0.02)).step_limit == 0.02
+
+
 @pytest.mark.parametrize("name", ["dsp", "ssp_behind"])
 def test_the_hip_backoff_tightens_both_ends_of_the_hip_band_and_nothing_else(biped, states, name):
     """C17: each predicted sample's hip rows (y_hip >= hip_min, y_hip <= hip_max, as
