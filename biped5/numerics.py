@@ -1,5 +1,5 @@
-"""The same numbers on every x86-64 machine: numpy's and OpenBLAS's kernels fixed before
-numpy loads.
+"""numpy's and OpenBLAS's kernels fixed before numpy loads, so that two x86-64 machines
+round the same way where those two libraries decide it.
 
 A walk is a chaotic closed loop: a difference in the last bit of one matrix product grows
 into another gait within seconds. Pinocchio and ProxSuite (its portable build, choice C19)
@@ -19,6 +19,11 @@ set a variable already (theirs is kept: an empty value turns that pin off), wher
 whole level; elsewhere than Linux x86-64 it never applies. On an AVX2 machine these are
 the kernels numpy and OpenBLAS choose anyway. ``numeric_platform`` says what a run used;
 logs record it, and a rerun from a log says when it differs.
+
+Not every last bit is fixed: glibc's libm picks its own code paths for sin, cos and exp by
+CPU (FMA, AVX2), and machines with the same ``numeric_platform`` have been measured to walk
+differently (the 16 s dynamic-balance walk, docs/robustness.md). Runs are bit for bit on one
+machine.
 """
 
 from __future__ import annotations
