@@ -71,7 +71,10 @@ class SqpSettings:
         max_iterations: cap on SQP iterations (1 with ``rti`` for real-time iteration).
         rti: real-time iteration: one QP, full step, no line search.
         tolerance: stop when the QP-predicted merit decrease is below
-            tolerance * (1 + |phi|) [-] (a first-order KKT measure of the penalty problem).
+            tolerance * (1 + |phi|) [-] (a first-order KKT measure of the penalty problem),
+            the merit's penalty counting only violations beyond ``feasibility_tolerance``.
+        feasibility_tolerance: a row violated by at most this, in its own unit, holds for the
+            stopping test (the summary's ``violated_solves`` counts rows above 1e-6).
         step_tolerance: or when the accepted step is below this [N m].
         proximal: rho, the proximal weight on dU [1/(N m)^2].
         trust_radius: bound on each torque change per iteration [N m].
@@ -95,6 +98,7 @@ class SqpSettings:
     max_iterations: int = 20
     rti: bool = False
     tolerance: float = 1e-6
+    feasibility_tolerance: float = 1e-7
     step_tolerance: float = 1e-3
     proximal: float = 1e-4
     trust_radius: float = 100.0
@@ -110,7 +114,7 @@ class SqpSettings:
         for name in ("rti", "full_step_derivatives"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        for name in ("tolerance", "step_tolerance", "proximal", "trust_radius", "qp_eps_abs"):
+        for name in ("tolerance", "feasibility_tolerance", "step_tolerance", "proximal", "trust_radius", "qp_eps_abs"):
             value = getattr(self, name)
             if not (is_finite_number(value) and value > 0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
@@ -267,9 +271,13 @@ class SqpSolver:
 
     def _solve_hard(self, ev: Evaluation, rows: np.ndarray):
         """The hard-constrained QP on the rows; the rows left out that its step would violate
-        join the set and it is solved again (twice at most). Returns (dU, QP solution, rows)."""
+        join the set and it is solved again (twice at most, then once on every row: a step
+        that breaks a row the QP did not see is not the hard QP's answer). Returns (dU, QP
+        solution, rows)."""
         cfg = self.problem.config
-        for _ in range(3):
+        for round_ in range(4):
+            if round_ == 3:  # the rows left out still break: every row, once
+                rows = np.arange(ev.constraint.size)
             qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows)
             self.last_qp = qp
             solution = self._workspace(qp.n, qp.n_in, False).solve_problem(qp)
@@ -315,28 +323,39 @@ class SqpSolver:
             rows = np.union1d(rows, outside)
         return dU, solution, rows
 
-    def _predicted_decrease(self, ev: Evaluation, dU: np.ndarray) -> float:
+    def _predicted_decrease(self, ev: Evaluation, dU: np.ndarray, allowance: float = 0.0) -> float:
         """phi(U) minus the l1 model of the merit after the step dU (-inf for a non-finite
-        step: no decrease to take)."""
+        step: no decrease to take). With ``allowance`` > 0 the merit's penalty counts only
+        what each row exceeds it by (the stopping test's merit, ``converged``)."""
         if not np.all(np.isfinite(dU)):
             return -np.inf
-        cfg = self.problem.config
-        model_cost = ev.cost() + ev.cost_gradient() @ dU + 0.5 * dU @ (ev.cost_hessian() @ dU)
-        model_violation = float(np.maximum(ev.constraint + ev.constraint_jac @ dU, 0).sum())
-        return self.merit(ev) - (model_cost + cfg.constraint_penalty * model_violation)
+        mu = self.problem.config.constraint_penalty
+        cost_decrease = -(ev.cost_gradient() @ dU + 0.5 * dU @ (ev.cost_hessian() @ dU))
+        violation = np.maximum(ev.constraint - allowance, 0).sum()
+        model_violation = np.maximum(ev.constraint + ev.constraint_jac @ dU - allowance, 0).sum()
+        return float(cost_decrease + mu * (violation - model_violation))
+
+    def converged(self, ev: Evaluation, dU: np.ndarray, phi: float) -> bool:
+        """The stopping test at ev for the QP step dU: the predicted decrease of the merit whose
+        penalty ignores violations up to ``feasibility_tolerance`` is below the stopping
+        tolerance. So a plan that holds every row to that tolerance stops on its cost alone:
+        the exact merit's mu x 1e-9 of rounding-level violation does not buy another iteration."""
+        return self._predicted_decrease(ev, dU, self.settings.feasibility_tolerance) <= self.stopping_tolerance(phi)
 
     def qp_step(self, ev: Evaluation):
         """Solve the QP model at ev; returns (dU, predicted merit decrease, QP solution).
 
         Working set: the ``working_rows`` rows closest to active (largest c) enter the QP.
         If the step would violate a row left out, those rows join the set and the QP is
-        solved again (at most twice). The merit and the line search use every row. If the
-        hard QP has no solution, or its step raises the l1 model by more than the stopping
-        tolerance (its trust box or a row left out made it so; less is the QP's accuracy at
-        a converged plan), the elastic QP is solved instead (``_solve_elastic``), on
-        every row if its step still raises the model; an elastic step that holds every
-        row it would violate can raise it only by its slacks' small curvature term (dU = 0
-        is feasible for it).
+        solved again (``_solve_hard``). The merit and the line search use every row. If the
+        hard QP has no solution, or its step raises the l1 model, violations within
+        ``feasibility_tolerance`` free, by more than the stopping tolerance (its trust box
+        made it so; less is the QP's accuracy at a converged plan), the elastic QP is solved
+        instead (``_solve_elastic``), on every row if its step still raises the model; an
+        elastic step that holds every row it would violate can raise it only by its slacks'
+        small curvature term (dU = 0 is feasible for it). Only a hard QP without a solution
+        (an infeasible linearisation, which tends to stay so) sends the rest of the solve's
+        iterations straight to the elastic QP.
         """
         n_rows = ev.constraint.size
         k = min(self.settings.working_rows or n_rows, n_rows)
@@ -344,12 +363,14 @@ class SqpSolver:
         if not self._elastic:
             dU, solution, rows = self._solve_hard(ev, rows)
             if solution.solved:
-                decrease = self._predicted_decrease(ev, dU)
-                # a decrease below the stopping tolerance, either side of 0, is convergence
-                # (the QP's own accuracy), not a step the elastic QP must replace
-                if decrease >= -self.stopping_tolerance(self.merit(ev)):
-                    return dU, decrease, solution
-        self._elastic = True  # an infeasible linearisation tends to stay so this solve
+                # a step that holds every linearised row to the feasibility tolerance is the
+                # hard QP's answer, even where the exact l1 model rises by mu x 1e-9 (the
+                # QP's own accuracy at a converged plan): not a step the elastic QP must replace
+                allowed = self._predicted_decrease(ev, dU, self.settings.feasibility_tolerance)
+                if allowed >= -self.stopping_tolerance(self.merit(ev)):
+                    return dU, self._predicted_decrease(ev, dU), solution
+            else:
+                self._elastic = True  # an infeasible linearisation tends to stay so this solve
         dU, solution, rows = self._solve_elastic(ev, rows)
         decrease = self._predicted_decrease(ev, dU)
         if decrease < 0 and rows.size < n_rows:
@@ -396,7 +417,7 @@ class SqpSolver:
                     return self._report(ev, SolveStatus.FAILED, 1, start, qp_iterations,
                                         "non-finite evaluation after the step", evaluations + 1)
                 return self._report(trial, SolveStatus.CONVERGED, 1, start, qp_iterations, "rti", evaluations + 1)
-            if decrease <= self.stopping_tolerance(phi):
+            if self.converged(ev, dU, phi):
                 status, message = SolveStatus.CONVERGED, "merit decrease below tolerance"
                 break
             alpha = 1.0

@@ -761,16 +761,47 @@ def test_a_hard_step_within_the_stopping_tolerance_is_convergence_not_elastic(bi
     """A hard QP step whose predicted merit change is below the stopping tolerance, even
     slightly negative (the QP's own accuracy, at a converged plan), is taken: the solve
     converges on it instead of switching to the elastic QP; beyond the tolerance a
-    negative decrease still goes elastic."""
+    negative decrease is replaced by the elastic QP's step, and only a hard QP without a
+    solution sends the rest of the solve to the elastic QP."""
     state = states["ssp_behind"]
     solver = SqpSolver(problem_at(biped, state))
     ev = solver.problem.evaluate(solver.solve(gravity_guess(biped, state)).U)
     tolerance = solver.settings.tolerance * (1 + abs(solver.merit(ev)))
-    for factor, elastic in ((-0.5, False), (-2.0, True)):
-        monkeypatch.setattr(solver, "_predicted_decrease", lambda ev, dU: factor * tolerance)
-        solver._elastic = False
+    calls = []
+    elastic = solver._solve_elastic
+    monkeypatch.setattr(solver, "_solve_elastic", lambda *args: calls.append(1) or elastic(*args))
+    for factor, goes_elastic in ((-0.5, False), (-2.0, True)):
+        monkeypatch.setattr(solver, "_predicted_decrease", lambda ev, dU, allowance=0.0: factor * tolerance)
+        solver._elastic, calls[:] = False, []
         solver.qp_step(ev)
-        assert solver._elastic is elastic, factor
+        assert bool(calls) is goes_elastic and solver._elastic is False, factor
+
+
+def test_violations_within_the_feasibility_tolerance_do_not_hold_up_the_stopping_test(biped, states):
+    """The stopping test's merit prices only what a row exceeds ``feasibility_tolerance`` by:
+    at a plan whose rows are all within it, the predicted decrease of a step is its cost
+    decrease, where the exact l1 model would count mu times the rounding-level violation
+    it removes; a row beyond the tolerance still counts."""
+    state = states["ssp_behind"]
+    solver = SqpSolver(problem_at(biped, state))
+    ev = solver.problem.evaluate(solver.solve(gravity_guess(biped, state)).U)
+    mu, tol = solver.problem.config.constraint_penalty, solver.settings.feasibility_tolerance
+    dU = np.zeros(ev.U.size)
+    for excess, counted in ((0.5 * tol, False), (10.0 * tol, True)):
+        row = int(np.argmax(ev.constraint))
+        constraint = np.minimum(ev.constraint, -1e-3)  # every row held, by 1 mm (or its unit)
+        constraint[row] = excess  # but one
+        shifted = dataclasses.replace(ev, constraint=constraint)
+        # a step that removes that row's violation to first order, by the row's own gradient
+        gradient = shifted.constraint_jac[row]
+        step = -excess * gradient / (gradient @ gradient)
+        exact = solver._predicted_decrease(shifted, step)
+        allowed = solver._predicted_decrease(shifted, step, tol)
+        cost_decrease = -(shifted.cost_gradient() @ step + 0.5 * step @ shifted.cost_hessian() @ step)
+        assert exact == pytest.approx(cost_decrease + mu * excess, rel=1e-6)  # (the row met: linear)
+        expected = cost_decrease + (mu * (excess - tol) if counted else 0.0)
+        assert allowed == pytest.approx(expected, rel=1e-6, abs=mu * 1e-3 * tol), excess
+    assert solver.converged(ev, dU, solver.merit(ev)) is True  # no step, nothing to gain
 
 
 @pytest.mark.parametrize("name", ("dsp", "ssp_passed"))
