@@ -55,6 +55,9 @@ INF = 1e20
 #: Price of one unit of constraint violation (a slack) in the scaled QP [-]: the
 #: objective is divided by mu / SLACK_PRICE (``objective_scale``), mu the penalty.
 SLACK_PRICE = 100.0
+#: The hard QP's objective factor [-]: the torque term's curvature 2 w1 HARD_COST_SCALE
+#: TORQUE_SCALE^2 is then 2 per unit of x at the default w1 (``build_qp``).
+HARD_COST_SCALE = 0.1
 #: Curvature of the elastic slacks in the scaled QP (their price there is 100 per unit):
 #: near 0 (nearly an LP) ProxQP can run out of iterations; 1 adds 0.5 s^2 to 100 s,
 #: immaterial for the small violations it prices.
@@ -168,16 +171,22 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     """The QP of one SQP iteration at ev, in scaled units: x = dU / TORQUE_SCALE, and in the
     elastic form (``soft`` given) one slack s_i >= 0 per soft row (price mu each).
 
-    The objective is divided by mu / SLACK_PRICE (so a slack's price is 100) and the torques are
-    in units of TORQUE_SCALE: unscaled, ProxQP's tolerances act on very different numbers.
-    ``rows`` selects the constraint rows of the working set (default: all); ``soft`` the
-    positions, in ``rows``, of the rows that get a slack (None: the hard QP). The slacks
-    come after the torques in x, in the order of ``soft``.
+    The torques are in units of TORQUE_SCALE: unscaled, ProxQP's tolerances act on very
+    different numbers. In the elastic QP the objective is divided by mu / SLACK_PRICE (so a
+    slack's price is 100). The hard QP's solution does not depend on the scale of its
+    objective or of its rows, so it is posed where ProxQP's tolerance means the same on
+    every QP: the objective times HARD_COST_SCALE (the torque term's curvature ~1 per unit
+    of x) and each row divided by its gradient's norm (a row's violation then is a distance
+    in x). Scaled as the elastic QP, the hard QP's answer moved by up to 3.5 N m between
+    ``qp_eps_abs`` 1e-6 and 1e-10 on recorded QPs. ``rows`` selects the constraint rows of
+    the working set (default: all); ``soft`` the positions, in ``rows``, of the rows that
+    get a slack (None: the hard QP). The slacks come after the torques in x, in the order of
+    ``soft``.
     """
     n_u = ev.U.size
     rows = np.arange(ev.constraint.size) if rows is None else rows
     n_soft = 0 if soft is None else soft.size
-    cost_scale = objective_scale(mu)
+    cost_scale = objective_scale(mu) if soft is not None else HARD_COST_SCALE
     n = n_u + n_soft
     H = np.zeros((n, n))
     H[:n_u, :n_u] = cost_scale * TORQUE_SCALE**2 * (ev.cost_hessian() + settings.proximal * np.eye(n_u))
@@ -194,6 +203,10 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
         C = np.hstack((C, slack))
         l_box, u_box = np.append(l_box, np.zeros(n_soft)), np.append(u_box, np.full(n_soft, INF))
     u = -ev.constraint[rows]
+    if soft is None:  # unit rows (a row no step moves keeps its unit: it is met or not)
+        norm = np.linalg.norm(C, axis=1)
+        norm[norm == 0.0] = 1.0
+        C, u = C / norm[:, None], u / norm
     return QpProblem(H, g, C, np.full(u.size, -INF), u, l_box, u_box)
 
 

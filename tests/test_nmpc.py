@@ -1079,3 +1079,33 @@ def test_the_swing_rows_over_an_edge_have_their_derivatives(biped, states, name)
     np.testing.assert_allclose(ev.outputs[ssp, O["tip_z"]] + lifted,
                                ev.outputs[ssp, O["tip_ground_z"]] + terrain.height(x), atol=1e-12)
     assert_problem_jacobians_close(biped, state, U, terrain)
+
+
+@pytest.mark.slow
+def test_the_hard_qps_answer_does_not_move_with_the_qp_tolerance():
+    """The hard QP is posed in units where ProxQP's tolerance means the same on every QP
+    (``build_qp``: unit rows, the objective's curvature ~1): on the hard QPs of a 2 s
+    closed-loop walk, solved cold, its torques at ``qp_eps_abs`` 1e-6 are those at 1e-10 to
+    0.2 N m (posed in the elastic QP's units, up to 3.5 N m apart on such a walk)."""
+    from biped5 import sqp as sqp_module
+    from biped5.scenario import WalkConfig, run_walk
+
+    recorded = []
+    hard = sqp_module.SqpSolver._solve_hard
+
+    def recording(self, ev, rows):
+        result = hard(self, ev, rows)
+        recorded.append(self.last_qp)
+        return result
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sqp_module.SqpSolver, "_solve_hard", recording)
+        run_walk(WalkConfig(duration=2.0))
+    worst, compared = 0.0, 0
+    for qp in recorded[::2]:
+        tight, loose = (qp_module.QpWorkspace(qp.n, qp.n_in, eps_abs=eps, max_iter=1000).solve_problem(qp)
+                        for eps in (1e-10, 1e-6))
+        if tight.solved and loose.solved:
+            worst, compared = max(worst, sqp_module.TORQUE_SCALE * np.abs(tight.x - loose.x).max()), compared + 1
+    assert compared > 100
+    assert worst < 0.2  # [N m]
