@@ -983,6 +983,7 @@ SETTINGS = {
     "sqp.max_iterations": "SQP iterations per solve, at most",
     "sqp.rti": "real-time iteration: one QP, full step, no line search (use with `max_iterations = 1`)",
     "sqp.tolerance": "stop when the QP's predicted merit decrease is below tolerance (1 + |merit|) [-]",
+    "sqp.feasibility_tolerance": "that decrease counts only what each row exceeds this by, in the row's unit",
     "sqp.step_tolerance": "or when the accepted step is below this [N m]",
     "sqp.proximal": "rho, the proximal weight on the step [1/(N m)^2]",
     "sqp.trust_radius": "largest change of each torque per iteration [N m]",
