@@ -775,6 +775,17 @@ def test_a_hard_step_within_the_stopping_tolerance_is_convergence_not_elastic(bi
         solver._elastic, calls[:] = False, []
         solver.qp_step(ev)
         assert bool(calls) is goes_elastic and solver._elastic is False, factor
+    # a hard QP without a solution (an infeasible linearisation): elastic, for the rest of the solve
+    solve_hard = solver._solve_hard
+
+    def infeasible(ev, rows):
+        dU, solution, rows = solve_hard(ev, rows)
+        return dU, dataclasses.replace(solution, solved=False, status="PROXQP_PRIMAL_INFEASIBLE"), rows
+
+    monkeypatch.setattr(solver, "_solve_hard", infeasible)
+    solver._elastic, calls[:] = False, []
+    solver.qp_step(ev)
+    assert calls and solver._elastic is True
 
 
 def test_violations_within_the_feasibility_tolerance_do_not_hold_up_the_stopping_test(biped, states):
