@@ -177,11 +177,11 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     objective or of its rows, so it is posed where ProxQP's tolerance means the same on
     every QP: the objective times HARD_COST_SCALE (the torque term's curvature ~1 per unit
     of x) and each row divided by its gradient's norm (a row's violation then is a distance
-    in x). Scaled as the elastic QP, the hard QP's answer moved by up to 3.5 N m between
-    ``qp_eps_abs`` 1e-6 and 1e-10 on recorded QPs. ``rows`` selects the constraint rows of
-    the working set (default: all); ``soft`` the positions, in ``rows``, of the rows that
-    get a slack (None: the hard QP). The slacks come after the torques in x, in the order of
-    ``soft``.
+    in x); in the elastic QP's units the hard QP's objective is nearly flat against its rows,
+    and its answer moved with ``qp_eps_abs`` (``biped5 bench`` replays the QPs). ``rows``
+    selects the constraint rows of the working set (default: all); ``soft`` the positions,
+    in ``rows``, of the rows that get a slack (None: the hard QP). The slacks come after the
+    torques in x, in the order of ``soft``.
     """
     n_u = ev.U.size
     rows = np.arange(ev.constraint.size) if rows is None else rows
@@ -352,7 +352,7 @@ class SqpSolver:
         """The stopping test at ev for the QP step dU: the predicted decrease of the merit whose
         penalty ignores violations up to ``feasibility_tolerance`` is below the stopping
         tolerance. So a plan that holds every row to that tolerance stops on its cost alone:
-        the exact merit's mu x 1e-9 of rounding-level violation does not buy another iteration."""
+        mu times a rounding-level violation does not buy another iteration."""
         return self._predicted_decrease(ev, dU, self.settings.feasibility_tolerance) <= self.stopping_tolerance(phi)
 
     def qp_step(self, ev: Evaluation):
