@@ -21,9 +21,8 @@ the kernels numpy and OpenBLAS choose anyway. ``numeric_platform`` says what a r
 logs record it, and a rerun from a log says when it differs.
 
 Not every last bit is fixed: glibc's libm picks its own code paths for sin, cos and exp by
-CPU (FMA, AVX2), and machines with the same ``numeric_platform`` have been measured to walk
-differently (the 16 s dynamic-balance walk, docs/robustness.md). Runs are bit for bit on one
-machine.
+CPU (FMA, AVX2), so machines with the same ``numeric_platform`` can walk differently
+(docs/robustness.md). Runs are bit for bit on one machine.
 """
 
 from __future__ import annotations

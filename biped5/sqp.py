@@ -175,8 +175,8 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     different numbers. In the elastic QP the objective is divided by mu / SLACK_PRICE (so a
     slack's price is 100). The hard QP's solution does not depend on the scale of its
     objective or of its rows, so it is posed where ProxQP's tolerance means the same on
-    every QP: the objective times HARD_COST_SCALE (the torque term's curvature ~1 per unit
-    of x) and each row divided by its gradient's norm (a row's violation then is a distance
+    every QP: the objective times HARD_COST_SCALE (the torque term's curvature of order 1 per
+    unit of x) and each row divided by its gradient's norm (a row's violation then is a distance
     in x); in the elastic QP's units the hard QP's objective is nearly flat against its rows,
     and its answer moved with ``qp_eps_abs`` (``biped5 bench`` replays the QPs). ``rows``
     selects the constraint rows of the working set (default: all); ``soft`` the positions,

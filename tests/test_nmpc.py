@@ -1095,7 +1095,7 @@ def test_the_swing_rows_over_an_edge_have_their_derivatives(biped, states, name)
 @pytest.mark.slow
 def test_the_hard_qps_answer_does_not_move_with_the_qp_tolerance():
     """The hard QP is posed in units where ProxQP's tolerance means the same on every QP
-    (``build_qp``: unit rows, the objective's curvature ~1): on the hard QPs of a 2 s
+    (``build_qp``: unit rows, the objective's curvature of order 1): on the hard QPs of a 2 s
     closed-loop walk, solved cold, its torques at ``qp_eps_abs`` 1e-6 are those at 1e-10 to
     0.2 N m (posed in the elastic QP's units, up to 3.5 N m apart on such a walk)."""
     from biped5 import sqp as sqp_module
