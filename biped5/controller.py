@@ -77,6 +77,17 @@ class NmpcController:
         kin = self.problem.biped.kinematics(state.q, state.v)
         return bool(capture_point(kin.com, kin.com_velocity) >= self.problem.plant.liftoff_offset)
 
+    def replans(self, state: PlantState) -> bool:
+        """With ``solve_at_pass``: whether the plan's V is void at ``state``, the last solve
+        having been in single support with the swing ankle behind the stance ankle (V = 1)
+        and the swing ankle now past it (the plant then asks again at once)."""
+        solved = self.problem.state
+        if not self.config.solve_at_pass or solved is None or state.phase != Phase.SSP or solved.phase != Phase.SSP:
+            return False
+        if self.problem.swing_passed or state.stance_leg != solved.stance_leg:
+            return False
+        return bool(self.problem.biped.kinematics(state.q, state.v).swing_ankle[0] >= 0)
+
     def warm_start(self) -> np.ndarray:
         return shift_plan(self.plan, self.config.n_c)
 

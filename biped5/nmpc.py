@@ -143,6 +143,9 @@ class NmpcConfig:
         liftoff_warm_start: at a lift-off the first solve starts from the DSP plan plus the
             rear foot's reaction as joint torques (J^T lambda), not the plain shifted plan
             (``NmpcController.liftoff_guess``): the released foot's load is carried on.
+        solve_at_pass: the plant asks the controller again at the first plant step where
+            the swing ankle has passed the stance ankle (V switches from 1 to 2; C6), not
+            at the next control instant only, up to dt later (``NmpcController.replans``).
         position_smoothing [m], speed_smoothing [m/s]: eps of the smoothed |r| of the cost
             (choice C20).
         kernel: "compiled" (the prediction's substep loop in C++, ``biped5.kernel``,
@@ -212,6 +215,7 @@ class NmpcConfig:
     touchdown_height: float = 0.01
     predict_touchdown: bool = True
     liftoff_warm_start: bool = True
+    solve_at_pass: bool = False
     position_smoothing: float = 0.005
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
@@ -276,7 +280,7 @@ class NmpcConfig:
         require(is_finite_number(self.cop_margin) and self.cop_margin >= 0,
                 f"cop_margin must be a finite number >= 0 m, got {self.cop_margin!r}")
         for name in ("predict_touchdown", "estimate_push", "push_margin_every_move", "liftoff_warm_start",
-                     "post_touchdown_move", "post_touchdown_torque_limit"):
+                     "solve_at_pass", "post_touchdown_move", "post_touchdown_torque_limit"):
             require(isinstance(getattr(self, name), bool), f"{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("landing_speed_max", "landing_speed_slope", "position_smoothing", "speed_smoothing",
                      "approach_slope", "touchdown_speed_min", "touchdown_height"):

@@ -182,7 +182,9 @@ class PlantConfig:
 #: ``(t, state) -> torques`` [N m]. A controller with ``decides_liftoff`` true also decides
 #: the lift-off: the plant asks its ``lifts_off(state) -> bool`` in double support at each
 #: control instant, in place of SPEC's rule x_CoM >= x_b + dx (a rear foot that would pull
-#: lifts off in either case).
+#: lifts off in either case). A controller with a ``replans(state) -> bool`` method is asked
+#: again at the first plant step where it returns true (its plan is void there: e.g. the
+#: NMPC's V switched, ``solve_at_pass``), as after a phase event.
 Controller = Callable[[float, PlantState], np.ndarray]
 
 
@@ -446,6 +448,7 @@ class Plant:
         t_end = t0 + n_steps * h
         push_edges = sorted({p.start for p in pushes} | {p.end for p in pushes})
         self._controller_lifts_off = bool(getattr(controller, "decides_liftoff", False))
+        replans = getattr(controller, "replans", None)
         for p in pushes:
             if p.start >= state.t:
                 recorder.event(p.start, "push_start")
@@ -490,6 +493,8 @@ class Plant:
                 recorder.event(state.t, "fall")
                 return SimulationResult(state, True, state.t, reason)
             event_happened = (state.phase, state.stance_leg) != phase_before
+            if not event_happened and replans is not None:
+                event_happened = bool(replans(state))
             if state.t >= next_grid - 1e-12:
                 state = dataclasses.replace(state, t=next_grid)  # no round-off drift of the grid
                 step_index += 1

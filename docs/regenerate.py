@@ -105,6 +105,12 @@ REACH_JOBS = {"reach": REACH, "reach_0.15": ("--speed", "0.15", *REACH), "reach_
               "reach_push_100": ("--push-torque", "100", *REACH)}
 HOVER = ("--config", "docs/variants/no_hover_band_hm.toml")  # C23's band at h_m (an option)
 HOVER_JOBS = {"hover_band": HOVER, "hover_band_horizon_20": ("--horizon", "20", *HOVER)}
+PASS = ("--config", "docs/variants/solve_at_pass.toml")  # C6's solve at the pass, with h = 300 (an option)
+PASS_JOBS = {"pass_walk": ("--duration", "20", *PASS), "pass_0.15": ("--speed", "0.15", *PASS),
+             "pass_0.45": ("--speed", "0.45", *PASS),
+             **{f"pass_eps_{e}": ("--config", f"docs/variants/solve_at_pass_eps_{e}.toml") for e in ("1e-6", "1e-10")}}
+#: the default settings at 100x looser and tighter QP tolerances (issue 28's invariance test)
+EPS_JOBS = {f"eps_{e}": ("--config", f"docs/variants/qp_eps_{e}.toml") for e in ("1e-6", "1e-10")}
 SUBSTEP_JOBS = {f"substeps_{n}": ("--config", f"docs/variants/prediction_substeps_{n}.toml") for n in (4, 8)}  # C8
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
     "horizon_8": ("--horizon", "8"), "horizon_8_push_100": ("--horizon", "8", "--push-torque", "100"),
@@ -163,6 +169,8 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in SUBSTEP_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
+    *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options)
+      for name, options in {**PASS_JOBS, **EPS_JOBS}.items()),
     *(_walk(name, "--duration", "10", "--push-force", force) for name, force in BODY_PUSH_JOBS.items()),
     *(_walk(name, *options) for name, options in DYNAMIC_JOBS.items()),
     *(_walk(name, "--duration", "10", "--terrain", spec) for name, (_, spec) in TERRAIN_JOBS.items()
@@ -595,10 +603,39 @@ def render_runs(jobs: dict) -> str:
         (f"Dynamic balance (D8, `--balance dynamic`; eq. 8's h {NmpcConfig(balance='dynamic').eq8_h:g} there, "
          "the static default 500 second; torso pushes for 0.2 s at 1.46 s last)", tuple(DYNAMIC_JOBS)),
     ]
+    groups.insert(3, (f"The solve at the pass (C6's `solve_at_pass`, with eq. 8's h = 300: "
+                      f"`{PASS[1]}`; the QP tolerance 100x looser and tighter last; 10 s unless said)",
+                      (*PASS_JOBS, *EPS_JOBS)))
     lines = []
     for title, names in groups:
         lines += _run_table(title, names, jobs)
+        if names[0] == "pass_walk":
+            lines += [_tolerance_line(jobs), ""]
     return "\n".join(lines).rstrip("\n")
+
+
+def _step_differences(reference: dict, other: dict, duration: float = 10.0) -> tuple[int, int, float]:
+    """(steps of each walk within ``duration``, the largest difference of the steps both took [mm])."""
+    def steps(s):
+        return [x for x, t in zip(s["step_lengths"], s["step_times"]) if t <= duration]
+
+    a, b = steps(reference), steps(other)
+    n = min(len(a), len(b))
+    return len(a), len(b), 1e3 * max((abs(x - y) for x, y in zip(a[:n], b[:n])), default=0.0)
+
+
+def _tolerance_line(jobs: dict) -> str:
+    """Issue 28's invariance test on each formulation: the steps of its first 10 s at `qp_eps_abs`
+    1e-6 and 1e-10 against the default 1e-8."""
+    parts = []
+    for label, reference, prefix in (("the default settings", "walk", "eps"),
+                                     ("the settings with the solve at the pass", "pass_walk", "pass_eps")):
+        pairs = [_step_differences(jobs[reference]["result"], jobs[f"{prefix}_{e}"]["result"]) for e in ("1e-6", "1e-10")]
+        steps = ", ".join(f"{b}" for _, b, _ in pairs)
+        parts.append(f"{label} take {pairs[0][0]} steps at 1e-8 and {steps} at 1e-6 and 1e-10, the steps taken by "
+                     f"both differing by up to {max(d for _, _, d in pairs):.1f} mm")
+    return ("Against the QP tolerance (`[sqp] qp_eps_abs`, default 1e-8), the first 10 s: " + "; ".join(parts)
+            + " (issue 28 asks for the same steps within 2 mm).")
 
 
 #: The README's rows: a label, the job.
@@ -964,6 +1001,7 @@ SETTINGS = {
     "nmpc.touchdown_height": "C23: the no-hover row's band, from the ground up [m]",
     "nmpc.predict_touchdown": "from single support the horizon crosses a predicted touchdown (C24)",
     "nmpc.liftoff_warm_start": "at a lift-off, start from the DSP plan plus the rear foot's reaction as torques (C31)",
+    "nmpc.solve_at_pass": "solve again at the first plant step where the swing ankle has passed the stance ankle (V = 1 to 2), not at the next control instant only (C6)",
     "nmpc.position_smoothing": "eps of the smoothed position |.| of eq. 6 [m] (C20)",
     "nmpc.speed_smoothing": "eps of the smoothed speed |.| of eqs. 6-7 [m/s] (C20)",
     "nmpc.swing_height_backoff": "the predicted swing height is held this far below h_m [m] (C17)",

@@ -280,6 +280,36 @@ def test_a_controller_that_decides_the_liftoff_lifts_the_rear_foot_when_it_says(
     assert controller.asked == pytest.approx(np.arange(0.0, 0.61, 0.02), abs=1e-9)  # each DSP control instant
 
 
+class ReplanningAt:
+    """A controller (``inner``) whose plan is void from ``time`` on until it is asked again:
+    ``replans`` says so at every plant step in between (``Controller``)."""
+
+    def __init__(self, inner, time: float) -> None:
+        self.inner, self.time, self.asked, self.done = inner, time, [], False
+
+    def __call__(self, t, state):
+        self.asked.append(t)
+        if t >= self.time - 1e-12:
+            self.done = True
+        return self.inner(t, state)
+
+    def replans(self, state) -> bool:
+        return state.t >= self.time - 1e-12 and not self.done
+
+
+def test_a_controller_whose_plan_is_void_is_asked_again_at_the_next_plant_step(biped):
+    """``replans`` true after a plant step: the plant asks the controller at once (at that
+    step's end, off the control grid), and then on the grid again."""
+    def reference(t):
+        return bm.double_support_posture(-0.08, 0.70, 0.3)
+
+    controller = ReplanningAt(pd_controller(biped, reference), time=0.0335)
+    run(biped, dsp_state(biped, reference(0.0)), 0.1, controller, contact="ideal")
+    step = PlantConfig().step
+    first_after = math.ceil(0.0335 / step - 1e-9) * step  # the first plant step's end at or after it
+    assert controller.asked == pytest.approx([0.0, 0.02, first_after, 0.04, 0.06, 0.08], abs=1e-9)
+
+
 def test_zero_torque_from_upright_dsp_falls(biped):
     state = dsp_state(biped, bm.double_support_posture(-0.15, 0.70, 0.3))
     result, log = run(biped, state, 3.0, contact="ideal")

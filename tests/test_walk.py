@@ -188,3 +188,22 @@ def test_a_log_from_before_c39_loads_and_summarises_without_the_margin_count(tmp
     del log.arrays["nmpc_push_margin"]
     log.save(tmp_path / "old.npz")
     assert summarize(WalkLog.load(tmp_path / "old.npz"))["relaxed_push_margin_steps"] is None
+
+
+@pytest.mark.parametrize("solve_at_pass", [False, True])
+def test_solve_at_pass_solves_where_the_swing_ankle_passes_the_stance_ankle(solve_at_pass):
+    """C6 with ``solve_at_pass``: the first solve with V = 2 of the first single support is
+    at the first plant sample with the swing ankle past the stance ankle; without it, at the
+    first control instant at or after that sample."""
+    log = run_walk(WalkConfig(duration=0.7, nmpc=NmpcConfig(solve_at_pass=solve_at_pass))).log
+    swing_x = log.points[:, 5, 0] - log.points[:, 0, 0]  # from the stance ankle [m]
+    ssp = np.flatnonzero(log.phase == Phase.SSP)
+    first = ssp[0] + np.flatnonzero(swing_x[ssp[0]:] >= 0)[0]  # (the first single support)
+    t_pass = log.t[first]
+    assert log.phase[first] == Phase.SSP and swing_x[first - 1] < 0
+    after = log.nmpc_time[log.nmpc_time >= t_pass - 1e-12][0]
+    if solve_at_pass:
+        assert after == pytest.approx(t_pass, abs=1e-12)
+        assert not math.isclose(t_pass / 0.02, round(t_pass / 0.02), abs_tol=1e-6)  # (off the grid)
+    else:
+        assert after == pytest.approx(0.02 * math.ceil(t_pass / 0.02 - 1e-9), abs=1e-9)
