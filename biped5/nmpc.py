@@ -146,6 +146,10 @@ class NmpcConfig:
         solve_at_pass: the plant asks the controller again at the first plant step where
             the swing ankle has passed the stance ankle (V switches from 1 to 2; C6), not
             at the next control instant only, up to dt later (``NmpcController.replans``).
+        pass_grace: [s] constraint 7 after the pass (V = 2: yd_e <= 0) holds at the samples
+            at least this long after the swing ankle passed the stance ankle, the time since
+            the pass read from the measured swing ankle as x_e / xd_e: at the pass the foot
+            still rises on its arc for a few tens of ms whatever the torques (0: at every sample).
         position_smoothing [m], speed_smoothing [m/s]: eps of the smoothed |r| of the cost
             (choice C20).
         kernel: "compiled" (the prediction's substep loop in C++, ``biped5.kernel``,
@@ -216,6 +220,7 @@ class NmpcConfig:
     predict_touchdown: bool = True
     liftoff_warm_start: bool = True
     solve_at_pass: bool = False
+    pass_grace: float = 0.0
     position_smoothing: float = 0.005
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
@@ -277,6 +282,8 @@ class NmpcConfig:
                 f"push_margin_price must be a finite number >= 0 per N m, got {self.push_margin_price!r}")
         require(is_finite_number(self.push_margin_relaxed) and 0 <= self.push_margin_relaxed < 1,
                 f"push_margin_relaxed must be in [0, 1), got {self.push_margin_relaxed!r}")
+        require(is_finite_number(self.pass_grace) and 0 <= self.pass_grace <= 0.5,
+                f"pass_grace must be in [0, 0.5] s, got {self.pass_grace!r}")
         require(is_finite_number(self.cop_margin) and self.cop_margin >= 0,
                 f"cop_margin must be a finite number >= 0 m, got {self.cop_margin!r}")
         for name in ("predict_touchdown", "estimate_push", "push_margin_every_move", "liftoff_warm_start",
@@ -467,6 +474,9 @@ class HorizonProblem:
         self.state = state
         kin = self.biped.kinematics(state.q, state.v)
         self.swing_passed = bool(kin.swing_ankle[0] >= 0)  # V = 2
+        # [s] since the swing ankle passed the stance ankle, to first order (inf: not moving forward)
+        self.since_pass = (float(kin.swing_ankle[0] / kin.swing_ankle_velocity[0])
+                           if self.swing_passed and kin.swing_ankle_velocity[0] > 0 else math.inf)
         balance_x = float(capture_point(kin.com, kin.com_velocity)) if self.config.balance == "dynamic" else kin.com[0]
         self.w22 = self.config.w22(balance_x, self.plant.foot_length)
         # the swing ankle's reach: the step limit, ending before an edge's landing zone it
@@ -823,7 +833,13 @@ class HorizonProblem:
                         * dY[:, O["tip_z"]] - dY[:, O["tip_vx"]])
         rows.append(("swing pace (constraint 6)", pace, pace_jac))
         # Constraint 7: the swing ankle rises while behind the stance ankle, then descends.
-        rows.append(upper("tip_rise", 0.0) if self.swing_passed else lower("tip_rise", 0.0))
+        if not self.swing_passed:
+            rows.append(lower("tip_rise", 0.0))
+        elif cfg.pass_grace > 0:  # from pass_grace after the pass on (the SSP samples come first)
+            held = self.since_pass + cfg.dt * np.arange(1, Y.shape[0] + 1) >= cfg.pass_grace - 1e-12
+            rows.append(("tip_rise max", Y[held, O["tip_rise"]], dY[held, O["tip_rise"]] if d else None))
+        else:
+            rows.append(upper("tip_rise", 0.0))
         if self.places_foot:  # y_e >= h_m (1 - x_e / L_fix): no touch-down before L_fix
             slope = cfg.swing_height_max / cfg.fixed_step_length
             rows.append(("fixed-step corridor", cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],

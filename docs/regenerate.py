@@ -603,7 +603,7 @@ def render_runs(jobs: dict) -> str:
         (f"Dynamic balance (D8, `--balance dynamic`; eq. 8's h {NmpcConfig(balance='dynamic').eq8_h:g} there, "
          "the static default 500 second; torso pushes for 0.2 s at 1.46 s last)", tuple(DYNAMIC_JOBS)),
     ]
-    groups.insert(3, (f"The solve at the pass (C6's `solve_at_pass`, with eq. 8's h = 300: "
+    groups.insert(3, (f"The solve at the pass (C6's `solve_at_pass`, with C9's `pass_grace` = 0.04 s and eq. 8's h = 300: "
                       f"`{PASS[1]}`; the QP tolerance 100x looser and tighter last; 10 s unless said)",
                       (*PASS_JOBS, *EPS_JOBS)))
     lines = []
@@ -1002,6 +1002,7 @@ SETTINGS = {
     "nmpc.predict_touchdown": "from single support the horizon crosses a predicted touchdown (C24)",
     "nmpc.liftoff_warm_start": "at a lift-off, start from the DSP plan plus the rear foot's reaction as torques (C31)",
     "nmpc.solve_at_pass": "solve again at the first plant step where the swing ankle has passed the stance ankle (V = 1 to 2), not at the next control instant only (C6)",
+    "nmpc.pass_grace": "constraint 7's descent (V = 2) only at the samples at least this long after the pass, read as x_e / xd_e [s]; 0: at every sample (C9)",
     "nmpc.position_smoothing": "eps of the smoothed position |.| of eq. 6 [m] (C20)",
     "nmpc.speed_smoothing": "eps of the smoothed speed |.| of eqs. 6-7 [m/s] (C20)",
     "nmpc.swing_height_backoff": "the predicted swing height is held this far below h_m [m] (C17)",

@@ -1120,3 +1120,33 @@ def test_the_hard_qps_answer_does_not_move_with_the_qp_tolerance():
             worst, compared = max(worst, sqp_module.TORQUE_SCALE * np.abs(tight.x - loose.x).max()), compared + 1
     assert compared > 100
     assert worst < 0.2  # [N m]
+
+
+@pytest.mark.parametrize("name", ("ssp_passed", "ssp_landing"))
+def test_pass_grace_drops_constraint_7_at_the_samples_just_after_the_pass(biped, states, name):
+    """V = 2 with ``pass_grace``: constraint 7's rows (yd_e <= 0) are those of the samples at
+    least pass_grace after the pass, the time since it read as x_e / xd_e at the measured
+    state; the rows kept are the full set's, and every other block is unchanged."""
+    state = states[name]
+    kin = biped.kinematics(state.q, state.v)
+    since = kin.swing_ankle[0] / kin.swing_ankle_velocity[0]
+    grace = min(since + 2.5 * CONFIG.dt, 0.5)  # the first two samples, if the pass was recent
+    drop = int(np.sum(since + CONFIG.dt * np.arange(1, CONFIG.n_p + 1) < grace))
+    assert drop == (2 if name == "ssp_passed" else 0)  # (near the landing the pass is long past)
+    U = perturbed_guess(biped, state, seed=2)
+    full = problem_at(biped, state).evaluate(U)
+    graced = problem_at(biped, state, config=dataclasses.replace(CONFIG, pass_grace=grace)).evaluate(U)
+
+    def block(ev, name):
+        (start, stop), = [(a, b) for n, a, b in ev.blocks if n == name]
+        return ev.constraint[start:stop], ev.constraint_jac[start:stop]
+
+    rows, jac = block(full, "SSP tip_rise max")
+    kept, kept_jac = block(graced, "SSP tip_rise max")
+    assert kept.size == rows.size - drop
+    np.testing.assert_array_equal(kept, rows[drop:])
+    np.testing.assert_array_equal(kept_jac, jac[drop:])
+    others = [n for n, _, _ in full.blocks if n != "SSP tip_rise max"]
+    assert others == [n for n, _, _ in graced.blocks if n != "SSP tip_rise max"]
+    for other in others:
+        np.testing.assert_array_equal(block(full, other)[0], block(graced, other)[0])

@@ -472,6 +472,8 @@ def test_a_ctrl_c_that_a_library_swallows_still_stops_the_walk_at_the_next_step(
     (lambda: NmpcConfig(push_margin_every_move=1), r"push_margin_every_move must be true or false, got 1"),
     (lambda: NmpcConfig(push_margin_price=-1.0), r"push_margin_price must be a finite number >= 0 per N m"),
     (lambda: NmpcConfig(push_margin_relaxed=1.0), r"push_margin_relaxed must be in \[0, 1\), got 1.0"),
+    (lambda: NmpcConfig(pass_grace=-0.01), r"pass_grace must be in \[0, 0.5\] s, got -0.01"),
+    (lambda: NmpcConfig(solve_at_pass=1), r"solve_at_pass must be true or false, got 1"),
     (lambda: NmpcConfig(n_p=True, n_c=1), r"n_p must be an integer"),
     (lambda: NmpcConfig(rear_force_min=math.nan), r"rear_force_min"),
     (lambda: NmpcConfig(rear_force_min=-5.0), r"rear_force_min"),
