@@ -169,7 +169,8 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in SUBSTEP_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
-    *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options)
+    *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options,
+            alone=name == "pass_walk")  # (alone: its NMPC times are set against the default walk's)
       for name, options in {**PASS_JOBS, **EPS_JOBS}.items()),
     *(_walk(name, "--duration", "10", "--push-force", force) for name, force in BODY_PUSH_JOBS.items()),
     *(_walk(name, *options) for name, options in DYNAMIC_JOBS.items()),
@@ -634,8 +635,15 @@ def _tolerance_line(jobs: dict) -> str:
         steps = ", ".join(f"{b}" for _, b, _ in pairs)
         parts.append(f"{label} take {pairs[0][0]} steps at 1e-8 and {steps} at 1e-6 and 1e-10, the steps taken by "
                      f"both differing by up to {max(d for _, _, d in pairs):.1f} mm")
+    solves = []
+    for label, name in (("the default settings", "walk"), ("with the solve at the pass", "pass_walk")):
+        r = jobs[name]["result"]
+        ms = r["nmpc_ms"]
+        solves.append(f"{label}, {r['violated_solves']} of {r['nmpc_solves']} solves violated, NMPC median "
+                      f"{ms['median']:.1f} ms, p99 {ms['p99']:.0f} ms, max {ms['max']:.0f} ms")
     return ("Against the QP tolerance (`[sqp] qp_eps_abs`, default 1e-8), the first 10 s: " + "; ".join(parts)
-            + " (issue 28 asks for the same steps within 2 mm).")
+            + " (issue 28 asks for the same steps within 2 mm). The 20 s walks, each run alone: "
+            + "; ".join(solves) + ".")
 
 
 #: The README's rows: a label, the job.
