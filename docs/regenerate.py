@@ -108,6 +108,7 @@ HOVER_JOBS = {"hover_band": HOVER, "hover_band_horizon_20": ("--horizon", "20", 
 PASS = ("--config", "docs/variants/solve_at_pass.toml")  # C6's solve at the pass, with h = 300 (an option)
 PASS_JOBS = {"pass_walk": ("--duration", "20", *PASS), "pass_0.15": ("--speed", "0.15", *PASS),
              "pass_0.45": ("--speed", "0.45", *PASS),
+             "pass_0.45_close_start": ("--speed", "0.45", "--config", "docs/variants/solve_at_pass_start_feet_0.2.toml"),
              **{f"pass_eps_{e}": ("--config", f"docs/variants/solve_at_pass_eps_{e}.toml") for e in ("1e-6", "1e-10")}}
 #: the default settings at 100x looser and tighter QP tolerances (issue 28's invariance test)
 EPS_JOBS = {f"eps_{e}": ("--config", f"docs/variants/qp_eps_{e}.toml") for e in ("1e-6", "1e-10")}
