@@ -835,11 +835,9 @@ class HorizonProblem:
         # Constraint 7: the swing ankle rises while behind the stance ankle, then descends.
         if not self.swing_passed:
             rows.append(lower("tip_rise", 0.0))
-        elif cfg.pass_grace > 0:  # from pass_grace after the pass on (the SSP samples come first)
+        else:  # at the samples pass_grace or more after the pass (the SSP samples come first)
             held = self.since_pass + cfg.dt * np.arange(1, Y.shape[0] + 1) >= cfg.pass_grace - 1e-12
             rows.append(("tip_rise max", Y[held, O["tip_rise"]], dY[held, O["tip_rise"]] if d else None))
-        else:
-            rows.append(upper("tip_rise", 0.0))
         if self.places_foot:  # y_e >= h_m (1 - x_e / L_fix): no touch-down before L_fix
             slope = cfg.swing_height_max / cfg.fixed_step_length
             rows.append(("fixed-step corridor", cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],

@@ -612,7 +612,7 @@ def render_runs(jobs: dict) -> str:
     for title, names in groups:
         lines += _run_table(title, names, jobs)
         if names[0] == "pass_walk":
-            lines += [_tolerance_line(jobs), ""]
+            lines += [_pass_comparison(jobs), ""]
     return "\n".join(lines).rstrip("\n")
 
 
@@ -626,9 +626,10 @@ def _step_differences(reference: dict, other: dict, duration: float = 10.0) -> t
     return len(a), len(b), 1e3 * max((abs(x - y) for x, y in zip(a[:n], b[:n])), default=0.0)
 
 
-def _tolerance_line(jobs: dict) -> str:
-    """Issue 28's invariance test on each formulation: the steps of its first 10 s at `qp_eps_abs`
-    1e-6 and 1e-10 against the default 1e-8."""
+def _pass_comparison(jobs: dict) -> str:
+    """The default settings against the solve at the pass: issue 28's invariance test (the steps
+    of the first 10 s at `qp_eps_abs` 1e-6 and 1e-10 against the default 1e-8), then the 20 s
+    walks' violated solves and NMPC times."""
     parts = []
     for label, reference, prefix in (("the default settings", "walk", "eps"),
                                      ("the settings with the solve at the pass", "pass_walk", "pass_eps")):
