@@ -2,7 +2,8 @@
 // reference, and the tests hold the two together).
 //
 // One phase of the rollout: semi-implicit Euler substeps v+ = v + h a(q, v, tau),
-// q+ = q + h v+ with the sensitivities dv+ = dv + h da/dU, dq+ = dq + h dv+, where
+// q+ = q + h v+ with the sensitivities dv+ = dv + h da/dU, dq+ = dq + h dv+ (or, with
+// ``midpoint``, explicit midpoint substeps: a second call at q + h/2 v, v + h/2 a), where
 // da/dU = da/dq dq + da/dv dv + da/dtau dtau/dU (Pinocchio's analytical derivatives: ABA in
 // single support, constraintDynamics with the rear foot's point contact in double support).
 // Every substep's start is written to the force-sample arrays and every interval's end to
@@ -97,6 +98,7 @@ public:
     int n_sub,
     int n_c,
     double h,
+    bool midpoint,
     bool derivatives,
     VectorRef q,
     VectorRef v,
@@ -150,8 +152,14 @@ public:
       c.m_baumgarte_parameters.Kp = kp;
       c.m_baumgarte_parameters.Kd = kd;
     }
-    Eigen::VectorXd tau(nv);
-    Eigen::MatrixXd da_dU(nv, n_u), d_rear(2, n_u);
+    Eigen::VectorXd tau(nv), q_m(nv), v_m(nv);
+    Eigen::MatrixXd da_dU(nv, n_u), d_rear(2, n_u), dq_m, dv_m;
+    auto dynamics = [&](ConstVectorRef q_, ConstVectorRef v_) {
+      if (dsp)
+        biped5::contact_dynamics(model_, data_, contact_, contact_data_, settings_, q_, v_, tau, derivatives);
+      else
+        biped5::free_dynamics(model_, data_, q_, v_, tau, derivatives);
+    };
     for (int s = first; s < n_total; ++s)
     {
       const int i = s / n_sub;
@@ -159,10 +167,7 @@ public:
       const auto selection = selections.middleRows(j * nv, nv);
       const int n = s + offset;
       tau = taus.row(j).transpose() + external;
-      if (dsp)
-        biped5::contact_dynamics(model_, data_, contact_, contact_data_, settings_, q, v, tau, derivatives);
-      else
-        biped5::free_dynamics(model_, data_, q, v, tau, derivatives);
+      dynamics(q, v);
       s_q.row(n) = q.transpose();
       s_v.row(n) = v.transpose();
       s_a.row(n) = data_.ddq.transpose();
@@ -199,12 +204,40 @@ public:
         s_da.middleRows(n * nv, nv) = da_dU;
         s_drear.middleRows(n * 2, 2) = d_rear;
       }
-      v += h * data_.ddq;
-      q += h * v;
-      if (derivatives)
+      if (midpoint)
       {
-        dv += h * da_dU;
-        dq += h * dv;
+        // explicit midpoint: q_m = q + h/2 v, v_m = v + h/2 a; v+ = v + h a(q_m, v_m), q+ = q + h v_m
+        q_m = q + 0.5 * h * v;
+        v_m = v + 0.5 * h * data_.ddq;
+        if (derivatives)
+        {
+          dq_m = dq + 0.5 * h * dv;
+          dv_m = dv + 0.5 * h * da_dU;
+        }
+        dynamics(q_m, v_m);
+        q += h * v_m;
+        v += h * data_.ddq;
+        if (derivatives)
+        {
+          da_dU.noalias() = data_.ddq_dq * dq_m;
+          da_dU.noalias() += data_.ddq_dv * dv_m;
+          if (dsp)
+            da_dU.noalias() += data_.ddq_dtau * selection;
+          else
+            da_dU.noalias() += data_.Minv * selection;
+          dq += h * dv_m;
+          dv += h * da_dU;
+        }
+      }
+      else
+      {
+        v += h * data_.ddq;
+        q += h * v;
+        if (derivatives)
+        {
+          dv += h * da_dU;
+          dq += h * dv;
+        }
       }
       if ((s + 1) % n_sub == 0)
       {

@@ -20,7 +20,7 @@ from .kernel import resolve as resolve_kernel
 from .model import FOOT_LENGTH, GRAVITY, THETA_FROM_Q, Biped
 from .plant import GROUND_PENETRATION as GROUND_TOLERANCE
 from .plant import PlantConfig
-from .prediction import Predictor, decision_size
+from .prediction import INTEGRATORS, Predictor, decision_size
 from .state import Phase, PlantState
 
 #: Foot-placement modes of the controller (``NmpcConfig.mode``): "adaptive", eq. 8's
@@ -49,7 +49,10 @@ class NmpcConfig:
     Attributes:
         dt: control period Delta t [s]. n_p, n_c: prediction / control horizons [steps]
             (n_p = 10 is deviation D4: the paper's 5 gives alternating long/short steps).
-        substeps: Euler substeps per dt in the prediction model.
+        substeps: integrator steps per dt in the prediction model.
+        integrator: the prediction's integrator, "euler" (semi-implicit, first order) or
+            "midpoint" (explicit midpoint, second order, two dynamics calls per substep;
+            choice C8).
         desired_speed: xd_CoM^d [m/s], in (0, ``MAX_DESIRED_SPEED``] (the speeds walked:
             docs/results.md).
         mode: "adaptive" (eq. 8) or "fixed" (constant w22, prescribed step length).
@@ -178,6 +181,7 @@ class NmpcConfig:
     n_p: int = 10
     n_c: int = 3
     substeps: int = 2
+    integrator: str = "euler"
     desired_speed: float = 0.3
     mode: str = "adaptive"
     balance: str = "static"
@@ -253,6 +257,8 @@ class NmpcConfig:
             require(is_integer(value) and 1 <= value <= 200,
                  f"{name} must be an integer in [1, 200], got {value!r}")
         require(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
+        require(self.integrator in INTEGRATORS, f"integrator must be one of {', '.join(INTEGRATORS)}, "
+                f"got {self.integrator!r}")
         require(self.mode in MODES, f"mode must be 'adaptive' or 'fixed', got {self.mode!r}")
         object.__setattr__(self, "kernel", resolve_kernel(self.kernel))  # what the run uses, and its log records
         for name in ("w1_dsp", "w2_dsp", "w3_dsp", "w11", "w21", "w31", "w12", "w32"):
@@ -460,7 +466,8 @@ class HorizonProblem:
         config.check_against(plant)
         self.biped, self.config, self.plant = biped, config, plant
         self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps,
-                                                kernel=config.kernel, post_touchdown_move=config.post_touchdown_move)
+                                                kernel=config.kernel, post_touchdown_move=config.post_touchdown_move,
+                                                integrator=config.integrator)
         self.state: PlantState | None = None
         self.n_u = self.predictor.n_u  # 5 n_c moves + the post-touchdown move (C37)
         # [N], the unit of the contact rows: 1 % of the weight, so that in the elastic QP a

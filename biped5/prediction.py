@@ -1,7 +1,9 @@
 """The controller's prediction model: the hybrid dynamics, discretised, with sensitivities.
 
 Each control interval dt is split into ``substeps`` semi-implicit Euler steps of
-h = dt / substeps: v+ = v + h a(q, v, T), q+ = q + h v+. The state sensitivities to the
+h = dt / substeps: v+ = v + h a(q, v, T), q+ = q + h v+ (or, with ``integrator =
+"midpoint"``, explicit midpoint steps: a second call of a at q + h/2 v, v + h/2 a gives
+v+ = v + h a_m, q+ = q + h v_m; second order). The state sensitivities to the
 torque sequence are propagated forward by the chain rule through Pinocchio's analytical
 derivatives of a (ABA derivatives in SSP, constraintDynamics derivatives in DSP).
 
@@ -38,6 +40,9 @@ from .kernel import compiled_kernel, require_known
 from .model import Q_FROM_THETA, THETA_FROM_Q, Biped
 from .state import Phase
 from .terrain import FLAT, Terrain
+
+#: The prediction's integrators (``Predictor``'s ``integrator``; choice C8).
+INTEGRATORS = ("euler", "midpoint")
 
 #: The rear-foot reaction in SSP [N] (read-only: every SSP sample shares it).
 _NO_REAR_FORCE = np.zeros(2)
@@ -153,8 +158,10 @@ class Predictor:
 
     Args:
         biped: the controller's model. dt: control period [s]. n_p, n_c: horizons.
-        substeps: Euler steps per control period.
+        substeps: integrator steps per control period.
         baumgarte: DSP drift control used in prediction.
+        integrator: "euler" (semi-implicit Euler, first order) or "midpoint" (explicit
+            midpoint, second order: twice the dynamics calls per substep; choice C8).
         kernel: "python" (``_integrate``, the reference) or "compiled" (``biped5.kernel``).
         post_touchdown_move: False: only the new stance ankle's torque is free after a
             predicted touchdown (n_u = 5 n_c + 1, the model before C37).
@@ -162,9 +169,11 @@ class Predictor:
 
     def __init__(self, biped: Biped, dt: float, n_p: int, n_c: int, substeps: int,
                  baumgarte: dynamics.Baumgarte = dynamics.Baumgarte(), kernel: str = "python",
-                 post_touchdown_move: bool = True) -> None:
+                 post_touchdown_move: bool = True, integrator: str = "euler") -> None:
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
-        self.substeps, self.baumgarte = substeps, baumgarte
+        self.substeps, self.baumgarte, self.integrator = substeps, baumgarte, integrator
         require_known(kernel)
         self._compiled = compiled_kernel(biped.model) if kernel == "compiled" else None
         self.chain = PlanarChain(biped.model, ("hip", "swing_ankle"))
@@ -289,11 +298,22 @@ class Predictor:
             i = s // n_sub
             selection, tau = moves[torque_index(i, self.n_c)]
             a, da_dU = self._sample(samples, phase, accelerate, q, v, dq, dv, tau, selection, external)
-            v = v + h * a
-            q = q + h * v
-            if dq is not None:
-                dv = dv + h * da_dU
-                dq = dq + h * dv
+            if self.integrator == "midpoint":
+                # q_m = q + h/2 v, v_m = v + h/2 a; v+ = v + h a(q_m, v_m), q+ = q + h v_m
+                q_m, v_m = q + 0.5 * h * v, v + 0.5 * h * a
+                dq_m = dv_m = None
+                if dq is not None:
+                    dq_m, dv_m = dq + 0.5 * h * dv, dv + 0.5 * h * da_dU
+                a, da_dU = self._acceleration(accelerate, q_m, v_m, dq_m, dv_m, tau, selection, external)
+                q, v = q + h * v_m, v + h * a
+                if dq is not None:
+                    dq, dv = dq + h * dv_m, dv + h * da_dU
+            else:
+                v = v + h * a
+                q = q + h * v
+                if dq is not None:
+                    dv = dv + h * da_dU
+                    dq = dq + h * dv
             if (s + 1) % n_sub == 0:
                 out.record(i, (q, v, dq, dv), phase)
         return q, v, dq, dv
@@ -310,7 +330,8 @@ class Predictor:
 
         offset = samples.count - first
         self._compiled.integrate(
-            phase != Phase.SSP, first, offset, n_total, n_sub, self.n_c, self.dt / n_sub, derivatives, q, v, dq, dv,
+            phase != Phase.SSP, first, offset, n_total, n_sub, self.n_c, self.dt / n_sub, self.integrator == "midpoint",
+            derivatives, q, v, dq, dv,
             np.array([tau for _, tau in moves]), np.vstack([selection for selection, _ in moves]),
             _NO_EXTERNAL if external is None else external, _NO_ANCHOR if anchor is None else np.asarray(anchor, float),
             gains.beta**2, 2.0 * gains.alpha, samples.q, samples.v, samples.a, samples.rear, flat(samples.dq),
@@ -334,9 +355,11 @@ class Predictor:
         hits = np.flatnonzero(crossing)
         return int(hits[0]) if hits.size else None
 
-    def _sample(self, samples, phase, accelerate, q, v, dq, dv, tau, tau_dU, external=None):
+    @staticmethod
+    def _acceleration(accelerate, q, v, dq, dv, tau, tau_dU, external=None, rear_force=False):
         """Acceleration at (q, v) under tau (tau_dU: its (5, n_u) derivative) and the external
-        generalized torque, by ``accelerate`` (``_dynamics``), recorded as a force sample."""
+        generalized torque, by ``accelerate`` (``_dynamics``), with its dU (None without dq);
+        with ``rear_force`` also the rear force and its dU."""
         derivatives = dq is not None
         acting = tau if external is None else tau + external
         a, partials, rear, rear_partials = accelerate(q, v, acting, derivatives)
@@ -344,9 +367,14 @@ class Predictor:
         if derivatives:
             da_dq, da_dv, da_dtau = partials
             da_dU = da_dq @ dq + da_dv @ dv + da_dtau @ tau_dU
-            if rear_partials is not None:
+            if rear_partials is not None and rear_force:
                 l_dq, l_dv, l_dtau = rear_partials
                 d_rear = l_dq @ dq + l_dv @ dv + l_dtau @ tau_dU
+        return (a, da_dU, rear, d_rear) if rear_force else (a, da_dU)
+
+    def _sample(self, samples, phase, accelerate, q, v, dq, dv, tau, tau_dU, external=None):
+        """``_acceleration`` at (q, v), recorded as a force sample."""
+        a, da_dU, rear, d_rear = self._acceleration(accelerate, q, v, dq, dv, tau, tau_dU, external, True)
         samples.add(phase, tau[0], tau_dU[0], q, v, a, rear, dq, dv, da_dU, d_rear)
         return a, da_dU
 

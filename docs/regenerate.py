@@ -113,6 +113,16 @@ PASS_JOBS = {"pass_walk": ("--duration", "20", *PASS), "pass_0.15": ("--speed", 
 #: the default settings at 100x looser and tighter QP tolerances (issue 28's invariance test)
 EPS_JOBS = {f"eps_{e}": ("--config", f"docs/variants/qp_eps_{e}.toml") for e in ("1e-6", "1e-10")}
 SUBSTEP_JOBS = {f"substeps_{n}": ("--config", f"docs/variants/prediction_substeps_{n}.toml") for n in (4, 8)}  # C8
+#: C8's explicit midpoint rule (an option) in both balance modes, and the dynamic walks at 4 Euler substeps
+MIDPOINT = ("--config", "docs/variants/integrator_midpoint.toml")
+SUBSTEPS_4 = ("--config", "docs/variants/prediction_substeps_4.toml")
+INTEGRATOR_JOBS = {"midpoint": MIDPOINT, "midpoint_0.15": ("--speed", "0.15", *MIDPOINT),
+                   "midpoint_0.45": ("--speed", "0.45", *MIDPOINT),
+                   **{f"{prefix}_dynamic{suffix}": (*options, "--balance", "dynamic", *variant)
+                      for prefix, variant in (("midpoint", MIDPOINT), ("substeps_4", SUBSTEPS_4))
+                      for suffix, options in (("", ("--duration", "16")), ("_0.4", ("--speed", "0.4")),
+                                              ("_body_push_30", ("--push-force", "150")),
+                                              ("_body_push_back_15", ("--push-force", "-75")))}}
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
     "horizon_8": ("--horizon", "8"), "horizon_8_push_100": ("--horizon", "8", "--push-torque", "100"),
     "horizon_15": ("--horizon", "15"), "horizon_20": ("--horizon", "20"),
@@ -168,6 +178,8 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in FIXED_SPEED_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in EQ8_H_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in SUBSTEP_JOBS.items()),
+    *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options)
+      for name, options in INTEGRATOR_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
     *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options,
@@ -596,6 +608,9 @@ def render_runs(jobs: dict) -> str:
         (f"Fixed step, the baseline (L_fix {nmpc.fixed_step_length:g} m, 10 s)", ("walk_fixed", *FIXED_SPEED_JOBS)),
         (f"Eq. 8's h, the paper's step-length knob (default {nmpc.eq8_h:g}, 10 s)", ("figures", *EQ8_H_JOBS)),
         (f"Euler substeps of the prediction per 20 ms (C8, default {nmpc.substeps}, 10 s)", ("figures", *SUBSTEP_JOBS)),
+        ("The prediction's explicit midpoint rule (C8's `integrator = \"midpoint\"`, 2 substeps), static then "
+         "dynamic balance, and the dynamic walks at 4 Euler substeps (10 s unless said; the Euler runs: the first "
+         "row and the dynamic group)", ("figures", *INTEGRATOR_JOBS)),
         ("D7 off, the paper's V = 1 cost (`reach_weight = 0`; default 1; 10 s)", tuple(REACH_JOBS)),
         (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m; 10 s)",
          ("figures", *HOVER_JOBS)),
@@ -969,7 +984,9 @@ SETTINGS = {
     "nmpc.dt": "control period Delta t [s]; each torque is held over it (zero-order hold)",
     "nmpc.n_p": "prediction horizon n_p [control periods] (paper: 5; deviation D4)",
     "nmpc.n_c": "control horizon n_c [moves]; the last move is held to the horizon's end",
-    "nmpc.substeps": "semi-implicit Euler substeps per control period in the prediction (choice C8)",
+    "nmpc.substeps": "integrator substeps per control period in the prediction (choice C8)",
+    "nmpc.integrator": "the prediction's integrator: `\"euler\"` (semi-implicit, first order) or `\"midpoint\"` "
+                       "(explicit midpoint, second order, two dynamics calls per substep; C8)",
     "nmpc.desired_speed": "commanded CoM speed xd^d [m/s], in (0, 1]",
     "nmpc.mode": "`\"adaptive\"` (eq. 8's weight on the landing) or `\"fixed\"` (the paper's fixed-step baseline, C16)",
     "nmpc.fixed_step_length": "L_fix, the fixed mode's step [m]",

@@ -36,17 +36,18 @@ def recorded():
     return bench.record_states(1.3).states[::4]
 
 
-def predictors(biped):
-    return tuple(Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps, kernel=kernel)
-                 for kernel in ("python", "compiled"))
+def predictors(biped, integrator="euler"):
+    return tuple(Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps, kernel=kernel,
+                           integrator=integrator) for kernel in ("python", "compiled"))
 
 
 def relative_difference(reference, other) -> float:
     return float(np.max(np.abs(reference - other), initial=0.0) / (1.0 + np.max(np.abs(reference), initial=0.0)))
 
 
-def test_compiled_rollouts_equal_the_python_reference(biped, recorded):
-    python, compiled = predictors(biped)
+@pytest.mark.parametrize("integrator", ("euler", "midpoint"))
+def test_compiled_rollouts_equal_the_python_reference(biped, recorded, integrator):
+    python, compiled = predictors(biped, integrator)
     rng = np.random.default_rng(3)
     seen = {"dsp": 0, "ssp": 0, "impact": 0, "disturbed": 0}
     for k, record in enumerate(recorded):
@@ -109,7 +110,7 @@ def test_the_compiled_kernel_refuses_inconsistent_arrays(biped):
     def integrate(n_total=20, taus=(3, 5), rear=(21, 2)):
         """One SSP pass without derivatives into 21 sample rows, 10 intervals; a field changed."""
         samples = np.zeros((21, 5))
-        kernel.integrate(False, 0, 0, n_total, 2, 3, 0.01, False, np.zeros(5), np.zeros(5), empty, empty,
+        kernel.integrate(False, 0, 0, n_total, 2, 3, 0.01, False, False, np.zeros(5), np.zeros(5), empty, empty,
                          np.zeros(taus), np.zeros((15, 16)), np.zeros(5), np.zeros(2), 400.0, 40.0,
                          samples, samples, samples, np.zeros(rear), empty, empty, empty, empty, np.zeros(21),
                          np.zeros((21, 16)), np.zeros((10, 5)), np.zeros((10, 5)), empty, empty)

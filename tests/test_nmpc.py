@@ -93,11 +93,41 @@ def assert_jacobian_close(analytic, numeric, rtol=1e-6):
     assert np.abs(analytic - numeric).max() <= rtol * scale, np.abs(analytic - numeric).max() / scale
 
 
-# ------------------------------------------------------------------ sensitivities
-@pytest.mark.parametrize("name", ALL_STATES)
-def test_rollout_sensitivities_match_finite_differences(biped, states, name):
+# ------------------------------------------------------------------ the integrators (C8)
+@pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
+def test_the_integrators_converge_at_their_order(biped, states, name):
+    """One control interval under the same torques, against the midpoint rule on 256
+    substeps: doubling the substeps divides semi-implicit Euler's error by about 2 (first
+    order) and the explicit midpoint rule's by about 4 (second order); at the default
+    substeps the midpoint rule's error is the smaller by far."""
     state = states[name]
-    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
+    U = perturbed_guess(biped, state)
+
+    def first_interval(integrator, substeps):
+        rollout = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, substeps, integrator=integrator).rollout(
+            state.phase, state.q, state.v, U, state.rear_anchor, False, False, stance_ankle_x=state.stance_ankle_x)
+        return np.concatenate((rollout.q[0], rollout.v[0]))
+
+    reference = first_interval("midpoint", 256)
+    errors = {(integrator, n): np.abs(first_interval(integrator, n) - reference).max()
+              for integrator in ("euler", "midpoint") for n in (2, 4, 8)}
+    for n in (2, 4):
+        assert 1.5 < errors["euler", n] / errors["euler", 2 * n] < 2.5, errors
+        assert 3.0 < errors["midpoint", n] / errors["midpoint", 2 * n] < 5.0, errors
+    assert errors["midpoint", CONFIG.substeps] < 0.2 * errors["euler", CONFIG.substeps], errors
+
+
+def test_an_unknown_integrator_is_refused_by_name():
+    with pytest.raises(ConfigError, match="integrator must be one of euler, midpoint"):
+        NmpcConfig(integrator="rk4")
+
+
+# ------------------------------------------------------------------ sensitivities
+@pytest.mark.parametrize("integrator", ("euler", "midpoint"))
+@pytest.mark.parametrize("name", ALL_STATES)
+def test_rollout_sensitivities_match_finite_differences(biped, states, name, integrator):
+    state = states[name]
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps, integrator=integrator)
     U = perturbed_guess(biped, state)
 
     def run(U, derivatives=False):
