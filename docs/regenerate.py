@@ -233,6 +233,11 @@ JOBS = (
     Job("sweep_force_dynamic", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--balance", "dynamic",
                                  "--modes", "adaptive", "--magnitudes=-200,-75,150,300", "--out", "{work}/sweep_force_dynamic", "--json", "{json}",
                                  "--png", str(FIGURES / "push_envelope_force_dynamic.png")),), alone=True),
+    *(Job(f"sweep_force_dynamic_{name}", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--balance",
+                                            "dynamic", "--modes", "adaptive", "--magnitudes=-200,-75,150,300", "--config",
+                                            variant, "--out", f"{{work}}/sweep_force_dynamic_{name}", "--json", "{json}"),),
+          alone=True)
+      for name, variant in (("midpoint", MIDPOINT[1]), ("substeps_4", SUBSTEPS_4[1]))),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
     Job("solve_classes", (("python", "benchmarks/solve_classes.py", "--duration", "4", "--json", "{json}"),),
@@ -892,6 +897,31 @@ def _dynamic_envelope(job: dict) -> list[str]:
             sweep_markdown(force).rstrip("\n"), ""]
 
 
+def _survived_onsets(sweep: dict) -> str:
+    """'+30 N s at 8 of 8 onsets, -15 N s at 6 of 8, ...': per impulse, the onsets survived."""
+    cases = [c for c in sweep["cases"] if c["mode"] == "adaptive"]
+    parts = []
+    for impulse in sorted({c["impulse"] for c in cases}, key=lambda j: (j < 0, abs(j))):
+        these = [c for c in cases if c["impulse"] == impulse]
+        alive = sum(1 for c in these if not c["fell"] and not c["error"])
+        parts.append(f"{impulse:+g} N s at {alive} of {len(these)} onsets")
+    return ", ".join(parts)
+
+
+def _dynamic_variants(jobs: dict) -> list[str]:
+    """docs/robustness.md: the dynamic envelope with the prediction's other integrators (C8)."""
+    lines = []
+    for name, what in (("sweep_force_dynamic", "the default prediction (semi-implicit Euler, 2 substeps)"),
+                       ("sweep_force_dynamic_midpoint", "the explicit midpoint rule (C8's `integrator`)"),
+                       ("sweep_force_dynamic_substeps_4", "4 Euler substeps")):
+        job = jobs[name]
+        counts = job["result"]["counts"]["adaptive"]
+        lines.append(f"- {what} (`{job['command']}`, {job['wall_s']:.0f} s wall): survived {counts['survived']} of "
+                     f"{sum(counts.values())}; {_survived_onsets(job['result'])}.")
+    return ["The same envelope as the prediction gets closer to the plant (docs/notes/nmpc_well_posedness.md, "
+            "\"The prediction's integrator\"):", *lines, ""]
+
+
 def render_robustness(jobs: dict) -> str:
     from biped5.studies.mismatch import mismatch_markdown
     from biped5.studies.push_sweep import sweep_markdown
@@ -918,6 +948,7 @@ def render_robustness(jobs: dict) -> str:
         "![body-push envelope](figures/push_envelope_force.png)", "",
         sweep_markdown(force).rstrip("\n"), "",
         *_dynamic_envelope(jobs["sweep_force_dynamic"]),
+        *_dynamic_variants(jobs),
         f"**The bound beside the envelope**: one step recovers at most J_max = m w (l e^(-w dt_s) + r), "
         f"w = sqrt(g / z) (capturability of the linear inverted pendulum with a finite foot). For this robot "
         f"(m = {bound['mass']:.2f} kg, z = {bound['com_height']:.3f} m in the initial posture, w = {bound['omega']:.2f} 1/s) "
