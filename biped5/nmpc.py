@@ -95,6 +95,11 @@ class NmpcConfig:
             (choice C17: between the 20 ms prediction samples and through prediction error
             the plant's foot rises above the predicted bound).
         torso_backoff: likewise for the torso angle [rad].
+        swing_clearance [m], swing_clearance_width [m]: in SSP the swing ankle passes the
+            stance ankle at least ``swing_clearance`` up: y_e >= c (1 - (x_e / w)^2)^2 while
+            |x_e| < w, x_e from the stance ankle (choice C52; 0 turns the row off). Without it
+            the plans pass the stance ankle millimetres up at 4 m/s, and with an accurate
+            prediction the foot meets the ground mid-swing.
         hip_backoff: likewise, the predicted hip height is held this far inside
             [hip_min, hip_max] at both ends [m] (choice C17).
         rear_force_min: least normal force on every foot in contact [N] (deviation D2:
@@ -229,6 +234,8 @@ class NmpcConfig:
     speed_smoothing: float = 0.01
     swing_height_backoff: float = 0.012
     torso_backoff: float = math.radians(0.3)
+    swing_clearance: float = 0.0
+    swing_clearance_width: float = 0.1
     hip_backoff: float = 0.001
     kernel: str = "auto"
     post_touchdown_move: bool = True
@@ -269,6 +276,12 @@ class NmpcConfig:
              f"swing_height_backoff must be in [0, swing_height_max) m, got {self.swing_height_backoff}")
         require(math.isfinite(self.torso_backoff) and 0 <= self.torso_backoff < self.torso_limit,
              f"torso_backoff must be in [0, torso_limit) rad, got {self.torso_backoff}")
+        limit = self.swing_height_max - self.swing_height_backoff
+        require(is_finite_number(self.swing_clearance) and 0 <= self.swing_clearance < limit,
+                f"swing_clearance must be in [0, {limit:g}) m (below the backed-off swing cap), "
+                f"got {self.swing_clearance!r}")
+        require(is_finite_number(self.swing_clearance_width) and 0 < self.swing_clearance_width <= 1,
+                f"swing_clearance_width must be in (0, 1] m, got {self.swing_clearance_width!r}")
         require(0 < self.hip_min < self.hip_max, f"need 0 < hip_min < hip_max, got {self.hip_min}, {self.hip_max}")
         require(is_finite_number(self.hip_backoff) and 0 <= 2 * self.hip_backoff < self.hip_max - self.hip_min,
                 f"hip_backoff must be in [0, (hip_max - hip_min) / 2) m, got {self.hip_backoff!r}")
@@ -743,6 +756,20 @@ class HorizonProblem:
                          -rollout.swing_height_dU[ssp] if d else None))
         return rows, robust
 
+    def _clearance_row(self, Y, dY):
+        """C52's row at the SSP samples: c (1 - (x_e / w)^2)^2 - y_e <= 0 while |x_e| < w (a
+        floor with zero slope at its ends, so the row is C1 in U), x_e, y_e the swing ankle
+        from the stance ankle and above the swing rows' ground [m]."""
+        c, w = self.config.swing_clearance, self.config.swing_clearance_width
+        x = Y[:, O["tip_x"]]
+        inside = np.abs(x) < w
+        bump = np.where(inside, 1 - (x / w) ** 2, 0.0)
+        value = c * bump**2 - Y[:, O["tip_z"]]
+        jac = None
+        if dY is not None:
+            jac = (-4 * c / w**2 * bump * x)[:, None] * dY[:, O["tip_x"]] - dY[:, O["tip_z"]]
+        return "swing clearance", value, jac
+
     def _ground_slopes(self, rollout) -> tuple[np.ndarray, np.ndarray]:
         """Per force sample, the ground's slope [-] under the stance (DSP: front) foot and
         under the rear foot: after a predicted touchdown the landing foot is the front one
@@ -839,6 +866,8 @@ class HorizonProblem:
                         + (2 * Y[:, O["com_vx"]] * np.cos(angle) * 0.5 * math.pi / cfg.swing_height_max)[:, None]
                         * dY[:, O["tip_z"]] - dY[:, O["tip_vx"]])
         rows.append(("swing pace (constraint 6)", pace, pace_jac))
+        if cfg.swing_clearance > 0:  # C52: past the stance ankle at least swing_clearance up
+            rows.append(self._clearance_row(Y, dY))
         # Constraint 7: the swing ankle rises while behind the stance ankle, then descends.
         if not self.swing_passed:
             rows.append(lower("tip_rise", 0.0))

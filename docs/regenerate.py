@@ -116,6 +116,16 @@ SUBSTEP_JOBS = {f"substeps_{n}": ("--config", f"docs/variants/prediction_substep
 #: C8's explicit midpoint rule (an option) in both balance modes, and the dynamic walks at 4 Euler substeps
 MIDPOINT = ("--config", "docs/variants/integrator_midpoint.toml")
 SUBSTEPS_4 = ("--config", "docs/variants/prediction_substeps_4.toml")
+CLEARANCE = ("--config", "docs/variants/swing_clearance.toml")  # C52 (an option), with Euler
+CLEARANCE_MIDPOINT = ("--config", "docs/variants/swing_clearance_midpoint.toml")  # C52 with the midpoint rule
+CLEARANCE_JOBS = {f"{name}{suffix}": (*options, *variant)
+                  for name, variant in (("clearance", CLEARANCE), ("clearance_midpoint", CLEARANCE_MIDPOINT))
+                  for suffix, options in (("_walk", ("--duration", "20")), ("_0.15", ("--speed", "0.15")),
+                                          ("_0.45", ("--speed", "0.45")), ("_fixed", ("--mode", "fixed")),
+                                          ("_dynamic", ("--duration", "16", "--balance", "dynamic")),
+                                          ("_step_up", ("--terrain", "step:0.05@1.0")),
+                                          ("_step_down", ("--terrain", "step:-0.05@1.0")),
+                                          ("_stairs", ("--terrain", "stairs:0.05,0.30,5@1.0")))}
 INTEGRATOR_JOBS = {"midpoint": MIDPOINT, "midpoint_0.15": ("--speed", "0.15", *MIDPOINT),
                    "midpoint_0.45": ("--speed", "0.45", *MIDPOINT),
                    **{f"{prefix}_dynamic{suffix}": (*options, "--balance", "dynamic", *variant)
@@ -179,7 +189,7 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in EQ8_H_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in SUBSTEP_JOBS.items()),
     *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options)
-      for name, options in INTEGRATOR_JOBS.items()),
+      for name, options in {**INTEGRATOR_JOBS, **CLEARANCE_JOBS}.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
     *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options,
@@ -616,6 +626,9 @@ def render_runs(jobs: dict) -> str:
         ("The prediction's explicit midpoint rule (C8's `integrator = \"midpoint\"`, 2 substeps), static then "
          "dynamic balance, and the dynamic walks at 4 Euler substeps (10 s unless said; the Euler runs: the first "
          "row and the dynamic group)", ("figures", *INTEGRATOR_JOBS)),
+        ("C52's swing clearance (`swing_clearance = 0.02`, width 0.1 m), with the default prediction and with the "
+         "midpoint rule (10 s unless said; the runs without it: the default rows of the other groups)",
+         tuple(CLEARANCE_JOBS)),
         ("D7 off, the paper's V = 1 cost (`reach_weight = 0`; default 1; 10 s)", tuple(REACH_JOBS)),
         (f"C23's no-hover band up to h_m (`touchdown_height = 0.1`; default {nmpc.touchdown_height:g} m; 10 s)",
          ("figures", *HOVER_JOBS)),
@@ -1016,6 +1029,8 @@ SETTINGS = {
     "nmpc.n_p": "prediction horizon n_p [control periods] (paper: 5; deviation D4)",
     "nmpc.n_c": "control horizon n_c [moves]; the last move is held to the horizon's end",
     "nmpc.substeps": "integrator substeps per control period in the prediction (choice C8)",
+    "nmpc.swing_clearance": "C52: in SSP the swing ankle passes the stance ankle at least this high [m] (0: off)",
+    "nmpc.swing_clearance_width": "C52: the clearance's floor spans this far either side of the stance ankle [m]",
     "nmpc.integrator": "the prediction's integrator: `\"euler\"` (semi-implicit, first order) or `\"midpoint\"` "
                        "(explicit midpoint, second order, two dynamics calls per substep; C8)",
     "nmpc.desired_speed": "commanded CoM speed xd^d [m/s], in (0, 1]",

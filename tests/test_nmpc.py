@@ -93,6 +93,41 @@ def assert_jacobian_close(analytic, numeric, rtol=1e-6):
     assert np.abs(analytic - numeric).max() <= rtol * scale, np.abs(analytic - numeric).max() / scale
 
 
+# ------------------------------------------------------------------ the swing clearance (C52)
+def block(ev, name) -> np.ndarray:
+    start, stop = next((a, b) for n, a, b in ev.blocks if n == name)
+    return np.arange(start, stop)
+
+
+@pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed"))
+def test_the_swing_clearance_row_is_its_floor_and_its_jacobian_matches(biped, states, name):
+    """C52: y_e >= c (1 - (x_e / w)^2)^2 while |x_e| < w, at every SSP sample: the row read
+    against the problem's own swing-ankle rows (y_e from the floor row, x_e from the step
+    limit's), its Jacobian against central differences; absent when c = 0."""
+    c, w = 0.03, 0.4  # wide enough that samples fall inside and outside the floor
+    config = dataclasses.replace(CONFIG, swing_clearance=c, swing_clearance_width=w)
+    problem = problem_at(biped, states[name], config=config)
+    U = perturbed_guess(biped, states[name], seed=2)
+    ev = problem.evaluate(U)
+    rows = block(ev, "SSP swing clearance")
+    height = -ev.constraint[block(ev, "SSP tip_z min")]
+    x = ev.constraint[block(ev, "SSP tip_x max")] + problem.step_limit
+    floor = np.where(np.abs(x) < w, c * (1 - (x / w) ** 2) ** 2, 0.0)
+    np.testing.assert_allclose(ev.constraint[rows], floor - height, rtol=0, atol=1e-12)
+    assert floor.max() > 0  # the floor acts at some sample
+    numeric = central_difference(lambda u: problem.evaluate(u, derivatives=False).constraint[rows], U, 1e-3)
+    assert_jacobian_close(ev.constraint_jac[rows], numeric)
+    plain = problem_at(biped, states[name]).evaluate(U)
+    assert "SSP swing clearance" not in [n for n, _, _ in plain.blocks]
+
+
+@pytest.mark.parametrize("field, value", (("swing_clearance", -0.01), ("swing_clearance", 0.09),
+                                          ("swing_clearance_width", 0.0), ("swing_clearance", float("nan"))))
+def test_bad_swing_clearances_are_refused_by_name(field, value):
+    with pytest.raises(ConfigError, match=field):
+        NmpcConfig(**{field: value})
+
+
 # ------------------------------------------------------------------ the integrators (C8)
 @pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed"))
 def test_the_integrators_converge_at_their_order(biped, states, name):
