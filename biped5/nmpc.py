@@ -35,6 +35,11 @@ BALANCE_MODES = ("static", "dynamic")
 #: 50 on the capture point, which runs xd / omega (~9 cm at 0.3 m/s) ahead of the CoM, so
 #: that the step is the paper's (h = 500 there gives shorter, slower steps: docs/results.md, D8).
 WEIGHT_H = {"static": 500.0, "dynamic": 50.0}
+#: The prediction's substeps per control period by balance mode (``NmpcConfig.substeps``'s
+#: default; choice C8): dynamic balance lands with the foot moving back at a shallow angle,
+#: where the landing impulse's friction ratio turns with the approach direction, so its
+#: prediction takes 5 ms steps (docs/notes/nmpc_well_posedness.md, "The prediction's integrator").
+SUBSTEPS = {"static": 2, "dynamic": 4}
 
 
 #: Fastest speed command accepted [m/s]: well past the speeds this controller walks (the
@@ -49,7 +54,9 @@ class NmpcConfig:
     Attributes:
         dt: control period Delta t [s]. n_p, n_c: prediction / control horizons [steps]
             (n_p = 10 is deviation D4: the paper's 5 gives alternating long/short steps).
-        substeps: integrator steps per dt in the prediction model.
+        substeps: integrator steps per dt in the prediction model; unset (None) is the
+            balance mode's, ``SUBSTEPS[balance]`` (``prediction_substeps``): 2 in static
+            balance, 4 in dynamic.
         integrator: the prediction's integrator, "euler" (semi-implicit, first order) or
             "midpoint" (explicit midpoint, second order, two dynamics calls per substep;
             choice C8).
@@ -185,7 +192,7 @@ class NmpcConfig:
     dt: float = 0.02
     n_p: int = 10
     n_c: int = 3
-    substeps: int = 2
+    substeps: int | None = None
     integrator: str = "euler"
     desired_speed: float = 0.3
     mode: str = "adaptive"
@@ -259,10 +266,11 @@ class NmpcConfig:
         require(self.dt <= 0.1, f"dt must be in (0, 0.1] s, got {self.dt}")
         require(is_finite_number(self.desired_speed) and 0 < self.desired_speed <= MAX_DESIRED_SPEED,
                 f"desired_speed must be in (0, {MAX_DESIRED_SPEED:g}] m/s, got {self.desired_speed!r}")
-        for name in ("n_p", "n_c", "substeps"):
+        for name in ("n_p", "n_c"):
             value = getattr(self, name)
-            require(is_integer(value) and 1 <= value <= 200,
-                 f"{name} must be an integer in [1, 200], got {value!r}")
+            require(is_integer(value) and 1 <= value <= 200, f"{name} must be an integer in [1, 200], got {value!r}")
+        require(self.substeps is None or (is_integer(self.substeps) and 1 <= self.substeps <= 200),
+                f"substeps must be an integer in [1, 200] (or unset: the balance mode's), got {self.substeps!r}")
         require(self.n_c <= self.n_p, f"n_c ({self.n_c}) must be <= n_p ({self.n_p})")
         require(self.integrator in INTEGRATORS, f"integrator must be one of {', '.join(INTEGRATORS)}, "
                 f"got {self.integrator!r}")
@@ -380,6 +388,11 @@ class NmpcConfig:
         return "capture_x" if self.balance == "dynamic" else "com_x"
 
     @property
+    def prediction_substeps(self) -> int:
+        """The prediction's substeps per dt: ``substeps``, or the balance mode's if unset."""
+        return SUBSTEPS[self.balance] if self.substeps is None else self.substeps
+
+    @property
     def eq8_h(self) -> float:
         """Eq. 8's h [-] the controller uses: ``weight_h``, or the balance mode's if unset."""
         return WEIGHT_H[self.balance] if self.weight_h is None else self.weight_h
@@ -478,7 +491,7 @@ class HorizonProblem:
                  predictor: Predictor | None = None) -> None:
         config.check_against(plant)
         self.biped, self.config, self.plant = biped, config, plant
-        self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.substeps,
+        self.predictor = predictor or Predictor(biped, config.dt, config.n_p, config.n_c, config.prediction_substeps,
                                                 kernel=config.kernel, post_touchdown_move=config.post_touchdown_move,
                                                 integrator=config.integrator)
         self.state: PlantState | None = None

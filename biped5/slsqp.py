@@ -35,7 +35,7 @@ def max_rows(problem: HorizonProblem) -> int:
     of the held moves' intervals (2 signs x 7 rows per force sample), and the torque rows
     after a touchdown (2 signs x 4 torques per move)."""
     cfg = problem.config
-    return (cfg.n_p * 20 + (cfg.n_p * cfg.substeps + 1) * 8 + 8 + 2 * 7 * cfg.substeps * cfg.push_robust_moves
+    return (cfg.n_p * 20 + (cfg.n_p * cfg.prediction_substeps + 1) * 8 + 8 + 2 * 7 * cfg.prediction_substeps * cfg.push_robust_moves
             + 2 * 4 * cfg.n_c)
 
 

@@ -113,9 +113,9 @@ PASS_JOBS = {"pass_walk": ("--duration", "20", *PASS), "pass_0.15": ("--speed", 
 #: the default settings at 100x looser and tighter QP tolerances (issue 28's invariance test)
 EPS_JOBS = {f"eps_{e}": ("--config", f"docs/variants/qp_eps_{e}.toml") for e in ("1e-6", "1e-10")}
 SUBSTEP_JOBS = {f"substeps_{n}": ("--config", f"docs/variants/prediction_substeps_{n}.toml") for n in (4, 8)}  # C8
-#: C8's explicit midpoint rule (an option) in both balance modes, and the dynamic walks at 4 Euler substeps
+#: C8's explicit midpoint rule (an option) in both balance modes, and the dynamic walks at 2 Euler substeps
 MIDPOINT = ("--config", "docs/variants/integrator_midpoint.toml")
-SUBSTEPS_4 = ("--config", "docs/variants/prediction_substeps_4.toml")
+SUBSTEPS_2 = ("--config", "docs/variants/prediction_substeps_2.toml")  # dynamic balance's former default
 CLEARANCE = ("--config", "docs/variants/swing_clearance.toml")  # C52 (an option), with Euler
 CLEARANCE_MIDPOINT = ("--config", "docs/variants/swing_clearance_midpoint.toml")  # C52 with the midpoint rule
 CLEARANCE_JOBS = {f"{name}{suffix}": (*options, *variant)
@@ -129,7 +129,7 @@ CLEARANCE_JOBS = {f"{name}{suffix}": (*options, *variant)
 INTEGRATOR_JOBS = {"midpoint": MIDPOINT, "midpoint_0.15": ("--speed", "0.15", *MIDPOINT),
                    "midpoint_0.45": ("--speed", "0.45", *MIDPOINT),
                    **{f"{prefix}_dynamic{suffix}": (*options, "--balance", "dynamic", *variant)
-                      for prefix, variant in (("midpoint", MIDPOINT), ("substeps_4", SUBSTEPS_4))
+                      for prefix, variant in (("midpoint", MIDPOINT), ("substeps_2", SUBSTEPS_2))
                       for suffix, options in (("", ("--duration", "16")), ("_0.4", ("--speed", "0.4")),
                                               ("_body_push_30", ("--push-force", "150")),
                                               ("_body_push_back_15", ("--push-force", "-75")))}}
@@ -247,7 +247,7 @@ JOBS = (
                                             "dynamic", "--modes", "adaptive", "--magnitudes=-200,-75,150,300", "--config",
                                             variant, "--out", f"{{work}}/sweep_force_dynamic_{name}", "--json", "{json}"),),
           alone=True)
-      for name, variant in (("midpoint", MIDPOINT[1]), ("substeps_4", SUBSTEPS_4[1]))),
+      for name, variant in (("midpoint", MIDPOINT[1]), ("substeps_2", SUBSTEPS_2[1]))),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
     Job("solve_classes", (("python", "benchmarks/solve_classes.py", "--duration", "4", "--json", "{json}"),),
@@ -622,10 +622,10 @@ def render_runs(jobs: dict) -> str:
         ("Speed commands (adaptive, 10 s; default 0.3 m/s)", ("figures", *SPEED_JOBS)),
         (f"Fixed step, the baseline (L_fix {nmpc.fixed_step_length:g} m, 10 s)", ("walk_fixed", *FIXED_SPEED_JOBS)),
         (f"Eq. 8's h, the paper's step-length knob (default {nmpc.eq8_h:g}, 10 s)", ("figures", *EQ8_H_JOBS)),
-        (f"Euler substeps of the prediction per 20 ms (C8, default {nmpc.substeps}, 10 s)", ("figures", *SUBSTEP_JOBS)),
+        (f"Euler substeps of the prediction per 20 ms (C8, static balance's default {nmpc.prediction_substeps}, 10 s)", ("figures", *SUBSTEP_JOBS)),
         ("The prediction's explicit midpoint rule (C8's `integrator = \"midpoint\"`, 2 substeps), static then "
-         "dynamic balance, and the dynamic walks at 4 Euler substeps (10 s unless said; the Euler runs: the first "
-         "row and the dynamic group)", ("figures", *INTEGRATOR_JOBS)),
+         "dynamic balance, and the dynamic walks at 2 Euler substeps, static balance's default (10 s unless said; "
+         "the default runs: the first row and the dynamic group, at 4 Euler substeps)", ("figures", *INTEGRATOR_JOBS)),
         ("C52's swing clearance (`swing_clearance = 0.02`, width 0.1 m), with the default prediction and with the "
          "midpoint rule (10 s unless said; the runs without it: the default rows of the other groups)",
          tuple(CLEARANCE_JOBS)),
@@ -924,9 +924,9 @@ def _survived_onsets(sweep: dict) -> str:
 def _dynamic_variants(jobs: dict) -> list[str]:
     """docs/robustness.md: the dynamic envelope with the prediction's other integrators (C8)."""
     lines = []
-    for name, what in (("sweep_force_dynamic", "the default prediction (semi-implicit Euler, 2 substeps)"),
-                       ("sweep_force_dynamic_midpoint", "the explicit midpoint rule (C8's `integrator`)"),
-                       ("sweep_force_dynamic_substeps_4", "4 Euler substeps")):
+    for name, what in (("sweep_force_dynamic", "the default prediction (semi-implicit Euler, 4 substeps in dynamic balance)"),
+                       ("sweep_force_dynamic_midpoint", "the explicit midpoint rule (C8's `integrator`, 2 substeps)"),
+                       ("sweep_force_dynamic_substeps_2", "2 Euler substeps (static balance's default)")):
         job = jobs[name]
         counts = job["result"]["counts"]["adaptive"]
         lines.append(f"- {what} (`{job['command']}`, {job['wall_s']:.0f} s wall): survived {counts['survived']} of "
@@ -1028,7 +1028,7 @@ SETTINGS = {
     "nmpc.dt": "control period Delta t [s]; each torque is held over it (zero-order hold)",
     "nmpc.n_p": "prediction horizon n_p [control periods] (paper: 5; deviation D4)",
     "nmpc.n_c": "control horizon n_c [moves]; the last move is held to the horizon's end",
-    "nmpc.substeps": "integrator substeps per control period in the prediction (choice C8)",
+    "nmpc.substeps": "integrator substeps per control period in the prediction; unset: the balance mode's, 2 static, 4 dynamic (C8)",
     "nmpc.swing_clearance": "C52: in SSP the swing ankle passes the stance ankle at least this high [m] (0: off)",
     "nmpc.swing_clearance_width": "C52: the clearance's floor spans this far either side of the stance ankle [m]",
     "nmpc.integrator": "the prediction's integrator: `\"euler\"` (semi-implicit, first order) or `\"midpoint\"` "

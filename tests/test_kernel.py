@@ -37,7 +37,7 @@ def recorded():
 
 
 def predictors(biped, integrator="euler"):
-    return tuple(Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps, kernel=kernel,
+    return tuple(Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.prediction_substeps, kernel=kernel,
                            integrator=integrator) for kernel in ("python", "compiled"))
 
 

@@ -149,7 +149,19 @@ def test_the_integrators_converge_at_their_order(biped, states, name):
     for n in (2, 4):
         assert 1.5 < errors["euler", n] / errors["euler", 2 * n] < 2.5, errors
         assert 3.0 < errors["midpoint", n] / errors["midpoint", 2 * n] < 5.0, errors
-    assert errors["midpoint", CONFIG.substeps] < 0.2 * errors["euler", CONFIG.substeps], errors
+    assert errors["midpoint", CONFIG.prediction_substeps] < 0.2 * errors["euler", CONFIG.prediction_substeps], errors
+
+
+def test_the_prediction_substeps_follow_the_balance_mode(biped):
+    """C8: unset, the substeps are the balance mode's (2 static, 4 dynamic), also when the
+    mode is changed on a config; set, they are what is set."""
+    assert NmpcConfig().prediction_substeps == 2
+    dynamic = dataclasses.replace(NmpcConfig(), balance="dynamic")
+    assert dynamic.prediction_substeps == 4
+    assert HorizonProblem(biped, dynamic).predictor.substeps == 4
+    assert NmpcConfig(balance="dynamic", substeps=2).prediction_substeps == 2
+    with pytest.raises(ConfigError, match=r"substeps must be an integer in \[1, 200\] \(or unset"):
+        NmpcConfig(substeps=2.5)
 
 
 def test_an_unknown_integrator_is_refused_by_name():
@@ -162,7 +174,7 @@ def test_an_unknown_integrator_is_refused_by_name():
 @pytest.mark.parametrize("name", ALL_STATES)
 def test_rollout_sensitivities_match_finite_differences(biped, states, name, integrator):
     state = states[name]
-    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps, integrator=integrator)
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.prediction_substeps, integrator=integrator)
     U = perturbed_guess(biped, state)
 
     def run(U, derivatives=False):
@@ -197,8 +209,8 @@ def test_the_post_touchdown_move_acts_from_the_predicted_touchdown_on(biped, sta
     with only the ankle entry non-zero it is the model before C37 (post_touchdown_move=False)."""
     state = states["ssp_landing"]
     n_c = CONFIG.n_c
-    new = Predictor(biped, CONFIG.dt, CONFIG.n_p, n_c, CONFIG.substeps)
-    old = Predictor(biped, CONFIG.dt, CONFIG.n_p, n_c, CONFIG.substeps, post_touchdown_move=False)
+    new = Predictor(biped, CONFIG.dt, CONFIG.n_p, n_c, CONFIG.prediction_substeps)
+    old = Predictor(biped, CONFIG.dt, CONFIG.n_p, n_c, CONFIG.prediction_substeps, post_touchdown_move=False)
     assert (new.n_u, old.n_u) == (CONFIG.n_u, 5 * n_c + 1) == (5 * n_c + 5, 5 * n_c + 1)
     U = perturbed_guess(biped, state)
 
@@ -232,7 +244,7 @@ def test_the_torques_after_a_predicted_touchdown_are_held_to_the_limit(biped, st
         rollout = problem.predictor.rollout(state.phase, state.q, state.v, U, state.rear_anchor, False,
                                             stance_ankle_x=state.stance_ankle_x)
         assert rollout.impact is not None
-        first = torque_index(rollout.impact.substep // CONFIG.substeps, n_c)
+        first = torque_index(rollout.impact.substep // CONFIG.prediction_substeps, n_c)
         return first, np.array([MOTORS_AFTER_IMPACT @ U[5 * k:5 * k + 5] + U[5 * n_c:] for k in range(first, n_c)])
 
     def over_by(excess):
@@ -389,7 +401,7 @@ MOVED = 0.37
 def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivatives(biped, states, name):
     terrain = sloped(0.05)
     state = dataclasses.replace(states[name], stance_ankle_x=MOVED)
-    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.prediction_substeps)
     U = perturbed_guess(biped, state)
 
     def run(U, derivatives=False):
@@ -397,7 +409,7 @@ def test_predicted_swing_heights_are_heights_above_the_ground_with_their_derivat
                                  stance_ankle_x=state.stance_ankle_x, terrain=terrain)
 
     rollout = run(U, True)
-    n_sub = CONFIG.substeps
+    n_sub = CONFIG.prediction_substeps
     ground_under = []  # the ground's height under the swing ankle, from the stance ankle's
     for i in range(CONFIG.n_p):  # the sample starting interval i + 1 is the predicted state i
         k = (i + 1) * n_sub
@@ -442,9 +454,9 @@ def test_the_predicted_touchdown_is_where_the_foot_meets_the_ground_it_lands_on(
     from biped5.log import LogRecorder
 
     state = states["ssp_landing"]
-    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.prediction_substeps)
     U = perturbed_guess(biped, state)  # (lands inside the horizon: test_rollout_sensitivities...)
-    h = CONFIG.dt / CONFIG.substeps
+    h = CONFIG.dt / CONFIG.prediction_substeps
 
     def touchdown(terrain):
         impact = _landing(predictor, state, U, terrain=terrain).impact
@@ -473,7 +485,7 @@ def test_the_touchdown_sensitivities_hold_on_a_slope(biped, states):
     the slope, the hip above the ground under it) against finite differences."""
     terrain = sloped(-0.02)
     state = dataclasses.replace(states["ssp_landing"], stance_ankle_x=MOVED)
-    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.substeps)
+    predictor = Predictor(biped, CONFIG.dt, CONFIG.n_p, CONFIG.n_c, CONFIG.prediction_substeps)
     U = perturbed_guess(biped, state)
     rollout = _landing(predictor, state, U, True, terrain)
     assert rollout.impact is not None
