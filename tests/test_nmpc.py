@@ -310,8 +310,8 @@ def test_dynamic_balance_holds_the_capture_point_where_constraint_4_held_the_com
     [back end, max_step_length + F_L] instead of the CoM within [back end, F_L]: the same
     rows, moved by exactly that, and nothing else."""
     U = perturbed_guess(biped, states[name], seed=4)
-    static, dynamic = (problem_at(biped, states[name], config=dataclasses.replace(CONFIG, balance=balance))
-                       for balance in BALANCE_MODES)
+    static, dynamic = (problem_at(biped, states[name], config=dataclasses.replace(  # (one prediction for both)
+        CONFIG, balance=balance, substeps=CONFIG.prediction_substeps)) for balance in BALANCE_MODES)
     ev, base = dynamic.evaluate(U, False), static.evaluate(U, False)
     rollout = dynamic.predictor.rollout(states[name].phase, states[name].q, states[name].v, U, states[name].rear_anchor,
                                         False, CONFIG.predict_touchdown, stance_ankle_x=states[name].stance_ankle_x)
