@@ -160,6 +160,15 @@ public:
       else
         biped5::free_dynamics(model_, data_, q_, v_, tau, derivatives);
     };
+    // da/dU = da/dq dq + da/dv dv + da/dtau dtau/dU from the last dynamics call's partials
+    auto acceleration_dU = [&](const auto & dq_, const auto & dv_, const auto & selection) {
+      da_dU.noalias() = data_.ddq_dq * dq_;
+      da_dU.noalias() += data_.ddq_dv * dv_;
+      if (dsp)
+        da_dU.noalias() += data_.ddq_dtau * selection;
+      else
+        da_dU.noalias() += data_.Minv * selection;
+    };
     for (int s = first; s < n_total; ++s)
     {
       const int i = s / n_sub;
@@ -179,11 +188,9 @@ public:
         s_rear.row(n).setZero();
       if (derivatives)
       {
+        acceleration_dU(dq, dv, selection);
         if (dsp)
         {
-          da_dU.noalias() = data_.ddq_dq * dq;
-          da_dU.noalias() += data_.ddq_dv * dv;
-          da_dU.noalias() += data_.ddq_dtau * selection;
           for (int r = 0; r < 2; ++r)
           {
             const int row = 2 * r;  // lambda's x and z rows
@@ -193,12 +200,7 @@ public:
           }
         }
         else
-        {
-          da_dU.noalias() = data_.ddq_dq * dq;
-          da_dU.noalias() += data_.ddq_dv * dv;
-          da_dU.noalias() += data_.Minv * selection;
           d_rear.setZero();
-        }
         s_dq.middleRows(n * nv, nv) = dq;
         s_dv.middleRows(n * nv, nv) = dv;
         s_da.middleRows(n * nv, nv) = da_dU;
@@ -219,12 +221,7 @@ public:
         v += h * data_.ddq;
         if (derivatives)
         {
-          da_dU.noalias() = data_.ddq_dq * dq_m;
-          da_dU.noalias() += data_.ddq_dv * dv_m;
-          if (dsp)
-            da_dU.noalias() += data_.ddq_dtau * selection;
-          else
-            da_dU.noalias() += data_.Minv * selection;
+          acceleration_dU(dq_m, dv_m, selection);
           dq += h * dv_m;
           dv += h * da_dU;
         }

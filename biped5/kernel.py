@@ -2,8 +2,8 @@
 
 ``_kernel`` (``_kernel.cpp``, ``_kernel_ssp.cpp``, ``_kernel_dsp.cpp``; built at install by
 ``hatch_build.py`` against the Pinocchio headers and library the ``pin`` wheel ships) runs one
-phase of ``Predictor._integrate`` in C++: the Pinocchio call, the sensitivity recursion and the
-semi-implicit Euler update of every substep, writing into the rollout's arrays.
+phase of ``Predictor._integrate`` in C++: the Pinocchio calls, the sensitivity recursion and the
+update of every substep (semi-implicit Euler or the midpoint rule), writing into the rollout's arrays.
 ``Predictor._integrate``'s Python loop is its reference (the tests hold the two together to
 1e-9). The C++ model is rebuilt from the Python one's numbers, so a robot file loaded in Python
 is the robot the kernel runs.

@@ -105,7 +105,7 @@ class NmpcConfig:
         swing_clearance [m], swing_clearance_width [m]: in SSP the swing ankle passes the
             stance ankle at least ``swing_clearance`` up: y_e >= c (1 - (x_e / w)^2)^2 while
             |x_e| < w, x_e from the stance ankle (choice C52; 0 turns the row off). Without it
-            the plans pass the stance ankle millimetres up at 4 m/s, and with an accurate
+            the plans pass the stance ankle millimetres up, the swing foot at 4 m/s, and with an accurate
             prediction the foot meets the ground mid-swing.
         hip_backoff: likewise, the predicted hip height is held this far inside
             [hip_min, hip_max] at both ends [m] (choice C17).

@@ -46,8 +46,8 @@ class PushObserver:
     what the previous control step predicted (``expect``).
 
     Args:
-        predictor: the controller's prediction model (its biped, substeps and Baumgarte
-            gains; the observer predicts one control period with them). dt: control period [s].
+        predictor: the controller's prediction model (its biped, substeps, integrator and
+            Baumgarte gains; the observer predicts one control period with them). dt: control period [s].
         limit: the estimate is clipped to +-limit [N m] (a failed prediction is no push).
     """
 
@@ -55,7 +55,8 @@ class PushObserver:
         require(is_finite_number(dt) and dt > 0, f"PushObserver dt must be a finite number > 0 [s], got {dt!r}")
         require(is_finite_number(limit) and limit > 0,
                 f"PushObserver limit must be a finite number > 0 [N m], got {limit!r}")
-        self.predictor = Predictor(predictor.biped, dt, 1, 1, predictor.substeps, predictor.baumgarte)
+        self.predictor = Predictor(predictor.biped, dt, 1, 1, predictor.substeps, predictor.baumgarte,
+                                   integrator=predictor.integrator)
         self.dt, self.limit = dt, limit
         self.value = 0.0
         self._expected: _Expectation | None = None

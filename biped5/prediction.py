@@ -171,7 +171,7 @@ class Predictor:
                  baumgarte: dynamics.Baumgarte = dynamics.Baumgarte(), kernel: str = "python",
                  post_touchdown_move: bool = True, integrator: str = "euler") -> None:
         if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+            raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
         self.biped, self.dt, self.n_p, self.n_c = biped, dt, n_p, n_c
         self.substeps, self.baumgarte, self.integrator = substeps, baumgarte, integrator
         require_known(kernel)
@@ -230,8 +230,8 @@ class Predictor:
                 terrain: Terrain = FLAT) -> Rollout:
         """Predict from (q0, v0) under U (n_u,) [N m] (see the class).
 
-        The loop over substeps holds only what must be sequential (one Pinocchio call and
-        the sensitivity recursion per substep); the ground reactions of every force sample
+        The loop over substeps holds only what must be sequential (the Pinocchio calls, one
+        per substep or two with the midpoint rule, and the sensitivity recursion); the ground reactions of every force sample
         are then computed at once from the closed-form CoM acceleration (``chain``):
         F = m (a_CoM + g), minus the rear-foot lambda in DSP. From SSP, the horizon crosses
         a predicted touchdown unless ``through_impact`` is False. ``disturbance`` (5,) [N m]:
@@ -284,7 +284,8 @@ class Predictor:
                        ankle, ankle_dU, impact, height, height_dU)
 
     def _integrate(self, phase, first, state, moves, samples, out, anchor, baumgarte, external):
-        """Semi-implicit Euler substeps ``first``.. to the horizon's end in one phase from
+        """Substeps ``first``.. (semi-implicit Euler or the midpoint rule, ``integrator``) to
+        the horizon's end in one phase from
         state = (q, v, dq, dv) (dq, dv None without derivatives), each move held over its
         intervals; records every substep's start in ``samples`` and every interval's end
         in ``out``. Returns the final state. This loop is the reference of the compiled
@@ -304,7 +305,7 @@ class Predictor:
                 dq_m = dv_m = None
                 if dq is not None:
                     dq_m, dv_m = dq + 0.5 * h * dv, dv + 0.5 * h * da_dU
-                a, da_dU = self._acceleration(accelerate, q_m, v_m, dq_m, dv_m, tau, selection, external)
+                a, da_dU, _, _ = self._acceleration(accelerate, q_m, v_m, dq_m, dv_m, tau, selection, external)
                 q, v = q + h * v_m, v + h * a
                 if dq is not None:
                     dq, dv = dq + h * dv_m, dv + h * da_dU
@@ -358,8 +359,8 @@ class Predictor:
     @staticmethod
     def _acceleration(accelerate, q, v, dq, dv, tau, tau_dU, external=None, rear_force=False):
         """Acceleration at (q, v) under tau (tau_dU: its (5, n_u) derivative) and the external
-        generalized torque, by ``accelerate`` (``_dynamics``), with its dU (None without dq);
-        with ``rear_force`` also the rear force and its dU."""
+        generalized torque, by ``accelerate`` (``_dynamics``), with its dU (None without dq),
+        then the rear force and, with ``rear_force`` and dq, its dU (else None)."""
         derivatives = dq is not None
         acting = tau if external is None else tau + external
         a, partials, rear, rear_partials = accelerate(q, v, acting, derivatives)
@@ -370,7 +371,7 @@ class Predictor:
             if rear_partials is not None and rear_force:
                 l_dq, l_dv, l_dtau = rear_partials
                 d_rear = l_dq @ dq + l_dv @ dv + l_dtau @ tau_dU
-        return (a, da_dU, rear, d_rear) if rear_force else (a, da_dU)
+        return a, da_dU, rear, d_rear
 
     def _sample(self, samples, phase, accelerate, q, v, dq, dv, tau, tau_dU, external=None):
         """``_acceleration`` at (q, v), recorded as a force sample."""
@@ -380,7 +381,8 @@ class Predictor:
 
     def _impact(self, substep, q_a, v_a, q_b, v_b, dq_a, dv_a, dq_b, dv_b, h, samples, tau, tau_dU, ground):
         """Touchdown inside the substep from (q_a, v_a) to (q_b, v_b): interpolate to the
-        crossing, apply eq. (5) and the relabelling, integrate the rest of the substep in
+        crossing (linear in q and v, with either integrator), apply eq. (5) and the relabelling,
+        integrate the rest of the substep (one semi-implicit Euler step, with either integrator) in
         DSP. Returns (PredictedImpact, the new rear-foot anchor (x, z) [m], post-substep
         (q, v, dq, dv) in the new labels)."""
         derivatives = dq_a is not None
