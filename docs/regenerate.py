@@ -84,6 +84,20 @@ def _walk(name: str, *options: str, alone: bool = False) -> Job:
     return Job(name, (("biped5", "walk", "--quiet", *options, "--summary-json", "{json}"),), alone)
 
 
+def _variant_runs(variants: dict, runs: dict) -> dict:
+    """{prefix + suffix: walk options}: each run (suffix: its options) under each variant
+    (prefix: the options that select it, last)."""
+    return {prefix + suffix: (*options, *variant) for prefix, variant in variants.items()
+            for suffix, options in runs.items()}
+
+
+def _dynamic_sweep(name: str, *options: str) -> Job:
+    """Issue 29's body-push sweep in dynamic balance, adaptive mode, with ``options``."""
+    return Job(name, (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--balance", "dynamic",
+                       "--modes", "adaptive", "--magnitudes=-200,-75,150,300", *options, "--out", f"{{work}}/{name}",
+                       "--json", "{json}"),), alone=True)
+
+
 def _limit(name: str, *options: str) -> Job:
     return Job(name, (("biped5", "push-limit", *options, "--json", "{json}"),))
 
@@ -118,21 +132,19 @@ MIDPOINT = ("--config", "docs/variants/integrator_midpoint.toml")
 SUBSTEPS_2 = ("--config", "docs/variants/prediction_substeps_2.toml")  # dynamic balance's former default
 CLEARANCE = ("--config", "docs/variants/swing_clearance.toml")  # C52 (an option), with Euler
 CLEARANCE_MIDPOINT = ("--config", "docs/variants/swing_clearance_midpoint.toml")  # C52 with the midpoint rule
-CLEARANCE_JOBS = {f"{name}{suffix}": (*options, *variant)
-                  for name, variant in (("clearance", CLEARANCE), ("clearance_midpoint", CLEARANCE_MIDPOINT))
-                  for suffix, options in (("_walk", ("--duration", "20")), ("_0.15", ("--speed", "0.15")),
-                                          ("_0.45", ("--speed", "0.45")), ("_fixed", ("--mode", "fixed")),
-                                          ("_dynamic", ("--duration", "16", "--balance", "dynamic")),
-                                          ("_step_up", ("--terrain", "step:0.05@1.0")),
-                                          ("_step_down", ("--terrain", "step:-0.05@1.0")),
-                                          ("_stairs", ("--terrain", "stairs:0.05,0.30,5@1.0")))}
+CLEARANCE_JOBS = _variant_runs(
+    {"clearance": CLEARANCE, "clearance_midpoint": CLEARANCE_MIDPOINT},
+    {"_walk": ("--duration", "20"), "_0.15": ("--speed", "0.15"), "_0.45": ("--speed", "0.45"),
+     "_fixed": ("--mode", "fixed"), "_dynamic": ("--duration", "16", "--balance", "dynamic"),
+     "_step_up": ("--terrain", "step:0.05@1.0"), "_step_down": ("--terrain", "step:-0.05@1.0"),
+     "_stairs": ("--terrain", "stairs:0.05,0.30,5@1.0")})
 INTEGRATOR_JOBS = {"midpoint": MIDPOINT, "midpoint_0.15": ("--speed", "0.15", *MIDPOINT),
                    "midpoint_0.45": ("--speed", "0.45", *MIDPOINT),
-                   **{f"{prefix}_dynamic{suffix}": (*options, "--balance", "dynamic", *variant)
-                      for prefix, variant in (("midpoint", MIDPOINT), ("substeps_2", SUBSTEPS_2))
-                      for suffix, options in (("", ("--duration", "16")), ("_0.4", ("--speed", "0.4")),
-                                              ("_body_push_30", ("--push-force", "150")),
-                                              ("_body_push_back_15", ("--push-force", "-75")))}}
+                   **_variant_runs({"midpoint": MIDPOINT, "substeps_2": SUBSTEPS_2},
+                                   {"_dynamic": ("--duration", "16", "--balance", "dynamic"),
+                                    "_dynamic_0.4": ("--speed", "0.4", "--balance", "dynamic"),
+                                    "_dynamic_body_push_30": ("--push-force", "150", "--balance", "dynamic"),
+                                    "_dynamic_body_push_back_15": ("--push-force", "-75", "--balance", "dynamic")})}
 HORIZON_JOBS = {  # other horizons than D4's n_p = 10, n_c = 3 (the paper's n_p = 5: ablation_D4)
     "horizon_8": ("--horizon", "8"), "horizon_8_push_100": ("--horizon", "8", "--push-torque", "100"),
     "horizon_15": ("--horizon", "15"), "horizon_20": ("--horizon", "20"),
@@ -188,13 +200,11 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in FIXED_SPEED_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in EQ8_H_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in SUBSTEP_JOBS.items()),
-    *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options)
-      for name, options in {**INTEGRATOR_JOBS, **CLEARANCE_JOBS}.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
     *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options,
             alone=name == "pass_walk")  # (alone: its NMPC times are set against the default walk's)
-      for name, options in {**PASS_JOBS, **EPS_JOBS}.items()),
+      for name, options in {**PASS_JOBS, **EPS_JOBS, **INTEGRATOR_JOBS, **CLEARANCE_JOBS}.items()),
     *(_walk(name, "--duration", "10", "--push-force", force) for name, force in BODY_PUSH_JOBS.items()),
     *(_walk(name, *options) for name, options in DYNAMIC_JOBS.items()),
     *(_walk(name, "--duration", "10", "--terrain", spec) for name, (_, spec) in TERRAIN_JOBS.items()
@@ -240,14 +250,9 @@ JOBS = (
                          "--out", "{work}/sweep_force",
                          "--json", "{json}", "--png", str(FIGURES / "push_envelope_force.png")),), alone=True),
     # adaptive only: fixed mode in dynamic balance stalls in its first double support (docs/robustness.md)
-    Job("sweep_force_dynamic", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--balance", "dynamic",
-                                 "--modes", "adaptive", "--magnitudes=-200,-75,150,300", "--out", "{work}/sweep_force_dynamic", "--json", "{json}",
-                                 "--png", str(FIGURES / "push_envelope_force_dynamic.png")),), alone=True),
-    *(Job(f"sweep_force_dynamic_{name}", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--balance",
-                                            "dynamic", "--modes", "adaptive", "--magnitudes=-200,-75,150,300", "--config",
-                                            variant, "--out", f"{{work}}/sweep_force_dynamic_{name}", "--json", "{json}"),),
-          alone=True)
-      for name, variant in (("midpoint", MIDPOINT[1]), ("substeps_2", SUBSTEPS_2[1]))),
+    _dynamic_sweep("sweep_force_dynamic", "--png", str(FIGURES / "push_envelope_force_dynamic.png")),
+    _dynamic_sweep("sweep_force_dynamic_midpoint", *MIDPOINT),
+    _dynamic_sweep("sweep_force_dynamic_substeps_2", *SUBSTEPS_2),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
     Job("solve_classes", (("python", "benchmarks/solve_classes.py", "--duration", "4", "--json", "{json}"),),
@@ -912,11 +917,13 @@ def _dynamic_envelope(job: dict) -> list[str]:
 
 def _survived_onsets(sweep: dict) -> str:
     """'+30 N s at 8 of 8 onsets, -15 N s at 6 of 8, ...': per impulse, the onsets survived."""
+    from biped5.studies.push_sweep import survived
+
     cases = [c for c in sweep["cases"] if c["mode"] == "adaptive"]
     parts = []
     for impulse in sorted({c["impulse"] for c in cases}, key=lambda j: (j < 0, abs(j))):
         these = [c for c in cases if c["impulse"] == impulse]
-        alive = sum(1 for c in these if not c["fell"] and not c["error"])
+        alive = sum(1 for c in these if survived(c))
         parts.append(f"{impulse:+g} N s at {alive} of {len(these)} onsets")
     return ", ".join(parts)
 

@@ -206,6 +206,11 @@ def _sort_key(record: dict) -> tuple:
     return (mode_rank(record["mode"]), record["onset"], record["magnitude"])
 
 
+def survived(record: dict) -> bool:
+    """A case ran to its end without a fall (an error or a missing result is not survived)."""
+    return record.get("fell") is False and not record.get("error")
+
+
 def max_survivable(records: Iterable[dict]) -> dict:
     """{mode: {phase_label: {"positive": M+, "negative": M-}}}: per sign, the largest
     |magnitude| such that it and every smaller tested push of that sign (same mode and onset)
@@ -224,7 +229,7 @@ def max_survivable(records: Iterable[dict]) -> dict:
                 continue
             best = 0.0
             for record in same:
-                if record.get("error") or record.get("fell") is not False:
+                if not survived(record):
                     break
                 best = record["magnitude"]
             entry[name] = best
@@ -235,7 +240,7 @@ def max_survivable(records: Iterable[dict]) -> dict:
 def sweep_report(records: list[dict], meta: dict, n_cases: int) -> dict:
     records = sorted(records, key=_sort_key)
     cases = [{k: v for k, v in r.items()} for r in records]
-    counts = {mode: {"survived": sum(1 for r in records if r["mode"] == mode and r.get("fell") is False and not r.get("error")),
+    counts = {mode: {"survived": sum(1 for r in records if r["mode"] == mode and survived(r)),
                      "fell": sum(1 for r in records if r["mode"] == mode and r.get("fell") is True),
                      "error": sum(1 for r in records if r["mode"] == mode and r.get("error"))}
               for mode in sorted({r["mode"] for r in records}, key=mode_rank)}
