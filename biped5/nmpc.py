@@ -102,13 +102,13 @@ class NmpcConfig:
             (choice C17: between the 20 ms prediction samples and through prediction error
             the plant's foot rises above the predicted bound).
         torso_backoff: likewise for the torso angle [rad].
-        swing_clearance [m], swing_clearance_width [m]: in SSP the swing ankle passes the
-            stance ankle at least ``swing_clearance`` up: y_e >= c (1 - (x_e / w)^2)^2 while
-            |x_e| < w, x_e from the stance ankle (choice C52; 0 turns the row off). Without it
-            the plans pass the stance ankle millimetres up, the swing foot at 4 m/s, and with an accurate
-            prediction the foot meets the ground mid-swing.
         hip_backoff: likewise, the predicted hip height is held this far inside
             [hip_min, hip_max] at both ends [m] (choice C17).
+        swing_clearance [m], swing_clearance_width [m]: in SSP the swing ankle passes the
+            stance ankle at least ``swing_clearance`` up: y_e >= c (1 - (x_e / w)^2)^2 while
+            |x_e| < w, x_e from the stance ankle (choice C52; 0 turns the row off). Without
+            it the plans pass the stance ankle millimetres up, the swing foot at 4 m/s, and
+            with an accurate prediction the foot meets the ground mid-swing.
         rear_force_min: least normal force on every foot in contact [N] (deviation D2:
             the paper has no such constraint; without it the feet pull on the ground).
         stance_force_min: least normal force on the stance foot (SSP) / front foot (DSP)

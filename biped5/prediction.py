@@ -231,9 +231,10 @@ class Predictor:
         """Predict from (q0, v0) under U (n_u,) [N m] (see the class).
 
         The loop over substeps holds only what must be sequential (the Pinocchio calls, one
-        per substep or two with the midpoint rule, and the sensitivity recursion); the ground reactions of every force sample
-        are then computed at once from the closed-form CoM acceleration (``chain``):
-        F = m (a_CoM + g), minus the rear-foot lambda in DSP. From SSP, the horizon crosses
+        per substep or two with the midpoint rule, and the sensitivity recursion); the
+        ground reactions of every force sample are then computed at once from the
+        closed-form CoM acceleration (``chain``): F = m (a_CoM + g), minus the rear-foot
+        lambda in DSP. From SSP, the horizon crosses
         a predicted touchdown unless ``through_impact`` is False. ``disturbance`` (5,) [N m]:
         an external generalized torque acting in the measured phase (held to a predicted
         impact, none after it); it moves the accelerations and reactions, not the ankle
@@ -285,9 +286,8 @@ class Predictor:
 
     def _integrate(self, phase, first, state, moves, samples, out, anchor, baumgarte, external):
         """Substeps ``first``.. (semi-implicit Euler or the midpoint rule, ``integrator``) to
-        the horizon's end in one phase from
-        state = (q, v, dq, dv) (dq, dv None without derivatives), each move held over its
-        intervals; records every substep's start in ``samples`` and every interval's end
+        the horizon's end in one phase from state = (q, v, dq, dv) (dq, dv None without
+        derivatives), each move held over its intervals; records every substep's start in ``samples`` and every interval's end
         in ``out``. Returns the final state. This loop is the reference of the compiled
         kernel (``kernel = "compiled"``: ``_integrate_compiled``)."""
         if self._compiled is not None:
