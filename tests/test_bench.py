@@ -381,3 +381,21 @@ def test_solve_classes_script_sorts_every_solve_once(tmp_path, capsys):
     for bad in (["--duration", "-1"], ["--config", str(tmp_path / "none.toml")], ["--speed", "-3"]):
         with pytest.raises(SystemExit):
             script.main(bad)
+
+
+def test_prediction_error_script_measures_each_integrator_against_the_plant(tmp_path, capsys):
+    """benchmarks/prediction_error.py: on the single-support intervals of a short walk, the
+    prediction's error shrinks with the substeps, about 4x per doubling for the midpoint
+    rule and 2x for Euler, and the midpoint rule is the closer at the same substeps."""
+    script = _benchmark_script("prediction_error")
+    out = tmp_path / "error.json"
+    assert script.main(["--duration", "0.8", "--substeps", "2", "4", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    e = result["errors"]
+    assert result["intervals"] >= 5
+    assert 1.5 < e["euler 2"]["q_max"] / e["euler 4"]["q_max"] < 2.5
+    assert 3.0 < e["midpoint 2"]["q_max"] / e["midpoint 4"]["q_max"] < 5.0
+    assert e["midpoint 2"]["q_max"] < 0.2 * e["euler 2"]["q_max"]
+    assert "midpoint" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        script.main(["--substeps", "0"])
