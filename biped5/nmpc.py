@@ -40,6 +40,17 @@ WEIGHT_H = {"static": 500.0, "dynamic": 50.0}
 #: where the landing impulse's friction ratio turns with the approach direction, so its
 #: prediction takes 5 ms steps (docs/notes/nmpc_well_posedness.md, "The prediction's integrator").
 SUBSTEPS = {"static": 2, "dynamic": 4}
+#: Fixed mode's step L_fix by balance mode (``NmpcConfig.fixed_step_length``'s default): the
+#: undisturbed adaptive walk's step in that mode, as SPEC asks of the baseline (static
+#: 0.21-0.28 m, the paper's 0.24; dynamic 0.39-0.41 m: docs/results.md).
+FIXED_STEP_LENGTH = {"static": 0.24, "dynamic": 0.40}
+#: D7's k by (mode, balance) (``NmpcConfig.reach_weight``'s default): on in adaptive mode; in
+#: fixed mode, whose w22 is constant, on only in dynamic balance, where without it the CoM
+#: stops in the first single support (the swing then has no forward reason: docs/notes/
+#: dynamic_balance.md), and off in static balance, the paper's fixed baseline (with D7 it
+#: let the swing foot meet the ground: the same note).
+REACH_WEIGHT = {("adaptive", "static"): 1.0, ("adaptive", "dynamic"): 1.0,
+                ("fixed", "static"): 0.0, ("fixed", "dynamic"): 1.0}
 
 
 #: Fastest speed command accepted [m/s]: well past the speeds this controller walks (the
@@ -75,8 +86,9 @@ class NmpcConfig:
             ahead of the stance ankle [m] (choice C16; default the toe, F_L: as urgent
             throughout V = 2 as adaptive mode is at the edge of the support; 0 gives h e,
             with which the undisturbed fixed walk let the CoM run past the toe and fell).
-        fixed_step_length: L_fix of fixed mode [m] (default: the undisturbed adaptive
-            walk's step length, as SPEC asks). In fixed mode the swing ankle may not pass
+        fixed_step_length: L_fix of fixed mode [m]; unset (None) is the balance mode's,
+            ``FIXED_STEP_LENGTH[balance]`` (``fixed_step``): the undisturbed adaptive walk's
+            step in that mode, as SPEC asks. In fixed mode the swing ankle may not pass
             L_fix, and once past the stance ankle it keeps above the corridor
             y_e >= h_m (1 - x_e / L_fix), so it lands at L_fix.
         max_step_length: SSP, the swing ankle stays within this distance ahead of the
@@ -86,13 +98,14 @@ class NmpcConfig:
         w11, w21, w31: SSP weights while the swing ankle is behind the stance ankle (V=1).
             w21 < 0 rewards swing height (deviation D1, paper: 0).
         w12, w32: SSP weights once it has passed it (V=2); w22 from eq. 8 with h, s.
-        reach_weight: [-] adaptive mode, V = 1: the solve's w22 (eq. 8 at the measured CoM)
-            times this on the swing ankle's signed distance behind the stance ankle,
-            sum_i (x_b - x_e,i) [m] over the single-support samples (negative at samples
-            predicted past it: the term rewards forward progress over the whole V = 1
-            horizon), so that eq. 8's urgency to provide a new support acts before the pass
-            too (deviation D7, default 1; the paper's 0: V = 1 has no term for it). Fixed
-            mode has no urgency (its w22 is constant): no term there.
+        reach_weight: [-] V = 1: the solve's w22 (eq. 8 at the measured CoM; fixed mode's
+            constant) times this on the swing ankle's signed distance behind the stance
+            ankle, sum_i (x_b - x_e,i) [m] over the single-support samples (negative at
+            samples predicted past it: the term rewards forward progress over the whole
+            V = 1 horizon), so that eq. 8's urgency to provide a new support acts before the
+            pass too (deviation D7; the paper's 0: V = 1 has no term for it). Unset (None)
+            is ``REACH_WEIGHT[mode, balance]`` (``reach``): 1, but 0 in static fixed mode,
+            the paper's baseline.
         weight_h [-], weight_s [m]: eq. 8's h and s; h unset (None) is the balance mode's,
             ``WEIGHT_H[balance]`` (``eq8_h``): the paper's 500 in static balance, 50 in dynamic (D8).
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
@@ -197,7 +210,7 @@ class NmpcConfig:
     desired_speed: float = 0.3
     mode: str = "adaptive"
     balance: str = "static"
-    fixed_step_length: float = 0.24
+    fixed_step_length: float | None = None
     fixed_w22_com_x: float = FOOT_LENGTH
     max_step_length: float = 0.42
     w1_dsp: float = 0.001
@@ -208,7 +221,7 @@ class NmpcConfig:
     w31: float = 100.0
     w12: float = 0.001
     w32: float = 100.0
-    reach_weight: float = 1.0
+    reach_weight: float | None = None
     weight_h: float | None = None
     weight_s: float = 0.05
     torso_limit: float = math.radians(3.0)
@@ -258,7 +271,7 @@ class NmpcConfig:
         require(self.weight_h is None or (is_finite_number(self.weight_h) and self.weight_h > 0),
                 f"weight_h must be a finite number > 0 (or unset: the balance mode's), got {self.weight_h!r}")
         for name in ("dt", "weight_s", "swing_height_max",
-                     "torque_limit", "constraint_penalty", "fixed_step_length", "torso_limit",
+                     "torque_limit", "constraint_penalty", "torso_limit",
                      "max_step_length"):
             value = getattr(self, name)
             require(is_finite_number(value) and value > 0,
@@ -303,8 +316,12 @@ class NmpcConfig:
                 f"friction_margin must be a finite number >= 0, got {self.friction_margin!r}")
         require(is_finite_number(self.push_margin) and 0 <= self.push_margin <= 1000,
                 f"push_margin must be in [0, 1000] N m, got {self.push_margin!r}")
-        require(is_finite_number(self.reach_weight) and self.reach_weight >= 0,
-                f"reach_weight must be a finite number >= 0, got {self.reach_weight!r}")
+        require(self.reach_weight is None or (is_finite_number(self.reach_weight) and self.reach_weight >= 0),
+                f"reach_weight must be a finite number >= 0 (or unset: the mode's), got {self.reach_weight!r}")
+        require(self.fixed_step_length is None
+                or (is_finite_number(self.fixed_step_length) and self.fixed_step_length > 0),
+                f"fixed_step_length must be a finite number > 0 m (or unset: the balance mode's), "
+                f"got {self.fixed_step_length!r}")
         require(is_finite_number(self.push_margin_price) and self.push_margin_price >= 0,
                 f"push_margin_price must be a finite number >= 0 per N m, got {self.push_margin_price!r}")
         require(is_finite_number(self.push_margin_relaxed) and 0 <= self.push_margin_relaxed < 1,
@@ -393,6 +410,16 @@ class NmpcConfig:
         return SUBSTEPS[self.balance] if self.substeps is None else self.substeps
 
     @property
+    def fixed_step(self) -> float:
+        """Fixed mode's L_fix [m]: ``fixed_step_length``, or the balance mode's if unset."""
+        return FIXED_STEP_LENGTH[self.balance] if self.fixed_step_length is None else self.fixed_step_length
+
+    @property
+    def reach(self) -> float:
+        """D7's k [-]: ``reach_weight``, or the mode's and balance mode's if unset."""
+        return REACH_WEIGHT[self.mode, self.balance] if self.reach_weight is None else self.reach_weight
+
+    @property
     def eq8_h(self) -> float:
         """Eq. 8's h [-] the controller uses: ``weight_h``, or the balance mode's if unset."""
         return WEIGHT_H[self.balance] if self.weight_h is None else self.weight_h
@@ -408,9 +435,11 @@ def capture_point(com, com_velocity):
     """The capture point xi = x + xd / omega [m], omega = sqrt(g / z) [1/s] (the linear
     inverted pendulum's), of the CoM at ``com`` (..., 2) = (x, z) [m] from the stance ankle,
     moving at ``com_velocity`` (..., 2) [m/s]: where the CoP must be for the CoM to come to
-    rest over it."""
+    rest over it; NaN for a CoM at or below the ankle's height, which only a diverged trial plan
+    predicts (its evaluation is then not finite, and the SQP rejects it)."""
     com, com_velocity = np.asarray(com), np.asarray(com_velocity)
-    return com[..., 0] + com_velocity[..., 0] * np.sqrt(com[..., 1] / GRAVITY)
+    with np.errstate(invalid="ignore"):
+        return com[..., 0] + com_velocity[..., 0] * np.sqrt(com[..., 1] / GRAVITY)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -516,7 +545,7 @@ class HorizonProblem:
         # could not get past (``Terrain.reachable_step``), and never behind the swing ankle
         # (C51: a foot past it would be pulled back as it lands, and slip)
         cfg = self.config
-        limit = cfg.fixed_step_length if cfg.mode == "fixed" else cfg.max_step_length
+        limit = cfg.fixed_step if cfg.mode == "fixed" else cfg.max_step_length
         self.step_limit = self.plant.terrain.reachable_step(state.stance_ankle_x, limit, self.plant.foot_length,
                                                             cfg.edge_margin, cfg.edge_ramp)
         if state.phase == Phase.SSP:
@@ -579,9 +608,10 @@ class HorizonProblem:
         dq[:, 13] = points.position_dq[:, tip, 1]
         # xi = x + xd sqrt(z / g): d xi = dx + sqrt(z / g) d xd + xd / (2 sqrt(z g)) dz
         z, speed = points.position[:, com, 1], points.velocity[:, com, 0]
-        root = np.sqrt(z / GRAVITY)[:, None]
-        dq[:, 14] = (dq[:, 0] + root * dq[:, 1]
-                     + (speed / (2 * np.sqrt(z * GRAVITY)))[:, None] * points.position_dq[:, com, 1])
+        with np.errstate(invalid="ignore", divide="ignore"):  # z <= 0: NaN, as capture_point
+            root = np.sqrt(z / GRAVITY)[:, None]
+            dq[:, 14] = (dq[:, 0] + root * dq[:, 1]
+                         + (speed / (2 * np.sqrt(z * GRAVITY)))[:, None] * points.position_dq[:, com, 1])
         dv[:, 14] = root * dv[:, 1]
         return Y, dq, dv
 
@@ -820,9 +850,8 @@ class HorizonProblem:
         height = O["tip_ground_z"] if self.swing_passed else O["tip_z"]
         linear = w2 * Y[ssp, height].sum()
         linear_grad = (w2 * dY[ssp, height].sum(axis=0)) if d else None
-        if (self.state.phase == Phase.SSP and not self.swing_passed and cfg.reach_weight > 0
-                and cfg.mode == "adaptive"):  # D7: eq. 8's urgency (fixed mode has none: its w22 is constant)
-            reach = cfg.reach_weight * self.w22
+        if self.state.phase == Phase.SSP and not self.swing_passed and cfg.reach > 0:  # D7: eq. 8's urgency
+            reach = cfg.reach * self.w22
             linear -= reach * Y[ssp, O["tip_x"]].sum()  # + reach sum (x_b - x_e), x_b = 0 here
             if d:
                 linear_grad = linear_grad - reach * dY[ssp, O["tip_x"]].sum(axis=0)
@@ -888,7 +917,7 @@ class HorizonProblem:
             held = self.since_pass + cfg.dt * np.arange(1, Y.shape[0] + 1) >= cfg.pass_grace - 1e-12
             rows.append(("tip_rise max", Y[held, O["tip_rise"]], dY[held, O["tip_rise"]] if d else None))
         if self.places_foot:  # y_e >= h_m (1 - x_e / L_fix): no touch-down before L_fix
-            slope = cfg.swing_height_max / cfg.fixed_step_length
+            slope = cfg.swing_height_max / cfg.fixed_step
             rows.append(("fixed-step corridor", cfg.swing_height_max - slope * Y[:, O["tip_x"]] - Y[:, O["tip_z"]],
                          (-slope * dY[:, O["tip_x"]] - dY[:, O["tip_z"]]) if d else None))
         if self.lands:  # gentle touchdown: |xd_e|, -yd_e <= v_max + k y_e, y_e above the ground

@@ -91,10 +91,10 @@ def _variant_runs(variants: dict, runs: dict) -> dict:
             for suffix, options in runs.items()}
 
 
-def _dynamic_sweep(name: str, *options: str) -> Job:
-    """Issue 29's body-push sweep in dynamic balance, adaptive mode, with ``options``."""
+def _dynamic_sweep(name: str, *options: str, modes: str = "adaptive") -> Job:
+    """Issue 29's body-push sweep in dynamic balance, in ``modes``, with ``options``."""
     return Job(name, (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--balance", "dynamic",
-                       "--modes", "adaptive", "--magnitudes=-200,-75,150,300", *options, "--out", f"{{work}}/{name}",
+                       "--modes", modes, "--magnitudes=-200,-75,150,300", *options, "--out", f"{{work}}/{name}",
                        "--json", "{json}"),), alone=True)
 
 
@@ -156,6 +156,7 @@ BODY_PUSH_JOBS = {"body_push_30": "150", "body_push_back_30": "-150", "body_push
 #: other speeds, and torso pushes of +30 N s and -15 N s (0.2 s) at 1.46 s
 DYNAMIC = ("--balance", "dynamic")
 DYNAMIC_JOBS = {"dynamic": ("--duration", "16", *DYNAMIC),
+                "dynamic_fixed": ("--duration", "16", "--mode", "fixed", *DYNAMIC),
                 "dynamic_h500": ("--duration", "10", "--config", "docs/variants/dynamic_h500.toml"),
                 "dynamic_0.2": ("--duration", "10", "--speed", "0.2", *DYNAMIC),
                 "dynamic_0.4": ("--duration", "10", "--speed", "0.4", *DYNAMIC),
@@ -250,7 +251,8 @@ JOBS = (
                          "--out", "{work}/sweep_force",
                          "--json", "{json}", "--png", str(FIGURES / "push_envelope_force.png")),), alone=True),
     # adaptive only: fixed mode in dynamic balance stalls in its first double support (docs/robustness.md)
-    _dynamic_sweep("sweep_force_dynamic", "--png", str(FIGURES / "push_envelope_force_dynamic.png")),
+    _dynamic_sweep("sweep_force_dynamic", "--png", str(FIGURES / "push_envelope_force_dynamic.png"),
+                   modes="adaptive,fixed"),
     _dynamic_sweep("sweep_force_dynamic_midpoint", *MIDPOINT),
     _dynamic_sweep("sweep_force_dynamic_substeps_2", *SUBSTEPS_2),
     Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
@@ -625,7 +627,7 @@ def render_runs(jobs: dict) -> str:
     nmpc = NmpcConfig()  # the defaults the titles name
     groups = [
         ("Speed commands (adaptive, 10 s; default 0.3 m/s)", ("figures", *SPEED_JOBS)),
-        (f"Fixed step, the baseline (L_fix {nmpc.fixed_step_length:g} m, 10 s)", ("walk_fixed", *FIXED_SPEED_JOBS)),
+        (f"Fixed step, the baseline (L_fix {nmpc.fixed_step:g} m, 10 s)", ("walk_fixed", *FIXED_SPEED_JOBS)),
         (f"Eq. 8's h, the paper's step-length knob (default {nmpc.eq8_h:g}, 10 s)", ("figures", *EQ8_H_JOBS)),
         (f"Euler substeps of the prediction per 20 ms (C8, static balance's default {nmpc.prediction_substeps}, 10 s)", ("figures", *SUBSTEP_JOBS)),
         ("The prediction's explicit midpoint rule (C8's `integrator = \"midpoint\"`, 2 substeps), static then "
@@ -912,14 +914,37 @@ def _dynamic_envelope(job: dict) -> list[str]:
             f"the onsets over each mode's own dynamic gait, forces {', '.join(f'{t:+g}' for t in force['magnitudes'])} N "
             f"(impulses {_impulses(force)} N s).", "",
             "![body-push envelope, dynamic balance](figures/push_envelope_force_dynamic.png)", "",
-            sweep_markdown(force).rstrip("\n"), ""]
+            sweep_markdown(force).rstrip("\n"), "", *_modes_compared(force)]
 
 
-def _survived_onsets(sweep: dict) -> str:
-    """'+30 N s at 8 of 8 onsets, -15 N s at 6 of 8, ...': per impulse, the onsets survived."""
+def _modes_compared(sweep: dict) -> list[str]:
+    """Issue 29's test of foot placement: adaptive against fixed over a sweep, in all and
+    slot by slot (the runs survived in each onset slot); [] for a one-mode sweep."""
     from biped5.studies.push_sweep import survived
 
-    cases = [c for c in sweep["cases"] if c["mode"] == "adaptive"]
+    counts = sweep["counts"]
+    if set(counts) != {"adaptive", "fixed"}:
+        return []
+    alive = {(c["mode"], c["slot"]): 0 for c in sweep["cases"]}
+    for case in sweep["cases"]:
+        alive[case["mode"], case["slot"]] += survived(case)
+    slots = sorted({slot for _, slot in alive}, key=lambda slot: next(c["onset"] for c in sweep["cases"]
+                                                                     if c["slot"] == slot and c["mode"] == "adaptive"))
+    fewer = [f"{slot} ({alive['adaptive', slot]} against {alive['fixed', slot]})" for slot in slots
+             if alive["adaptive", slot] < alive["fixed", slot]]
+    a, f = counts["adaptive"]["survived"], counts["fixed"]["survived"]
+    ratio = f"{a / f:.2f} times as many" if f else "fixed none"
+    return [f"Adaptive survives {a} of {sum(counts['adaptive'].values())} pushes, fixed {f} of "
+            f"{sum(counts['fixed'].values())} ({ratio}); slots where adaptive survives fewer than fixed: "
+            f"{', '.join(fewer) or 'none'}. Per impulse: adaptive {_survived_onsets(sweep)}; fixed "
+            f"{_survived_onsets(sweep, 'fixed')}.", ""]
+
+
+def _survived_onsets(sweep: dict, mode: str = "adaptive") -> str:
+    """'+30 N s at 8 of 8 onsets, -15 N s at 6 of 8, ...': per impulse, the onsets ``mode`` survived."""
+    from biped5.studies.push_sweep import survived
+
+    cases = [c for c in sweep["cases"] if c["mode"] == mode]
     parts = []
     for impulse in sorted({c["impulse"] for c in cases}, key=lambda j: (j < 0, abs(j))):
         these = [c for c in cases if c["impulse"] == impulse]
@@ -1042,7 +1067,7 @@ SETTINGS = {
                        "(explicit midpoint, second order, two dynamics calls per substep; C8)",
     "nmpc.desired_speed": "commanded CoM speed xd^d [m/s], in (0, 1]",
     "nmpc.mode": "`\"adaptive\"` (eq. 8's weight on the landing) or `\"fixed\"` (the paper's fixed-step baseline, C16)",
-    "nmpc.fixed_step_length": "L_fix, the fixed mode's step [m]",
+    "nmpc.fixed_step_length": "L_fix, the fixed mode's step [m]; unset: the balance mode's undisturbed adaptive step (0.24 static, 0.40 dynamic: C16)",
     "nmpc.fixed_w22_com_x": "fixed mode: its constant w22 is eq. 8 at this CoM position ahead of the stance ankle [m] (C16)",
     "nmpc.max_step_length": "single support: the swing ankle at most this far ahead of the stance ankle [m] (D3)",
     "nmpc.w1_dsp": "eq. 6, torque weight [1/(N m)^2]",
@@ -1053,7 +1078,7 @@ SETTINGS = {
     "nmpc.w31": "eq. 7, V = 1, CoM speed weight [s/m]",
     "nmpc.w12": "eq. 7, V = 2 (swing ankle passed), torque weight [1/(N m)^2]; w22 is eq. 8",
     "nmpc.w32": "eq. 7, V = 2, CoM speed weight [s/m]",
-    "nmpc.reach_weight": "D7: in V = 1, this times w22 on the swing ankle's distance behind the stance ankle [-]; 0: off (the paper's)",
+    "nmpc.reach_weight": "D7: in V = 1, this times w22 on the swing ankle's distance behind the stance ankle [-]; 0: off (the paper's); unset: 1, but 0 in static fixed mode (the paper's baseline)",
     "nmpc.weight_h": "eq. 8's h [-]; unset: the balance mode's (500 static, 50 dynamic: D8)",
     "nmpc.balance": "`\"static\"` (constraint 4: the CoM over the support area) or `\"dynamic\"` (the capture point within reach of a step, lift-off by the controller: D8; physical contact only)",
     "nmpc.weight_s": "eq. 8's s [m]",

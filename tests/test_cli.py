@@ -159,7 +159,7 @@ def test_biped5_config_prints_the_effective_config(capsys):
     assert data["nmpc"]["desired_speed"] == 0.25 and data["nmpc"]["n_p"] == 2 and data["nmpc"]["n_c"] == 2
     assert data["plant"]["friction_coefficient"] == 0.5 and "friction_coefficient" not in data["nmpc"]
     unset = {f.name for f in dataclasses.fields(NmpcConfig) if getattr(NmpcConfig(), f.name) is None}
-    assert unset == {"weight_h", "substeps"}  # (written as comments: the balance mode's h and substeps)
+    assert unset == {"weight_h", "substeps", "fixed_step_length", "reach_weight"}  # (comments: the modes' values)
     assert set(data["nmpc"]) == {f.name for f in dataclasses.fields(NmpcConfig)} - unset
 
 

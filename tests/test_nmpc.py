@@ -13,7 +13,7 @@ from biped5.controller import NmpcController
 from biped5.dynamics import bias_forces
 from biped5.errors import ConfigError, SolverError
 from biped5.model import FOOT_LENGTH, GRAVITY, double_support_posture, load_model
-from biped5.nmpc import BALANCE_MODES, WEIGHT_H, O, HorizonProblem, NmpcConfig, capture_point
+from biped5.nmpc import BALANCE_MODES, MODES, WEIGHT_H, O, HorizonProblem, NmpcConfig, capture_point
 from biped5.plant import Plant, PlantConfig, Push
 from biped5.prediction import MOTORS_AFTER_IMPACT, Predictor, torque_index
 from biped5.slsqp import solve_slsqp
@@ -162,6 +162,27 @@ def test_the_prediction_substeps_follow_the_balance_mode(biped):
     assert NmpcConfig(balance="dynamic", substeps=2).prediction_substeps == 2
     with pytest.raises(ConfigError, match=r"substeps must be an integer in \[1, 200\] \(or unset"):
         NmpcConfig(substeps=2.5)
+
+
+def test_the_fixed_baseline_follows_the_balance_mode(biped, states):
+    """Fixed mode, unset: L_fix is the balance mode's undisturbed step (0.24 m static, 0.40 m
+    dynamic) and D7 is off only in static balance (the paper's baseline); adaptive keeps D7 in
+    both; set values are what is set, in either mode. The step limit and the V = 2 corridor
+    use that L_fix, and static fixed mode's cost has no reach term."""
+    static, dynamic = NmpcConfig(mode="fixed"), NmpcConfig(mode="fixed", balance="dynamic")
+    assert (static.fixed_step, dynamic.fixed_step) == (0.24, 0.40)
+    assert (static.reach, dynamic.reach, NmpcConfig().reach, NmpcConfig(balance="dynamic").reach) == (0, 1, 1, 1)
+    assert NmpcConfig(mode="fixed", reach_weight=0.5, fixed_step_length=0.3).reach == 0.5
+    assert NmpcConfig(balance="dynamic", mode="fixed", fixed_step_length=0.3).fixed_step == 0.3
+    problem = HorizonProblem(biped, dataclasses.replace(CONFIG, mode="fixed"))
+    problem.set_state(states["ssp_behind"])
+    assert problem.step_limit == 0.24  # flat ground, the swing ankle behind the stance ankle
+    U = perturbed_guess(biped, states["ssp_behind"], seed=2)
+    plain = HorizonProblem(biped, dataclasses.replace(CONFIG, mode="fixed", reach_weight=0.0))
+    plain.set_state(states["ssp_behind"])
+    assert problem.evaluate(U).linear == plain.evaluate(U).linear
+    with pytest.raises(ConfigError, match=r"fixed_step_length must be a finite number > 0 m \(or unset"):
+        NmpcConfig(fixed_step_length=0.0)
 
 
 def test_an_unknown_integrator_is_refused_by_name():
@@ -330,13 +351,15 @@ def test_dynamic_balance_holds_the_capture_point_where_constraint_4_held_the_com
             assert np.any(np.abs(moved - value) < 1e-12)
 
 
+@pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed", "dsp"))
-def test_the_reach_term_prices_the_distance_behind_the_stance_ankle(biped, states, name):
-    """D7: in V = 1, k w22 sum (x_b - x_e) over the single-support samples, with its gradient;
-    nothing once the swing ankle has passed the stance ankle, nor in double support."""
+def test_the_reach_term_prices_the_distance_behind_the_stance_ankle(biped, states, name, mode):
+    """D7: in V = 1, k w22 sum (x_b - x_e) over the single-support samples, with its gradient
+    (fixed mode: its constant w22); nothing once the swing ankle has passed the stance ankle,
+    nor in double support."""
     k = 0.7
-    plain = HorizonProblem(biped, dataclasses.replace(CONFIG, reach_weight=0.0))
-    reaching = HorizonProblem(biped, dataclasses.replace(CONFIG, reach_weight=k))
+    plain = HorizonProblem(biped, dataclasses.replace(CONFIG, mode=mode, reach_weight=0.0))
+    reaching = HorizonProblem(biped, dataclasses.replace(CONFIG, mode=mode, reach_weight=k))
     plain.set_state(states[name])
     reaching.set_state(states[name])
     U = perturbed_guess(biped, states[name], seed=2)

@@ -66,7 +66,7 @@ def test_fixed_baseline_walks_undisturbed_at_its_step_length():
     s = run_walk(WalkConfig(duration=5.0, nmpc=config)).summary
     assert not s["fell"], s["fall_reason"]
     steps = np.array(s["step_lengths"])
-    assert steps.size >= 5 and np.all(np.abs(steps - config.fixed_step_length) < 0.01)
+    assert steps.size >= 5 and np.all(np.abs(steps - config.fixed_step) < 0.01)
     assert s["com_support_margin_min"] >= 0.0
 
 
