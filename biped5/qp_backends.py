@@ -1,10 +1,12 @@
-"""Optional QP backends for the bench: DAQP and PIQP, dense, registered in ``qp.BACKENDS``.
+"""Optional QP backends: DAQP and PIQP, dense, registered in ``qp.BACKENDS``.
 
 Importing this module registers each backend whose package imports ("daqp", "piqp"); a
-missing package is skipped without error. The core never imports this module: ProxQP
-(``qp.QpWorkspace``) stays the default and the only required QP engine; these adapters
-exist so that ``biped5 bench --qp NAME`` can replay the SQP's recorded QPs on other
-solvers. Install them with the ``bench`` extra (``pip install biped5[bench]``).
+missing package is skipped without error. The core imports this module only when a
+setting names a backend other than ProxQP (``SqpSettings.qp_backend``): ProxQP
+(``qp.QpWorkspace``) stays the default and the only required QP engine. These adapters let
+a walk solve its QPs on another engine (``[sqp] qp_backend = "daqp"``) and
+``biped5 bench --qp NAME`` replay the SQP's recorded QPs on other solvers. Install them with
+the ``bench`` extra (``pip install biped5[bench]``).
 
 Each adapter has the backend interface of ``biped5.qp``: ``__init__(n, n_in, eps_abs=...)``
 and ``solve_problem(problem, warm_start=True) -> QpSolution``, with the problem

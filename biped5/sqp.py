@@ -85,8 +85,9 @@ class SqpSettings:
             100 N m): 1e-8 keeps warm and cold solves close (``biped5 bench`` reports
             their torque difference).
         armijo: sufficient-decrease fraction of the line search [-].
-        qp_backend: name of the QP backend (``qp.BACKENDS``; "proxqp" is the default and
-            the only one always installed).
+        qp_backend: name of the QP backend: "proxqp" (the default, always installed), or
+            an optional one of ``qp_backends.OPTIONAL`` ("daqp", "piqp") where its package
+            is installed (the ``bench`` extra); every QP of the SQP is then solved by it.
         working_rows: size of the QP's working set of constraint rows (None: all). ProxQP's
             time per iteration grows with the rows (``biped5 bench`` times the QPs);
             the rows left out are checked after the solve and the set is enlarged if the
@@ -128,7 +129,13 @@ class SqpSettings:
         if self.working_rows is not None and not (is_integer(self.working_rows) and self.working_rows >= 1):
             raise ConfigError(f"working_rows must be None (all rows) or an integer >= 1, got {self.working_rows!r}")
         if self.qp_backend not in BACKENDS:
-            raise ConfigError(f"qp_backend must be one of {sorted(BACKENDS)}, got {self.qp_backend!r}")
+            from .qp_backends import OPTIONAL  # registers the optional backends that are installed
+
+            if self.qp_backend in OPTIONAL and self.qp_backend not in BACKENDS:
+                raise ConfigError(f"qp_backend {self.qp_backend!r} needs the {OPTIONAL[self.qp_backend]!r} package, "
+                                  f"which does not import here (pip install 'biped5[bench]')")
+            if self.qp_backend not in BACKENDS:
+                raise ConfigError(f"qp_backend must be one of {sorted({*BACKENDS, *OPTIONAL})}, got {self.qp_backend!r}")
 
 
 @dataclasses.dataclass(frozen=True)

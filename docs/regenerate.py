@@ -126,6 +126,8 @@ PASS_JOBS = {"pass_walk": ("--duration", "20", *PASS), "pass_0.15": ("--speed", 
              **{f"pass_eps_{e}": ("--config", f"docs/variants/solve_at_pass_eps_{e}.toml") for e in ("1e-6", "1e-10")}}
 #: the default settings at 100x looser and tighter QP tolerances (issue 28's invariance test)
 EPS_JOBS = {f"eps_{e}": ("--config", f"docs/variants/qp_eps_{e}.toml") for e in ("1e-6", "1e-10")}
+#: The default 20 s walk with its QPs on DAQP (issue 28's other invariance test; timed alone)
+DAQP_JOBS = {"qp_daqp": ("--duration", "20", "--config", "docs/variants/qp_daqp.toml")}
 SUBSTEP_JOBS = {f"substeps_{n}": ("--config", f"docs/variants/prediction_substeps_{n}.toml") for n in (4, 8)}  # C8
 #: C8's explicit midpoint rule (an option) in both balance modes, and the dynamic walks at 2 Euler substeps
 MIDPOINT = ("--config", "docs/variants/integrator_midpoint.toml")
@@ -204,8 +206,8 @@ JOBS = (
     *(_walk(name, "--duration", "10", *options) for name, options in REACH_JOBS.items()),
     *(_walk(name, "--duration", "10", *options) for name, options in HOVER_JOBS.items()),
     *(_walk(name, *(() if "--duration" in options else ("--duration", "10")), *options,
-            alone=name == "pass_walk")  # (alone: its NMPC times are set against the default walk's)
-      for name, options in {**PASS_JOBS, **EPS_JOBS, **INTEGRATOR_JOBS, **CLEARANCE_JOBS}.items()),
+            alone=name in ("pass_walk", *DAQP_JOBS))  # (alone: their NMPC times are set against the default walk's)
+      for name, options in {**PASS_JOBS, **EPS_JOBS, **DAQP_JOBS, **INTEGRATOR_JOBS, **CLEARANCE_JOBS}.items()),
     *(_walk(name, "--duration", "10", "--push-force", force) for name, force in BODY_PUSH_JOBS.items()),
     *(_walk(name, *options) for name, options in DYNAMIC_JOBS.items()),
     *(_walk(name, "--duration", "10", "--terrain", spec) for name, (_, spec) in TERRAIN_JOBS.items()
@@ -647,7 +649,7 @@ def render_runs(jobs: dict) -> str:
     ]
     groups.insert(3, (f"The solve at the pass (C6's `solve_at_pass`, with C9's `pass_grace` = 0.04 s and eq. 8's h = 300: "
                       f"`{PASS[1]}`; the QP tolerance 100x looser and tighter last; 10 s unless said)",
-                      (*PASS_JOBS, *EPS_JOBS)))
+                      (*PASS_JOBS, *EPS_JOBS, *DAQP_JOBS)))
     lines = []
     for title, names in groups:
         lines += _run_table(title, names, jobs)
@@ -677,13 +679,17 @@ def _pass_comparison(jobs: dict) -> str:
         steps = ", ".join(f"{b}" for _, b, _ in pairs)
         parts.append(f"{label} take {pairs[0][0]} steps at 1e-8 and {steps} at 1e-6 and 1e-10, the steps taken by "
                      f"both differing by up to {max(d for _, _, d in pairs):.1f} mm")
+    daqp = _step_differences(jobs["walk"]["result"], jobs["qp_daqp"]["result"])
+    parts.append(f"with its QPs on DAQP (`qp_backend = \"daqp\"`) the default settings take {daqp[1]} steps, "
+                 f"differing by up to {daqp[2]:.1f} mm")
     solves = []
-    for label, name in (("the default settings", "walk"), ("with the solve at the pass", "pass_walk")):
+    for label, name in (("the default settings", "walk"), ("with the solve at the pass", "pass_walk"),
+                        ("the default settings on DAQP", "qp_daqp")):
         r = jobs[name]["result"]
         ms = r["nmpc_ms"]
         solves.append(f"{label}, {r['violated_solves']} of {r['nmpc_solves']} solves violated, NMPC median "
                       f"{ms['median']:.1f} ms, p99 {ms['p99']:.0f} ms, max {ms['max']:.0f} ms")
-    return ("Against the QP tolerance (`[sqp] qp_eps_abs`, default 1e-8), the first 10 s: " + "; ".join(parts)
+    return ("Against the QP tolerance (`[sqp] qp_eps_abs`, default 1e-8) and the QP engine, the first 10 s: " + "; ".join(parts)
             + " (issue 28 asks for the same steps within 2 mm). The 20 s walks, each run alone: "
             + "; ".join(solves) + ".")
 

@@ -593,6 +593,34 @@ def test_sqp_reaches_slsqp_optimum(biped, states, slsqp_reference, name, setting
     assert sqp_merit <= slsqp_merit + 0.01 * abs(slsqp_merit), (sqp_merit, slsqp_merit)
 
 
+@pytest.mark.parametrize("name", SLSQP_STATES)
+def test_sqp_on_daqp_reaches_the_proxqp_optimum(biped, states, name):
+    """``qp_backend = "daqp"``: every QP of the SQP on DAQP; the same NLP, so the same
+    optimum's merit within 1 % (the QPs are solved to other tolerances), at a feasible point
+    where ProxQP's is."""
+    pytest.importorskip("daqp")
+    solvers = {backend: SqpSolver(problem_at(biped, states[name]), SqpSettings(qp_backend=backend))
+               for backend in ("proxqp", "daqp")}
+    reports = {backend: solver.solve(gravity_guess(biped, states[name])) for backend, solver in solvers.items()}
+    for backend, report in reports.items():
+        check_report(report, solvers[backend].problem)
+        assert report.status != SolveStatus.FAILED, (backend, report.message)
+    merit = {b: solvers[b].merit(solvers[b].problem.evaluate(r.U, derivatives=False)) for b, r in reports.items()}
+    assert merit["daqp"] == pytest.approx(merit["proxqp"], rel=0.01), merit
+    if reports["proxqp"].violation <= 1e-6:
+        assert reports["daqp"].violation <= 1e-6, reports["daqp"].violation
+
+
+def test_an_optional_qp_backend_without_its_package_is_refused_by_name(monkeypatch):
+    from biped5 import qp_backends
+
+    monkeypatch.setitem(qp_backends.OPTIONAL, "fastqp", "no_such_qp_package")
+    with pytest.raises(ConfigError, match="qp_backend 'fastqp' needs the 'no_such_qp_package' package"):
+        SqpSettings(qp_backend="fastqp")
+    with pytest.raises(ConfigError, match=r"qp_backend must be one of \[.*'daqp'.*'proxqp'"):
+        SqpSettings(qp_backend="osqp")
+
+
 def test_on_qp_hook_sees_every_sqp_iteration_and_changes_nothing(biped, states):
     """The public logging hook: one call per SQP iteration, with the QP of that step
     (the last one is ``last_qp``), and the same solve as without it."""
