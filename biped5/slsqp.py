@@ -25,18 +25,20 @@ import time
 import numpy as np
 from scipy.optimize import Bounds, minimize
 
-from .nmpc import Evaluation, HorizonProblem
+from .errors import SolverError
+from .nmpc import STATE_ROWS_MAX, Evaluation, HorizonProblem
 from .sqp import TORQUE_SCALE, SolveReport, SolveStatus, objective_scale
 
 
 def max_rows(problem: HorizonProblem) -> int:
     """An upper bound on the constraint rows of the problem at any U: per output sample
-    (state rows), per force sample (contact rows), the impact rows, the push-robust rows
-    of the held moves' intervals (2 signs x 7 rows per force sample), and the torque rows
-    after a touchdown (2 signs x 4 torques per move)."""
+    (state rows, ``nmpc.STATE_ROWS_MAX``), per force sample (contact rows: 5 on the
+    stance/front foot and 3 on the rear foot in DSP, or 1 swing-ankle row in SSP), the impact
+    rows, the push-robust rows of the held moves' intervals (2 signs x 7 rows per force
+    sample), and the torque rows after a touchdown (2 signs x 4 torques per move)."""
     cfg = problem.config
-    return (cfg.n_p * 20 + (cfg.n_p * cfg.prediction_substeps + 1) * 8 + 8 + 2 * 7 * cfg.prediction_substeps * cfg.push_robust_moves
-            + 2 * 4 * cfg.n_c)
+    return (cfg.n_p * STATE_ROWS_MAX + (cfg.n_p * cfg.prediction_substeps + 1) * 8 + 8
+            + 2 * 7 * cfg.prediction_substeps * cfg.push_robust_moves + 2 * 4 * cfg.n_c)
 
 
 def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: int = 500) -> SolveReport:
@@ -74,6 +76,8 @@ def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: 
     def constraints(y):  # t - c(U) >= 0
         c = np.full(n_rows, -1.0)
         constraint = evaluation(y).constraint
+        if constraint.size > n_rows:  # (a row kind added without counting it in max_rows)
+            raise SolverError(f"the horizon problem has {constraint.size} rows, more than max_rows' {n_rows}")
         c[:constraint.size] = constraint
         return y[n_u] - c
 

@@ -554,6 +554,25 @@ def check_report(report: SolveReport, problem: HorizonProblem) -> None:
     assert report.violation == pytest.approx(ev.violation(), rel=1e-9, abs=1e-12)
 
 
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("name", ("dsp", "ssp_behind", "ssp_passed", "ssp_landing"))
+def test_slsqp_row_bound_holds_with_every_optional_row(biped, states, name, mode):
+    """``STATE_ROWS_MAX`` is the state rows of the fullest sample (V = 2, fixed mode, C52 on:
+    exactly that many blocks per SSP sample there), and ``slsqp.max_rows`` bounds the rows."""
+    from biped5.nmpc import STATE_ROWS_MAX
+    from biped5.slsqp import max_rows
+
+    problem = HorizonProblem(biped, dataclasses.replace(CONFIG, mode=mode, swing_clearance=0.02))
+    problem.set_state(states[name])
+    for seed in range(3):
+        ev = problem.evaluate(perturbed_guess(biped, states[name], seed=seed), derivatives=False)
+        assert ev.constraint.size <= max_rows(problem)
+        per_phase = {phase: sum(1 for block, _, _ in ev.blocks if block.startswith(phase + " ")) for phase in ("SSP", "DSP")}
+        assert per_phase["SSP"] <= STATE_ROWS_MAX and per_phase["DSP"] <= 11, per_phase
+        if name == "ssp_passed" and mode == "fixed":
+            assert per_phase["SSP"] == STATE_ROWS_MAX, per_phase
+
+
 #: States for the SLSQP cross-check. Not the one right before the landing: its horizon
 #: crosses the touchdown and cannot be met, where SLSQP's line search stops
 #: ("Positive directional derivative"); its derivatives are checked above.
