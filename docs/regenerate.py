@@ -257,7 +257,7 @@ JOBS = (
                    modes="adaptive,fixed"),
     _dynamic_sweep("sweep_force_dynamic_midpoint", *MIDPOINT),
     _dynamic_sweep("sweep_force_dynamic_substeps_2", *SUBSTEPS_2),
-    Job("bench", (("biped5", "bench", "--quiet", "--json", "{json}"),), alone=True),
+    Job("bench", (("biped5", "bench", "--quiet", "--qp", "daqp", "--json", "{json}"),), alone=True),
     Job("bench_dynamics", (("python", "benchmarks/bench_dynamics.py", "--json", "{json}"),), alone=True),
     Job("solve_classes", (("python", "benchmarks/solve_classes.py", "--duration", "4", "--json", "{json}"),),
         alone=True),
