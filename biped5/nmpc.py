@@ -40,6 +40,7 @@ WEIGHT_H = {"static": 500.0, "dynamic": 50.0}
 #: where the landing impulse's friction ratio turns with the approach direction, so its
 #: prediction takes 5 ms steps (docs/notes/nmpc_well_posedness.md, "The prediction's integrator").
 SUBSTEPS = {"static": 2, "dynamic": 4}
+
 #: Fixed mode's step L_fix by balance mode (``NmpcConfig.fixed_step_length``'s default): the
 #: undisturbed adaptive walk's step in that mode, as SPEC asks of the baseline (static
 #: 0.21-0.28 m, the paper's 0.24; dynamic 0.39-0.41 m: docs/results.md).
@@ -52,13 +53,13 @@ FIXED_STEP_LENGTH = {"static": 0.24, "dynamic": 0.40}
 REACH_WEIGHT = {("adaptive", "static"): 1.0, ("adaptive", "dynamic"): 1.0,
                 ("fixed", "static"): 0.0, ("fixed", "dynamic"): 1.0}
 
-
 #: The most state rows one predicted sample carries (``HorizonProblem._constraint_rows``): a
 #: single-support sample once the swing ankle has passed the stance ankle, in fixed mode with
 #: C52 on: torso 2, knees 4, CoM speed 1, hip band 2, balance 2, swing height 2, reach 1,
 #: pace 1, C52 1, constraint 7 1, C16's corridor 1, C23's landing rows 3 + no hover 1 +
 #: approach faces 2. (A double-support sample carries 11.) ``slsqp.max_rows`` bounds with it.
 STATE_ROWS_MAX = 24
+
 
 #: Fastest speed command accepted [m/s]: well past the speeds this controller walks (the
 #: speed rows of docs/results.md); a faster command is a typo, not a gait it has.

@@ -129,12 +129,12 @@ class SqpSettings:
         if self.working_rows is not None and not (is_integer(self.working_rows) and self.working_rows >= 1):
             raise ConfigError(f"working_rows must be None (all rows) or an integer >= 1, got {self.working_rows!r}")
         if self.qp_backend not in BACKENDS:
-            from .qp_backends import OPTIONAL  # registers the optional backends that are installed
+            from .qp_backends import OPTIONAL  # (the import registers the optional backends installed)
 
             if self.qp_backend in OPTIONAL and self.qp_backend not in BACKENDS:
                 raise ConfigError(f"qp_backend {self.qp_backend!r} needs the {OPTIONAL[self.qp_backend]!r} package, "
                                   f"which does not import here (pip install 'biped5[bench]')")
-            if self.qp_backend not in BACKENDS:
+            if self.qp_backend not in OPTIONAL:
                 raise ConfigError(f"qp_backend must be one of {sorted({*BACKENDS, *OPTIONAL})}, got {self.qp_backend!r}")
 
 

@@ -252,7 +252,7 @@ JOBS = (
     Job("sweep_force", (("biped5", "sweep", "--quiet", "--grid", "paper", "--push", "force", "--magnitudes=-400,-200,200,400,600",
                          "--out", "{work}/sweep_force",
                          "--json", "{json}", "--png", str(FIGURES / "push_envelope_force.png")),), alone=True),
-    # adaptive only: fixed mode in dynamic balance stalls in its first double support (docs/robustness.md)
+    # both modes (issue 29 compares them); the prediction variants in adaptive mode only
     _dynamic_sweep("sweep_force_dynamic", "--png", str(FIGURES / "push_envelope_force_dynamic.png"),
                    modes="adaptive,fixed"),
     _dynamic_sweep("sweep_force_dynamic_midpoint", *MIDPOINT),

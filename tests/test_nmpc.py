@@ -167,8 +167,8 @@ def test_the_prediction_substeps_follow_the_balance_mode(biped):
 def test_the_fixed_baseline_follows_the_balance_mode(biped, states):
     """Fixed mode, unset: L_fix is the balance mode's undisturbed step (0.24 m static, 0.40 m
     dynamic) and D7 is off only in static balance (the paper's baseline); adaptive keeps D7 in
-    both; set values are what is set, in either mode. The step limit and the V = 2 corridor
-    use that L_fix, and static fixed mode's cost has no reach term."""
+    both; set values are what is set, in either mode. The step limit uses that L_fix, and
+    static fixed mode's cost has no reach term."""
     static, dynamic = NmpcConfig(mode="fixed"), NmpcConfig(mode="fixed", balance="dynamic")
     assert (static.fixed_step, dynamic.fixed_step) == (0.24, 0.40)
     assert (static.reach, dynamic.reach, NmpcConfig().reach, NmpcConfig(balance="dynamic").reach) == (0, 1, 1, 1)
