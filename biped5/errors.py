@@ -5,8 +5,9 @@ import math
 import numbers
 
 
-#: exit codes of the command line: a refused input or output, and Ctrl-C (128 + SIGINT)
-EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
+#: exit codes of the command line: a refused input or output, Ctrl-C (128 + SIGINT), and
+#: standard output closed by its reader (128 + SIGPIPE, what a shell reports for ``| head``)
+EXIT_USAGE, EXIT_INTERRUPTED, EXIT_BROKEN_PIPE = 2, 130, 141
 
 
 class Biped5Error(Exception):

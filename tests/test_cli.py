@@ -337,6 +337,15 @@ def test_a_ctrl_c_while_the_command_starts_up_is_one_line_and_exit_130(monkeypat
     assert biped5.entry.main(["config"]) == 0 and "[nmpc]" in capsys.readouterr().out
 
 
+def test_a_reader_that_closes_stdout_early_ends_the_command_quietly_with_exit_141():
+    """``biped5 config | head -1``: the writes after the reader left raise BrokenPipeError,
+    which the entry point turns into exit 141 (128 + SIGPIPE) with nothing on stderr."""
+    code = ("import os, sys; read, write = os.pipe(); os.close(read); os.dup2(write, 1); "
+            "import biped5.entry; sys.exit(biped5.entry.main(['config']))")
+    run = subprocess.run([sys.executable, "-u", "-c", code], capture_output=True, text=True)
+    assert run.returncode == 141 and run.stderr == ""
+
+
 def test_walk_view_serves_the_walk_it_just_ran(monkeypatch):
     import biped5.viz
 
