@@ -1,7 +1,9 @@
-"""Robustness studies (issue 6): push sweep, long walk, model mismatch."""
+"""Robustness studies (issue 6): push sweep, long walk, model mismatch, draws."""
 
 import csv
+import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from biped5 import WalkConfig, run_walk
 from biped5.cli import main
 from biped5.errors import ConfigError
 from biped5.log import WalkLog
-from biped5.studies import executor, mismatch, push_sweep
+from biped5.studies import draws, executor, mismatch, push_sweep
 from biped5.studies.push_sweep import PushCase
 
 
@@ -256,3 +258,46 @@ def test_a_force_sweep_pushes_the_torso_and_reports_impulses():
     assert report["max_survivable"]["adaptive"]["p0.5"] == {"positive": 200.0, "negative": -100.0}
     assert report["max_survivable_impulse"]["adaptive"]["p0.5"] == pytest.approx({"positive": 40.0, "negative": -20.0})
     assert "max_survivable_impulse" not in push_sweep.sweep_report(records, {"kind": "torque"}, 4)
+
+
+def test_draws_start_a_spacing_apart_in_the_hip_and_nowhere_else():
+    assert draws.draw_offsets(5, 1e-4) == pytest.approx([0.0, 1e-4, -1e-4, 2e-4, -2e-4])
+    base = WalkConfig(duration=2.0)
+    runs = draws.draw_configs(base, 3, 5e-4)
+    assert runs[0].config is base and [d.index for d in runs] == [0, 1, 2]
+    for d in runs[1:]:
+        assert d.config.hip_x - base.hip_x == pytest.approx(d.offset) and d.offset != 0
+        assert dataclasses.replace(d.config, hip_x=base.hip_x) == base
+    for n, spacing, message in ((0, 1e-4, "draws must be an integer in [1, 200], got 0"),
+                                (2.5, 1e-4, "draws must be an integer"), (3, 0.0, "spacing must be in (0, 0.01] m"),
+                                (3, float("nan"), "spacing must be in (0, 0.01] m")):
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            draws.draw_offsets(n, spacing)
+
+
+def test_a_draw_is_its_walk_and_the_tally_counts_what_the_draws_did():
+    config = WalkConfig(duration=0.3)
+    record = draws.run_draw(draws.draw_configs(config, 1)[0])
+    summary = run_walk(config).summary
+    assert record["error"] is None and record["step_lengths"] == summary["step_lengths"]
+    assert record["violated_solves"] == summary["violated_solves"] and record["fell"] == summary["fell"]
+    fall = {**record, "index": 1, "fell": True, "fall_time": 1.5, "fall_reason": "stalled", "step_lengths": [0.2, 0.3, 0.1],
+            "spec_limits_held": False, "violated_solves": 9}
+    unheld = {**record, "index": 2, "fell": False, "step_lengths": [0.2, 0.25, 0.27], "spec_limits_held": False,
+              "violated_solves": 5}
+    error = {"index": 3, "hip_x_offset": 2e-4, "error": "RuntimeError: x"}
+    t = draws.tally([record, fall, unheld, error])
+    assert (t["draws"], t["errors"], t["walked"], t["held"], t["falls"]) == (4, 1, 2, 1, ["stalled"])
+    assert t["steps_after_first"] == [0.1, 0.3] and t["violated_solves_median"] == 5
+    table = draws.draws_markdown([record, fall, unheld, error], t)
+    assert "| 3 | +0.2 | error: RuntimeError: x |" in table and "2 of 4 walked, 1 with every SPEC bound held" in table
+
+
+def test_biped5_draws_writes_every_draw_and_the_tally(tmp_path, capsys):
+    path = tmp_path / "d.json"
+    assert main(["draws", "--quiet", "--draws", "2", "--spacing", "0.0005", "--duration", "0.2", "--workers", "1",
+                 "--json", str(path)]) == 0
+    report = json.loads(path.read_text())
+    assert report["kind"] == "biped5 draws" and report["n_done"] == 2 and report["tally"]["walked"] == 2
+    assert [d["hip_x_offset"] for d in report["draws"]] == [0.0, 0.0005]
+    assert "2 of 2 walked" in capsys.readouterr().out

@@ -1,4 +1,4 @@
-"""The studies' subcommands: ``biped5 sweep``, ``long-walk``, ``mismatch`` and ``bench``.
+"""The studies' subcommands: ``biped5 sweep``, ``long-walk``, ``mismatch``, ``draws`` and ``bench``.
 
 ``biped5.cli`` calls ``add_subcommands`` on its subparsers, and that is the one edge between
 the two: the options both take are in ``biped5.cli_options``; the studies import only public
@@ -20,6 +20,7 @@ from ..errors import EXIT_INTERRUPTED, ConfigError
 from ..nmpc import MODES
 from ..outputs import check_output
 from . import bench
+from .draws import DEFAULT_DRAWS, DEFAULT_SPACING, draw_configs, draws_markdown, run_draw, tally
 from .executor import make_executor, run_parallel
 from .long_walk import long_walk_report
 from .mismatch import MISMATCH_CASES, MismatchCase, mismatch_markdown, mismatch_record, run_mismatch_case
@@ -203,8 +204,47 @@ def cmd_mismatch(args) -> int:
     return 0
 
 
+def cmd_draws(args) -> int:
+    from ..scenario import study_config
+
+    _check_workers(args)
+    check_output(args.json, "--json")
+    check_output(args.markdown, "--markdown")
+    base, contact, settings = study_base(args)
+    mode = args.mode or (base.nmpc.mode if base is not None else MODES[0])
+    config = build_from_options(lambda: study_config(base, mode, contact, duration=args.duration),
+                                {"duration": "--duration"})
+    draws = build_from_options(lambda: draw_configs(config, args.draws, args.spacing),
+                               {"draws": "--draws", "spacing": "--spacing"})
+    records: list[dict] = []
+
+    def save() -> dict:
+        summary = tally(records)
+        report = {"kind": "biped5 draws", "mode": mode, "contact": contact, "duration": args.duration,
+                  "config": settings, "spacing": args.spacing, "n_draws": len(draws), "n_done": len(records),
+                  "tally": summary, "draws": sorted(records, key=lambda r: r["index"])}
+        if args.json:
+            write_json(Path(args.json), report)
+        if args.markdown:
+            write_text(Path(args.markdown), draws_markdown(records, summary))
+        return summary
+
+    with make_executor(args.dask, args.workers) as executor:
+        try:
+            run_parallel(run_draw, draws, executor, on_result=lambda r: (records.append(r), save()),
+                         progress=not args.quiet, desc="draws",
+                         error_record=lambda draw, message: {"index": draw.index, "hip_x_offset": draw.offset,
+                                                             "error": message})
+        except KeyboardInterrupt:
+            save()
+            print("biped5: interrupted; partial results written", file=sys.stderr)
+            return EXIT_INTERRUPTED
+    print(draws_markdown(records, save()), end="")
+    return 0
+
+
 def add_study_subcommands(sub) -> None:
-    """Register ``biped5 sweep``, ``biped5 long-walk`` and ``biped5 mismatch``."""
+    """Register ``biped5 sweep``, ``long-walk``, ``mismatch`` and ``draws``."""
     sweep = sub.add_parser("sweep", help="push-recovery envelope: torque x onset phase x mode",
                            description="Each case is a full closed-loop run with a push on joint 1; onsets "
                                        "are spread over one gait cycle (1st to 2nd impact) of each mode's "
@@ -249,6 +289,21 @@ def add_study_subcommands(sub) -> None:
     add_study_settings_options(mismatch)
     _add_parallel_options(mismatch)
     mismatch.set_defaults(func=cmd_mismatch)
+
+    draws = sub.add_parser("draws", help="one walk from postures 0.1 mm apart: its result, or one draw of a chaotic loop?",
+                           description="Runs one walk (--config's settings, --mode, --duration) from initial hip "
+                                       "x offsets 0, +s, -s, +2s, ... (s = --spacing) and tallies the draws: how "
+                                       "many walk, how many hold every SPEC bound, steps, violated solves, NMPC time.")
+    draws.add_argument("--draws", type=int, default=DEFAULT_DRAWS, metavar="N", help="number of draws")
+    draws.add_argument("--spacing", type=float, default=DEFAULT_SPACING, metavar="M",
+                       help="spacing of the initial hip x offsets [m]")
+    draws.add_argument("--duration", type=finite_positive, default=10.0, metavar="S", help="simulated time of each draw [s]")
+    draws.add_argument("--mode", choices=MODES, help="foot placement (default: the config file's, else adaptive)")
+    draws.add_argument("--json", type=Path, metavar="PATH", help="every draw and the tally (default: not written)")
+    draws.add_argument("--markdown", type=Path, metavar="PATH", help="the table (default: not written)")
+    add_study_settings_options(draws)
+    _add_parallel_options(draws)
+    draws.set_defaults(func=cmd_draws)
 
 
 # ------------------------------------------------------------------------------ bench
