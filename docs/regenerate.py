@@ -42,7 +42,7 @@ RESULTS = ROOT / "docs" / "results.json"
 FIGURES = Path("docs") / "figures"
 WORK = Path("out") / "regenerate"
 DOCUMENTS = {"README.md": ("summary",),  # which generated blocks each document holds
-             "docs/results.md": ("results", "runs", "benchmarks"),
+             "docs/results.md": ("results", "runs", "draws", "benchmarks"),
              "docs/robustness.md": ("robustness",),
              "docs/model_choices.md": ("ablations",),
              "docs/usage.md": ("settings", "summary_keys", "log_arrays"),
@@ -193,6 +193,20 @@ def terrain_onset_jobs() -> dict[str, dict[str, str]]:
 
 #: the README's terrain rows: issue 30's five
 TERRAIN_README = ("terrain_slope_up", "terrain_slope_down", "terrain_step_up", "terrain_step_down", "terrain_stairs")
+#: walks run as draws (``biped5 draws``, 8 starts 0.1 mm apart in the hip's x): (label, options)
+DRAW_JOBS = {"draws_walk": ("default, 10 s", ()),
+             "draws_fixed": ("fixed step, 10 s", ("--mode", "fixed")),
+             "draws_ideal": ("ideal contact, 10 s", ("--contact", "ideal")),
+             "draws_speed_0.45": ("0.45 m/s, 10 s", ("--config", "docs/variants/speed_0.45.toml")),
+             "draws_step_up": ("5 cm step up at x = 1 m, 10 s", ("--config", "docs/variants/terrain_step_up.toml")),
+             "draws_dynamic": ("dynamic balance, 16 s", ("--balance", "dynamic", "--duration", "16"))}
+
+
+def _draws(name: str, *options: str) -> Job:
+    duration = () if "--duration" in options else ("--duration", "10")
+    return Job(name, (("biped5", "draws", "--quiet", *duration, *options, "--json", "{json}"),), alone=True)
+
+
 JOBS = (
     _walk("paper_walk"),
     _walk("walk", "--duration", "20", alone=True),  # alone: its NMPC times are the README's
@@ -242,6 +256,7 @@ JOBS = (
         ("push_back_100", ("--push-torque", "-100", "--push-start", "1.294")),
         ("ablation_C32_moves", ("--push-torque", "-100", "--push-start", "1.294",
                                 "--config", "docs/ablations/c32_first_move_only.toml")))),
+    *(_draws(name, *options) for name, (_, options) in DRAW_JOBS.items()),
     Job("long_walk", (("biped5", "long-walk", "--quiet", "--duration", "60", "--json", "{json}"),)),
     Job("mismatch", (("biped5", "mismatch", "--quiet", "--duration", "6", "--json", "{json}"),)),
     Job("figures", (("biped5", "walk", "--quiet", "--duration", "10", "--summary-json", "{json}",
@@ -1067,6 +1082,8 @@ SETTINGS = {
     "nmpc.n_p": "prediction horizon n_p [control periods] (paper: 5; deviation D4)",
     "nmpc.n_c": "control horizon n_c [moves]; the last move is held to the horizon's end",
     "nmpc.substeps": "integrator substeps per control period in the prediction; unset: the balance mode's, 2 static, 4 dynamic (C8)",
+    "nmpc.rise_release": "C53: behind the stance ankle, within this of the backed-off swing cap the swing ankle may "
+                         "come down (constraint 7's yd_e >= 0 released there) [m] (0: off)",
     "nmpc.swing_clearance": "C52: in SSP the swing ankle passes the stance ankle at least this high [m] (0: off)",
     "nmpc.swing_clearance_width": "C52: the clearance's floor spans this far either side of the stance ankle [m]",
     "nmpc.integrator": "the prediction's integrator: `\"euler\"` (semi-implicit, first order) or `\"midpoint\"` "
@@ -1359,6 +1376,21 @@ def render_terrain(jobs: dict) -> str:
     return "\n".join(lines)
 
 
+def render_draws(jobs: dict) -> str:
+    """docs/results.md: walks run as draws, what the draws share."""
+    lines = ["| walk | command | walk the whole run | with every SPEC bound held | steps after the first [m] | "
+             "falls | violated solves, median | NMPC p99 [ms], median |", "|---|---|---|---|---|---|---|---|"]
+    for name, (label, _) in DRAW_JOBS.items():
+        t = jobs[name]["result"]["tally"]
+        span = t["steps_after_first"]
+        falls = "; ".join(f"{n}x {reason}" for reason, n in sorted(
+            {r: t["falls"].count(r) for r in t["falls"]}.items())) or "none"
+        lines.append(f"| {label} | `{jobs[name]['command']}` | {t['walked']} of {t['draws']} | {t['held']} of "
+                     f"{t['draws']} | {'-' if span is None else f'{span[0]:.3f}-{span[1]:.3f}'} | {falls} | "
+                     f"{t['violated_solves_median']:g} | {t['nmpc_p99_ms_median']:.0f} |")
+    return "\n".join(lines)
+
+
 def render_terrain_onsets(jobs: dict) -> str:
     """docs/terrain.md: each edge terrain walked from TERRAIN_ONSETS, counted."""
     lines = [f"| terrain, first edge at x = {', '.join(TERRAIN_ONSETS)} m | walks 10 s | walks with every SPEC bound "
@@ -1374,7 +1406,7 @@ def render_terrain_onsets(jobs: dict) -> str:
     return "\n".join(lines)
 
 
-RENDERERS = {"terrain": render_terrain, "terrain_onsets": render_terrain_onsets, "summary": render_summary, "results": render_results, "runs": render_runs,
+RENDERERS = {"draws": render_draws, "terrain": render_terrain, "terrain_onsets": render_terrain_onsets, "summary": render_summary, "results": render_results, "runs": render_runs,
              "benchmarks": render_benchmarks, "robustness": render_robustness, "ablations": render_ablations,
              "settings": render_settings, "summary_keys": render_summary_keys, "log_arrays": render_log_arrays}
 
