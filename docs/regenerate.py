@@ -1082,8 +1082,6 @@ SETTINGS = {
     "nmpc.n_p": "prediction horizon n_p [control periods] (paper: 5; deviation D4)",
     "nmpc.n_c": "control horizon n_c [moves]; the last move is held to the horizon's end",
     "nmpc.substeps": "integrator substeps per control period in the prediction; unset: the balance mode's, 2 static, 4 dynamic (C8)",
-    "nmpc.rise_release": "C53: behind the stance ankle, within this of the backed-off swing cap the swing ankle may "
-                         "come down (constraint 7's yd_e >= 0 released there) [m] (0: off)",
     "nmpc.swing_clearance": "C52: in SSP the swing ankle passes the stance ankle at least this high [m] (0: off)",
     "nmpc.swing_clearance_width": "C52: the clearance's floor spans this far either side of the stance ankle [m]",
     "nmpc.integrator": "the prediction's integrator: `\"euler\"` (semi-implicit, first order) or `\"midpoint\"` "
