@@ -199,7 +199,11 @@ DRAW_JOBS = {"draws_walk": ("default, 10 s", ()),
              "draws_ideal": ("ideal contact, 10 s", ("--contact", "ideal")),
              "draws_speed_0.45": ("0.45 m/s, 10 s", ("--config", "docs/variants/speed_0.45.toml")),
              "draws_step_up": ("5 cm step up at x = 1 m, 10 s", ("--config", "docs/variants/terrain_step_up.toml")),
-             "draws_dynamic": ("dynamic balance, 16 s", ("--balance", "dynamic", "--duration", "16"))}
+             "draws_dynamic": ("dynamic balance, 16 s", ("--balance", "dynamic", "--duration", "16")),
+             "draws_dynamic_push_30": ("dynamic balance, +30 N s at the torso at 1.46 s, 10 s",
+                                       ("--config", "docs/variants/dynamic_push_30.toml")),
+             "draws_dynamic_push_back_15": ("dynamic balance, -15 N s at the torso at 1.46 s, 10 s",
+                                            ("--config", "docs/variants/dynamic_push_back_15.toml"))}
 
 
 def _draws(name: str, *options: str) -> Job:
