@@ -282,7 +282,14 @@ class SqpSolver:
         if key not in self._workspaces:
             from .qp import BACKENDS
 
-            backend = BACKENDS[self.settings.qp_backend]
+            backend = BACKENDS.get(self.settings.qp_backend)
+            if backend is None:  # an optional one, in a process that unpickled these settings
+                # (a study's worker) and so never imported the module that registers it
+                from .qp_backends import AVAILABLE
+
+                if self.settings.qp_backend not in AVAILABLE:
+                    raise ConfigError(f"qp_backend {self.settings.qp_backend!r} does not import in this process")
+                backend = BACKENDS.setdefault(self.settings.qp_backend, AVAILABLE[self.settings.qp_backend])
             options = {}
             if backend is QpWorkspace:  # ProxQP's own knobs; an optional backend keeps its defaults
                 options = {"max_iter": 300, "max_iter_in": 20} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}

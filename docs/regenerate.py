@@ -195,6 +195,9 @@ def terrain_onset_jobs() -> dict[str, dict[str, str]]:
 TERRAIN_README = ("terrain_slope_up", "terrain_slope_down", "terrain_step_up", "terrain_step_down", "terrain_stairs")
 #: walks run as draws (``biped5 draws``, 8 starts 0.1 mm apart in the hip's x): (label, options)
 DRAW_JOBS = {"draws_walk": ("default, 10 s", ()),
+             **{f"draws_eps_{e}": (f"default, QP tolerance {e}, 10 s", ("--config", f"docs/variants/qp_eps_{e}.toml"))
+                for e in ("1e-6", "1e-10")},
+             "draws_daqp": ("default, QPs on DAQP, 10 s", ("--config", "docs/variants/qp_daqp.toml")),
              "draws_fixed": ("fixed step, 10 s", ("--mode", "fixed")),
              "draws_ideal": ("ideal contact, 10 s", ("--contact", "ideal")),
              "draws_speed_0.45": ("0.45 m/s, 10 s", ("--config", "docs/variants/speed_0.45.toml")),
@@ -1384,6 +1387,10 @@ def render_draws(jobs: dict) -> str:
              "falls | violated solves, median | NMPC p99 [ms], median |", "|---|---|---|---|---|---|---|---|"]
     for name, (label, _) in DRAW_JOBS.items():
         t = jobs[name]["result"]["tally"]
+        if t["errors"] == t["draws"]:
+            lines.append(f"| {label} | `{jobs[name]['command']}` | every draw failed: "
+                         f"{jobs[name]['result']['draws'][0]['error']} | | | | | |")
+            continue
         span = t["steps_after_first"]
         falls = "; ".join(f"{n}x {reason}" for reason, n in sorted(
             {r: t["falls"].count(r) for r in t["falls"]}.items())) or "none"

@@ -301,3 +301,15 @@ def test_biped5_draws_writes_every_draw_and_the_tally(tmp_path, capsys):
     assert report["kind"] == "biped5 draws" and report["n_done"] == 2 and report["tally"]["walked"] == 2
     assert [d["hip_x_offset"] for d in report["draws"]] == [0.0, 0.0005]
     assert "2 of 2 walked" in capsys.readouterr().out
+
+
+def test_a_study_worker_solves_on_the_optional_qp_backend_its_settings_name(tmp_path):
+    """A study's worker process gets its SqpSettings unpickled, so the import that registers
+    an optional backend never ran there: the SQP registers it when it first needs it."""
+    pytest.importorskip("daqp")
+    config, path = tmp_path / "daqp.toml", tmp_path / "d.json"
+    config.write_text('[sqp]\nqp_backend = "daqp"\n')
+    assert main(["draws", "--quiet", "--draws", "1", "--duration", "0.1", "--workers", "1", "--config", str(config),
+                 "--json", str(path)]) == 0
+    record = json.loads(path.read_text())["draws"][0]
+    assert record["error"] is None and record["fell"] is False
