@@ -206,7 +206,14 @@ DRAW_JOBS = {"draws_walk": ("default, 10 s", ()),
              "draws_dynamic_push_30": ("dynamic balance, +30 N s at the torso at 1.46 s, 10 s",
                                        ("--config", "docs/variants/dynamic_push_30.toml")),
              "draws_dynamic_push_back_15": ("dynamic balance, -15 N s at the torso at 1.46 s, 10 s",
-                                            ("--config", "docs/variants/dynamic_push_back_15.toml"))}
+                                            ("--config", "docs/variants/dynamic_push_back_15.toml")),
+             # the two onsets of the dynamic sweep where -15 N s falls, each run as long as the sweep's
+             "draws_dynamic_push_back_15_ssp1": ("dynamic balance, -15 N s at the sweep's SSP 1/3 onset (1.779 s)",
+                                                 ("--config", "docs/variants/dynamic_push_back_15_ssp1.toml",
+                                                  "--duration", "3.479")),
+             "draws_dynamic_push_back_15_ssp3": ("dynamic balance, -15 N s at the sweep's SSP 3/3 onset (2.176 s)",
+                                                 ("--config", "docs/variants/dynamic_push_back_15_ssp3.toml",
+                                                  "--duration", "3.876"))}
 
 
 def _draws(name: str, *options: str) -> Job:
