@@ -359,7 +359,7 @@ def test_every_option_of_every_subcommand_shows_a_default():
     import argparse
 
     sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    assert {"walk", "config", "view", "plot", "push-limit", "sweep", "long-walk", "mismatch", "bench"} <= set(sub.choices)
+    assert {"walk", "config", "view", "plot", "push-limit", "sweep", "long-walk", "mismatch", "draws", "bench"} <= set(sub.choices)
     for name, parser in sub.choices.items():
         text = " ".join(parser.format_help().split())
         for action in parser._actions:

@@ -39,6 +39,7 @@ def test_the_studies_subcommands_keep_their_names_and_options():
 
     parser = build_parser()
     for argv in (["bench", "--quick", "--states", "3"], ["sweep", "--grid", "paper", "--resume"],
-                 ["long-walk", "--duration", "5", "--skip-steps", "1"], ["mismatch", "--modes", "fixed"]):
+                 ["long-walk", "--duration", "5", "--skip-steps", "1"], ["mismatch", "--modes", "fixed"],
+                 ["draws", "--draws", "3", "--spacing", "0.0002"]):
         args = parser.parse_args(argv)
         assert args.func.__module__ == "biped5.studies.cli", argv
