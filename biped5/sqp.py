@@ -124,18 +124,17 @@ class SqpSettings:
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
         if not (is_finite_number(self.armijo) and 0 < self.armijo < 1):
             raise ConfigError(f"armijo must be a number in (0, 1), got {self.armijo!r}")
-        from .qp import BACKENDS
+        from .qp import BACKENDS, backend
 
         if self.working_rows is not None and not (is_integer(self.working_rows) and self.working_rows >= 1):
             raise ConfigError(f"working_rows must be None (all rows) or an integer >= 1, got {self.working_rows!r}")
-        if self.qp_backend not in BACKENDS:
-            from .qp_backends import OPTIONAL  # (the import registers the optional backends installed)
+        if backend(self.qp_backend) is None:
+            from .qp_backends import OPTIONAL
 
-            if self.qp_backend in OPTIONAL and self.qp_backend not in BACKENDS:
+            if self.qp_backend in OPTIONAL:
                 raise ConfigError(f"qp_backend {self.qp_backend!r} needs the {OPTIONAL[self.qp_backend]!r} package, "
                                   f"which does not import here (pip install 'biped5[bench]')")
-            if self.qp_backend not in OPTIONAL:
-                raise ConfigError(f"qp_backend must be one of {sorted({*BACKENDS, *OPTIONAL})}, got {self.qp_backend!r}")
+            raise ConfigError(f"qp_backend must be one of {sorted({*BACKENDS, *OPTIONAL})}, got {self.qp_backend!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -280,16 +279,11 @@ class SqpSolver:
             for k in stale[:max(0, len(stale) - ELASTIC_WORKSPACES + 1)]:
                 del self._workspaces[k]  # (dicts keep insertion order: the oldest first)
         if key not in self._workspaces:
-            from .qp import BACKENDS
+            from .qp import backend as qp_backend
 
-            backend = BACKENDS.get(self.settings.qp_backend)
-            if backend is None:  # an optional one, in a process that unpickled these settings
-                # (a study's worker) and so never imported the module that registers it
-                from .qp_backends import AVAILABLE
-
-                if self.settings.qp_backend not in AVAILABLE:
-                    raise ConfigError(f"qp_backend {self.settings.qp_backend!r} does not import in this process")
-                backend = BACKENDS.setdefault(self.settings.qp_backend, AVAILABLE[self.settings.qp_backend])
+            backend = qp_backend(self.settings.qp_backend)  # (registers an optional one in a study's worker)
+            if backend is None:
+                raise ConfigError(f"qp_backend {self.settings.qp_backend!r} does not import in this process")
             options = {}
             if backend is QpWorkspace:  # ProxQP's own knobs; an optional backend keeps its defaults
                 options = {"max_iter": 300, "max_iter_in": 20} if elastic else {"max_iter": 80, "max_iter_in": 80, "eps_primal_inf": 1e-6}
