@@ -22,6 +22,7 @@ move with the machine's load.
 from __future__ import annotations
 
 import argparse
+import collections
 import concurrent.futures as cf
 import dataclasses
 import datetime
@@ -1399,8 +1400,7 @@ def render_draws(jobs: dict) -> str:
                          f"{jobs[name]['result']['draws'][0]['error']} | | | | | |")
             continue
         span = t["steps_after_first"]
-        falls = "; ".join(f"{n}x {reason}" for reason, n in sorted(
-            {r: t["falls"].count(r) for r in t["falls"]}.items())) or "none"
+        falls = "; ".join(f"{n}x {reason}" for reason, n in sorted(collections.Counter(t["falls"]).items())) or "none"
         lines.append(f"| {label} | `{jobs[name]['command']}` | {t['walked']} of {t['draws']} | {t['held']} of "
                      f"{t['draws']} | {'-' if span is None else f'{span[0]:.3f}-{span[1]:.3f}'} | {falls} | "
                      f"{t['violated_solves_median']:g} | {t['nmpc_p99_ms_median']:.0f} |")

@@ -66,7 +66,7 @@ def run_draw(draw: Draw) -> dict:
         return record
     record.update(fell=bool(s["fell"]), fall_time=s["fall_time"], fall_reason=s["fall_reason"],
                   step_lengths=s["step_lengths"], mean_speed=s["mean_speed"],
-                  spec_limits_held=bool(s.get("spec_limits_held", True)), exceeded=exceeded_spec_limits(s),
+                  spec_limits_held=bool(s["spec_limits_held"]), exceeded=exceeded_spec_limits(s),
                   violated_solves=s["violated_solves"], nmpc_ms=s["nmpc_ms"],
                   wall_s=time.perf_counter() - start)
     return record
@@ -111,6 +111,6 @@ def draws_markdown(records: list[dict], summary: dict) -> str:
               f"steps after the first {'-' if span is None else f'{span[0]:.3f}-{span[1]:.3f} m'}; medians over "
               f"the draws: {summary['violated_solves_median']} violated solves, NMPC median "
               f"{summary['nmpc_median_ms_median']:.1f} ms, p99 {summary['nmpc_p99_ms_median']:.0f} ms."
-              if summary["walked"] or summary["draws"] > summary["errors"] else
+              if summary["draws"] > summary["errors"] else
               f"{summary['errors']} of {summary['draws']} draws failed with an error."]
     return "\n".join(lines) + "\n"
