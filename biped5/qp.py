@@ -7,7 +7,7 @@ QpSolution``, registered in ``BACKENDS`` by name. ``QpWorkspace`` (ProxQP dense)
 problem once, then updates its matrices and warm-starts from the previous primal-dual
 solution; it is the default and the only backend biped5 requires. Optional backends
 (DAQP, PIQP) register themselves from ``biped5.qp_backends`` when installed, for the bench
-and for walks whose settings name one (``backend`` imports that module on first use).
+and for walks whose settings name one (``sqp.qp_backend`` imports that module on first use).
 
 Determinism: two runs of the same closed loop must give bit-identical results, so this
 module loads ProxSuite's portable (SSE2) build and solves on one OpenMP thread; see
@@ -260,13 +260,3 @@ class QpWorkspace:
 
 #: QP backends by name; ``biped5.qp_backends`` adds the optional ones it can import.
 BACKENDS: dict[str, type] = {"proxqp": QpWorkspace}
-
-
-def backend(name: str) -> type | None:
-    """The QP backend class named ``name``, or None where there is none. An optional one
-    (``qp_backends.OPTIONAL``) registers when ``biped5.qp_backends`` is imported, which this
-    does on first use, in whichever process asks: a study's worker unpickles its
-    SqpSettings, whose check (the other import) then never ran there."""
-    if name not in BACKENDS:
-        from . import qp_backends  # noqa: F401  (its import registers the backends that import)
-    return BACKENDS.get(name)

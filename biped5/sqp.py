@@ -66,6 +66,18 @@ ELASTIC_CURVATURE = 1.0
 ELASTIC_WORKSPACES = 16
 
 
+def qp_backend(name: str) -> type | None:
+    """The QP backend class named ``name`` (``qp.BACKENDS``), or None where there is none.
+    An optional one (``qp_backends.OPTIONAL``) registers when ``biped5.qp_backends`` is
+    imported, which this does on first use, in whichever process asks: a study's worker
+    unpickles its SqpSettings, whose check (the other caller) then never ran there."""
+    from .qp import BACKENDS
+
+    if name not in BACKENDS:
+        from . import qp_backends  # noqa: F401  (its import registers the backends that import)
+    return BACKENDS.get(name)
+
+
 @dataclasses.dataclass(frozen=True)
 class SqpSettings:
     """Termination and globalisation of the SQP.
@@ -124,11 +136,11 @@ class SqpSettings:
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
         if not (is_finite_number(self.armijo) and 0 < self.armijo < 1):
             raise ConfigError(f"armijo must be a number in (0, 1), got {self.armijo!r}")
-        from .qp import BACKENDS, backend
+        from .qp import BACKENDS
 
         if self.working_rows is not None and not (is_integer(self.working_rows) and self.working_rows >= 1):
             raise ConfigError(f"working_rows must be None (all rows) or an integer >= 1, got {self.working_rows!r}")
-        if backend(self.qp_backend) is None:
+        if qp_backend(self.qp_backend) is None:
             from .qp_backends import OPTIONAL
 
             if self.qp_backend in OPTIONAL:
@@ -279,8 +291,6 @@ class SqpSolver:
             for k in stale[:max(0, len(stale) - ELASTIC_WORKSPACES + 1)]:
                 del self._workspaces[k]  # (dicts keep insertion order: the oldest first)
         if key not in self._workspaces:
-            from .qp import backend as qp_backend
-
             backend = qp_backend(self.settings.qp_backend)  # (registers an optional one in a study's worker)
             if backend is None:
                 raise ConfigError(f"qp_backend {self.settings.qp_backend!r} does not import in this process")
