@@ -204,8 +204,8 @@ def cmd_walk(args) -> int:
     print(f"{config.nmpc.mode}, {config.plant.contact} contact: {status}; steps [m]: {steps}; "
           f"mean speed {s['mean_speed']:.3f} m/s; "
           f"NMPC median {s['nmpc_ms']['median']:.2f} ms, p99 {s['nmpc_ms']['p99']:.1f} ms; failed solves "
-          f"{s['qp_failures']}, violated solves {s['violated_solves']}{worst}, QPs per SQP iteration "
-          f"{'n/a' if qps is None else f'{qps:.2f}'}")
+          f"{s['qp_failures']}, violated solves {s['violated_solves']}{worst}, soft rows broken in "
+          f"{s['soft_violated_solves']}, QPs per SQP iteration {'n/a' if qps is None else f'{qps:.2f}'}")
     if not s.get("spec_limits_held", True):
         from .summary import spec_verdict
 

@@ -125,6 +125,8 @@ class NmpcController:
                                nmpc_violation=report.violation, nmpc_ms=report.wall_ms,
                                nmpc_qp_solves=report.qp_solves,
                                nmpc_violated_row=self._applied_solver.last_evaluation.most_violated(),
+                               nmpc_soft_violation=report.soft_violation,
+                               nmpc_soft_row=self._applied_solver.last_evaluation.most_violated_soft(),
                                nmpc_push_estimate=self.observer.value, nmpc_push_margin=self.push_margin)
         return self.plan[:5].copy()
 

@@ -82,10 +82,12 @@ NMPC_FIELDS = {
     "nmpc_status": np.int8,  # sqp.SolveStatus: 0 converged, 1 iteration cap, 2 failed (fallback used), 3 stopped (a QP failed after an accepted step)
     "nmpc_iterations": np.int32,
     "nmpc_cost": float,
-    "nmpc_violation": float,  # max constraint violation of the accepted plan
+    "nmpc_violation": float,  # max hard-constraint violation of the accepted plan (its row's unit)
     "nmpc_ms": float,  # wall time of the solve [ms]
     "nmpc_qp_solves": np.int32,  # QPs the solve solved (sqp.SolveReport.qp_solves)
     "nmpc_violated_row": "<U64",  # the constraint block of the applied plan's largest violated row ("" none; Evaluation.most_violated)
+    "nmpc_soft_violation": float,  # max violation of a soft row (C53) of the accepted plan [m/s]
+    "nmpc_soft_row": "<U64",  # its block ("" none; Evaluation.most_violated_soft)
     "nmpc_push_estimate": float,  # the observer's external torque on joint 1 [N m] (in the prediction only with estimate_push)
     "nmpc_push_margin": float,  # the push margin the applied plan holds [N m] (C39: the full one or the relaxed one;
     # with the relaxed one, cost and violation are the relaxed problem's, iterations both solves')

@@ -66,6 +66,18 @@ STATE_ROWS_MAX = 24
 MAX_DESIRED_SPEED = 1.0
 
 
+#: The constraints ``NmpcConfig.soft_constraints`` may make soft (C53), each -> the names its
+#: blocks start with after the phase (``HorizonProblem._constraint_rows``): the swing's shape
+#: and landing rows, which no torque meets at the first samples from some reached states (at
+#: the pass the swing still rises on its arc and arrives faster than C23's funnel allows).
+SOFT_CONSTRAINTS = {
+    "constraint 7": ("tip_rise min", "tip_rise max"),
+    "landing speed": ("landing tip_vx max", "landing tip_vx min", "landing tip_vz min"),
+    "landing approach": ("landing approach",),
+    "no hover": ("no hover",),
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class NmpcConfig:
     """NMPC parameters (paper section IV defaults; deviations flagged).
@@ -118,7 +130,14 @@ class NmpcConfig:
             ``WEIGHT_H[balance]`` (``eq8_h``): the paper's 500 in static balance, 50 in dynamic (D8).
         torso_limit [rad], knee_min/knee_max [rad], hip_min/hip_max [m],
         swing_height_max h_m [m], torque_limit [N m]: constraint bounds (SPEC section 3).
-        constraint_penalty: weight of the L1 penalty on softened state constraints.
+        constraint_penalty: mu, the price of a unit of violation of a constraint row in the
+            SQP's exact-penalty merit [per row unit] (the hard rows: held wherever they can be).
+        soft_constraints: the families of ``SOFT_CONSTRAINTS`` that are soft (choice C53):
+            each of their rows carries a slack in every QP, priced ``soft_price`` per unit
+            (m/s) and sample, so a plan may break them where holding them costs more, and no
+            state makes the QP infeasible through them; their violation is reported
+            apart (``soft_violated_solves``). Empty: every row is hard.
+        soft_price: that price [per m/s, per sample], at most ``constraint_penalty``.
         swing_height_backoff: the predicted swing height is held this far below h_m [m]
             (choice C17: between the 20 ms prediction samples and through prediction error
             the plant's foot rises above the predicted bound).
@@ -273,6 +292,8 @@ class NmpcConfig:
     edge_ramp: float = 0.04
     edge_lift: float = 0.02
     edge_tilt: float = 0.15
+    soft_constraints: tuple[str, ...] = ("constraint 7", "landing speed", "landing approach", "no hover")
+    soft_price: float = 1e4
 
     def __post_init__(self) -> None:
         require(self.balance in BALANCE_MODES, f"balance must be 'static' or 'dynamic', got {self.balance!r}")
@@ -285,6 +306,14 @@ class NmpcConfig:
             require(is_finite_number(value) and value > 0,
                  f"{name} must be a finite number > 0, got {value!r}")
         require(self.dt <= 0.1, f"dt must be in (0, 0.1] s, got {self.dt}")
+        require(is_finite_number(self.soft_price) and 0 < self.soft_price <= self.constraint_penalty,
+                f"soft_price must be in (0, constraint_penalty = {self.constraint_penalty:g}], got {self.soft_price!r}")
+        if isinstance(self.soft_constraints, list):
+            object.__setattr__(self, "soft_constraints", tuple(self.soft_constraints))
+        require(isinstance(self.soft_constraints, tuple) and all(
+                    isinstance(name, str) and name in SOFT_CONSTRAINTS for name in self.soft_constraints),
+                f"soft_constraints must be a list of {', '.join(map(repr, SOFT_CONSTRAINTS))}, "
+                f"got {self.soft_constraints!r}")
         require(is_finite_number(self.desired_speed) and 0 < self.desired_speed <= MAX_DESIRED_SPEED,
                 f"desired_speed must be in (0, {MAX_DESIRED_SPEED:g}] m/s, got {self.desired_speed!r}")
         for name in ("n_p", "n_c"):
@@ -474,6 +503,7 @@ class Evaluation:
     outputs: np.ndarray  # (n_p, len(OUTPUTS)) predicted outputs
     push_rows: slice  # the push-robust rows (C32) in ``constraint``
     blocks: tuple = ()  # (name, start, stop) of each constraint block in ``constraint``
+    soft: np.ndarray | None = None  # rows priced at soft_price instead of mu (None: none)
 
     def push_margin_binds(self, tolerance: float = 1e-4) -> bool:
         """Whether a push-robust row is active (within ``tolerance`` of its bound, in its
@@ -500,16 +530,38 @@ class Evaluation:
         curvature = self.abs_weight * self._huber()[2]
         return np.diag(2 * self.quad_weight) + (self.abs_jac.T * curvature) @ self.abs_jac
 
+    @property
+    def hard_constraint(self) -> np.ndarray:
+        """The rows that are constraints (the soft rows, priced, left out)."""
+        return self.constraint if self.soft is None else self.constraint[~self.soft]
+
     def violation(self) -> float:
-        return float(max(0.0, self.constraint.max(initial=0.0)))
+        """The largest violation of a hard row (0 if none) [its unit: m, rad, m/s, N m;
+        contact rows in 1 % of the weight]."""
+        return float(max(0.0, self.hard_constraint.max(initial=0.0)))
+
+    def soft_violation(self) -> float:
+        """The largest violation of a soft row (0 if none) [m/s]."""
+        if self.soft is None:
+            return 0.0
+        return float(max(0.0, self.constraint[self.soft].max(initial=0.0)))
+
+    def _largest(self, soft: bool) -> str:
+        """The block of the largest hard (soft) row if it is violated, else ""."""
+        if (self.soft_violation() if soft else self.violation()) == 0.0:
+            return ""
+        mask = np.zeros(self.constraint.size, dtype=bool) if self.soft is None else self.soft
+        row = int(np.argmax(np.where(mask == soft, self.constraint, -np.inf)))
+        return next(name for name, start, stop in self.blocks if start <= row < stop)
 
     def most_violated(self) -> str:
-        """The name of the constraint block that holds the largest row, if that row is
-        violated (> 0; e.g. "SSP tip_rise max", constraint 7 after the pass), else ""."""
-        if self.violation() == 0.0:
-            return ""
-        row = int(np.argmax(self.constraint))
-        return next(name for name, start, stop in self.blocks if start <= row < stop)
+        """The name of the constraint block that holds the largest hard row, if that row is
+        violated (> 0; e.g. "DSP hip_z min", the hip band after a predicted touchdown), else ""."""
+        return self._largest(soft=False)
+
+    def most_violated_soft(self) -> str:
+        """The same over the soft rows (e.g. "SSP tip_rise max", constraint 7 after the pass)."""
+        return self._largest(soft=True)
 
 
 class HorizonProblem:
@@ -679,7 +731,13 @@ class HorizonProblem:
         offsets = np.cumsum([0] + [r[1].size for r in rows])  # of each block in ``constraint``
         push_rows = slice(int(offsets[first_contact + robust.start]), int(offsets[first_contact + robust.stop]))
         blocks = tuple((r[0], int(offsets[k]), int(offsets[k + 1])) for k, r in enumerate(rows))
-        return self._cost(U, Y, dY, ssp, constraint, constraint_jac, push_rows, blocks)
+        soft = None
+        if cfg.soft_constraints:
+            soft = np.zeros(constraint.size, dtype=bool)
+            kinds = tuple(kind for family in cfg.soft_constraints for kind in SOFT_CONSTRAINTS[family])
+            for name, start, stop in blocks:
+                soft[start:stop] = name.startswith(("SSP ", "DSP ")) and name[4:].startswith(kinds)
+        return self._cost(U, Y, dY, ssp, constraint, constraint_jac, push_rows, blocks, soft)
 
     def _hip_above_ground(self, Y, dY, rollout, ssp) -> None:
         """Make hip_z (from the stance ankle) the hip's height above the ground's mean under
@@ -836,7 +894,8 @@ class HorizonProblem:
             rear[after] = terrain.slope(state.stance_ankle_x)
         return front, rear
 
-    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, push_rows: slice, blocks: tuple) -> Evaluation:
+    def _cost(self, U, Y, dY, ssp, constraint, constraint_jac, push_rows: slice, blocks: tuple,
+              soft=None) -> Evaluation:
         """Eq. 6 on the samples predicted in DSP, eq. 7 on those in SSP; w1 of the measured
         phase on the torques."""
         cfg = self.config
@@ -865,7 +924,7 @@ class HorizonProblem:
                 linear_grad = linear_grad - reach * dY[ssp, O["tip_x"]].sum(axis=0)
         quad_weight = np.full(self.n_u, w1)
         return Evaluation(U, quad_weight, linear, linear_grad, abs_residual, abs_jac, abs_weight, abs_smoothing,
-                          constraint, constraint_jac, Y, push_rows, blocks)
+                          constraint, constraint_jac, Y, push_rows, blocks, soft)
 
     def _balance_rows(self, Y, dY, phase, lower, upper):
         """Static balance (constraint 4): the CoM over the support area, x_CoM <= F_L and, in

@@ -2,9 +2,12 @@
 
 The same constrained problem as ``biped5.sqp.SqpSolver`` (min f(U) s.t. c(U) <= 0,
 |U| <= torque limit), in the exact-penalty form with one elastic slack t >= 0 for all
-rows (the l-infinity penalty):
+hard rows and one, t_s, for all soft rows (C53; the l-infinity penalty):
 
-    min_{U, t}  f(U) + mu t   s.t.  c(U) <= t,  t >= 0,  |U| <= torque_limit.
+    min_{U, t, t_s}  f(U) + mu t + p t_s   s.t.  c_hard(U) <= t,  c_soft(U) <= t_s,  t, t_s >= 0,
+                     |U| <= torque_limit,
+
+p the soft rows' price (``soft_price``).
 
 Where the constraints can be met, the l1 penalty of the SQP and this one share their
 minimiser (both are exact); SLSQP is given this form because with one slack per row (a
@@ -65,32 +68,40 @@ def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: 
             cache[key] = problem.evaluate(U, derivatives=True)
         return cache[key]
 
+    prices = np.array([mu, cfg.soft_price])
+
     def objective(y):
-        return cost_scale * (evaluation(y).cost() + mu * y[n_u])
+        return cost_scale * (evaluation(y).cost() + prices @ y[n_u:])
 
     def objective_grad(y):
-        return cost_scale * np.append(TORQUE_SCALE * evaluation(y).cost_gradient(), mu)
+        return cost_scale * np.concatenate((TORQUE_SCALE * evaluation(y).cost_gradient(), prices))
 
     n_rows = max_rows(problem)
 
-    def constraints(y):  # t - c(U) >= 0
+    def slack_of_row(ev: Evaluation) -> np.ndarray:  # 0: t (hard rows), 1: t_s (soft rows)
+        return np.zeros(ev.constraint.size, dtype=int) if ev.soft is None else ev.soft.astype(int)
+
+    def constraints(y):  # t - c(U) >= 0 (t_s on the soft rows)
         c = np.full(n_rows, -1.0)
-        constraint = evaluation(y).constraint
-        if constraint.size > n_rows:  # (a row kind added without counting it in max_rows)
-            raise SolverError(f"the horizon problem has {constraint.size} rows, more than max_rows' {n_rows}")
-        c[:constraint.size] = constraint
-        return y[n_u] - c
+        ev = evaluation(y)
+        if ev.constraint.size > n_rows:  # (a row kind added without counting it in max_rows)
+            raise SolverError(f"the horizon problem has {ev.constraint.size} rows, more than max_rows' {n_rows}")
+        c[:ev.constraint.size] = ev.constraint - y[n_u + slack_of_row(ev)]
+        c[ev.constraint.size:] -= y[n_u]
+        return -c
 
     def constraints_jac(y):
-        jac = np.zeros((n_rows, n_u + 1))
+        jac = np.zeros((n_rows, n_u + 2))
         ev = evaluation(y)
-        jac[:ev.constraint.size, :n_u] = -TORQUE_SCALE * ev.constraint_jac
-        jac[:, n_u] = 1.0
+        m = ev.constraint.size
+        jac[:m, :n_u] = -TORQUE_SCALE * ev.constraint_jac
+        jac[np.arange(m), n_u + slack_of_row(ev)] = 1.0
+        jac[m:, n_u] = 1.0
         return jac
 
-    y0 = np.append(U0 / TORQUE_SCALE, ev0.violation())
-    lower = np.append(np.full(n_u, -limit / TORQUE_SCALE), 0.0)
-    upper = np.append(np.full(n_u, limit / TORQUE_SCALE), np.inf)
+    y0 = np.concatenate((U0 / TORQUE_SCALE, [ev0.violation(), ev0.soft_violation()]))
+    lower = np.append(np.full(n_u, -limit / TORQUE_SCALE), [0.0, 0.0])
+    upper = np.append(np.full(n_u, limit / TORQUE_SCALE), [np.inf, np.inf])
     result = minimize(objective, y0, jac=objective_grad, method="SLSQP", bounds=Bounds(lower, upper),
                       constraints=[{"type": "ineq", "fun": constraints, "jac": constraints_jac}],
                       options={"ftol": tolerance, "maxiter": max_iter})
@@ -99,4 +110,5 @@ def solve_slsqp(problem: HorizonProblem, U0, tolerance: float = 1e-9, max_iter: 
     finite = bool(np.all(np.isfinite(U)) and np.isfinite(ev.cost()))
     status = SolveStatus.CONVERGED if (result.success and finite) else SolveStatus.FAILED
     return SolveReport(U.copy(), status, int(result.nit), ev.cost(), ev.violation(),
-                       1e3 * (time.perf_counter() - start), int(result.nfev), str(result.message))
+                       1e3 * (time.perf_counter() - start), int(result.nfev), str(result.message),
+                       soft_violation=ev.soft_violation())

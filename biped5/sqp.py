@@ -6,20 +6,24 @@ The NLP is the exact-penalty (l1) form of the horizon problem
 
 with f the smooth cost (eqs. 6-8 with smoothed |.|, ``Evaluation.cost``) and c the state
 and contact constraints (contact rows in units of 1 % of the weight, so they weigh 100
-times more). Each iteration first solves the hard-constrained QP in the decision vector
-alone (choice C21):
+times more); the soft rows (C53: constraint 7 and the landing rows, ``Evaluation.soft``)
+are priced at p = ``soft_price`` instead of mu. Without soft rows in the QP's working set,
+each iteration first solves the hard-constrained QP in the decision vector alone (choice C21):
 
     min 1/2 dU' H dU + grad f' dU   s.t.  c + A dU <= 0,  box on U + dU and dU,
 
 H the Gauss-Newton Hessian of f plus a proximal term rho I. Only when the linearised
 constraints cannot be met does it switch to the elastic QP, one slack s_i >= 0 per row of
-the working set, c + A dU <= s, price mu each: the violation goes where it is cheapest
+the working set, c + A dU <= s, price mu each (p on a soft row): the violation goes where it is cheapest
 (one slack for all rows, tried first, let every row be violated as much as the worst
 one: the hip row's violation freed the contact rows too). That QP is solved on fewer
 variables with the same optimum (choice C34): slacks first only on the rows violated at
 the current iterate, the others hard (dU = 0 stays feasible); a hard row whose multiplier
 exceeds a slack's price would be violated in the full elastic QP, so it gets its slack
-and the QP is solved again. The step is globalised by a
+and the QP is solved again. With soft rows in the working set, every QP is that elastic
+QP with slacks on the soft rows first (the hard rows hard, grown as above), so no state
+makes the QP infeasible through a soft row: only conflicting hard rows send the solve to
+the elastic QP with slacks on every violated row. The step is globalised by a
 backtracking (Armijo) line search on the merit. The full step is evaluated with
 derivatives while full steps are being accepted (then they are not computed again: most
 iterations take the full step), the shorter trials without; after a rejected full step
@@ -163,6 +167,7 @@ class SolveReport:
     message: str = ""
     evaluations: int = 0
     qp_solves: int = 0  # QPs solved (several per iteration while the chain of C18/C30/C34 runs)
+    soft_violation: float = 0.0  # the largest violation of a soft row (C53) [m/s]
 
 
 def objective_scale(mu: float) -> float:
@@ -185,7 +190,8 @@ def _finite(ev: Evaluation, derivatives: bool = True) -> bool:
 
 
 def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: float,
-             rows: np.ndarray | None = None, soft: np.ndarray | None = None) -> QpProblem:
+             rows: np.ndarray | None = None, soft: np.ndarray | None = None,
+             prices: np.ndarray | None = None) -> QpProblem:
     """The QP of one SQP iteration at ev, in scaled units: x = dU / TORQUE_SCALE, and in the
     elastic form (``soft`` given) one slack s_i >= 0 per soft row (price mu each).
 
@@ -215,7 +221,8 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     u_box = np.minimum(torque_limit - ev.U, radius) / TORQUE_SCALE
     if soft is not None:
         H[n_u:, n_u:] = ELASTIC_CURVATURE * np.eye(n_soft)
-        g = np.append(g, np.full(n_soft, SLACK_PRICE))
+        g = np.append(g, np.full(n_soft, SLACK_PRICE) if prices is None
+                      else SLACK_PRICE / mu * prices[rows[soft]])
         slack = np.zeros((rows.size, n_soft))
         slack[soft, np.arange(n_soft)] = -1.0
         C = np.hstack((C, slack))
@@ -228,7 +235,7 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     return QpProblem(H, g, C, np.full(u.size, -INF), u, l_box, u_box)
 
 
-def over_priced(solution: QpSolution, soft: np.ndarray, n_rows: int) -> np.ndarray:
+def over_priced(solution: QpSolution, soft: np.ndarray, n_rows: int, price: np.ndarray | float = SLACK_PRICE) -> np.ndarray:
     """Positions of the hard rows of an elastic QP whose multiplier exceeds a slack's price.
 
     In the elastic QP with a slack on every row, a row's slack is zero exactly when its
@@ -238,7 +245,7 @@ def over_priced(solution: QpSolution, soft: np.ndarray, n_rows: int) -> np.ndarr
     """
     hard = np.ones(n_rows, dtype=bool)
     hard[soft] = False
-    return np.flatnonzero(hard & (solution.z[:n_rows] > SLACK_PRICE * (1 + 1e-6)))
+    return np.flatnonzero(hard & (solution.z[:n_rows] > price * (1 + 1e-6)))
 
 
 def _violated_outside(ev: Evaluation, dU: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -272,8 +279,16 @@ class SqpSolver:
         self._qp_solves = 0  # QP solves of this solve (hard, working-set, elastic rounds, cold retries)
 
     def merit(self, ev: Evaluation) -> float:
-        """Exact l1 merit [-]: cost plus mu times the summed constraint violation."""
-        return ev.cost() + self.problem.config.constraint_penalty * float(np.maximum(ev.constraint, 0).sum())
+        """Exact l1 merit [-]: cost plus each row's price (``prices``) times its violation."""
+        return ev.cost() + float(self.prices(ev) @ np.maximum(ev.constraint, 0))
+
+    def prices(self, ev: Evaluation) -> np.ndarray:
+        """Each row's price per unit of violation in the merit: mu, soft_price on the soft rows."""
+        cfg = self.problem.config
+        price = np.full(ev.constraint.size, cfg.constraint_penalty)
+        if ev.soft is not None:
+            price[ev.soft] = cfg.soft_price
+        return price
 
     def stopping_tolerance(self, phi: float) -> float:
         """The predicted merit decrease [-] below which a step at merit phi is convergence."""
@@ -322,8 +337,9 @@ class SqpSolver:
             rows = np.union1d(rows, outside)
         return dU, solution, rows
 
-    def _solve_elastic(self, ev: Evaluation, rows: np.ndarray, rounds: int = 12):
-        """The elastic QP on the rows plus every row violated at ev, grown round by round
+    def _solve_elastic(self, ev: Evaluation, rows: np.ndarray, rounds: int = 12, soft_rows: np.ndarray | None = None):
+        """The elastic QP on the rows plus every row violated at ev (or the ``soft_rows``
+        given, constraint indices, which then alone start with slacks), grown round by round
         (C34): the slacks sit on the violated rows, the other rows are hard (dU = 0 stays
         feasible, so every round's QP has a solution). After each solve, a hard row whose
         multiplier exceeds the slack price gets a slack (``over_priced``: without it the
@@ -332,24 +348,27 @@ class SqpSolver:
         last round gives every row of the set its slack. Returns (dU, QP solution, rows)."""
         cfg = self.problem.config
         n_u = ev.U.size
-        soft_rows = np.flatnonzero(ev.constraint > 0)  # constraint indices, as the set grows
+        if soft_rows is None:
+            soft_rows = np.flatnonzero(ev.constraint > 0)  # constraint indices, as the set grows
+        prices = self.prices(ev)
+        qp_price = SLACK_PRICE / cfg.constraint_penalty * prices
         rows = np.union1d(rows, soft_rows)
         for round_ in range(rounds):
             soft = np.arange(rows.size) if round_ == rounds - 1 else np.searchsorted(rows, soft_rows)
-            qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, soft)
+            qp = build_qp(ev, self.settings, cfg.torque_limit, cfg.constraint_penalty, rows, soft, prices)
             self.last_qp = qp
             solution = self._workspace(qp.n, qp.n_in, True).solve_problem(qp, warm_start=False)
             self._qp_solves += solution.solves
             dU = TORQUE_SCALE * solution.x[:n_u]
             if not solution.solved:
                 break
-            more = over_priced(solution, soft, rows.size)
+            more = over_priced(solution, soft, rows.size, qp_price[rows])
             outside = _violated_outside(ev, dU, rows)
             if (more.size == 0 and outside.size == 0) or round_ == rounds - 1:
                 break  # (at the cap: the rows this solution saw, so the caller's fallback runs)
             # with the over-priced rows, every row near the price: one at a time, they took
             # many rounds
-            near = np.flatnonzero(solution.z > 0.5 * SLACK_PRICE)
+            near = np.flatnonzero(solution.z[:rows.size] > 0.5 * qp_price[rows])
             soft_rows = np.union1d(soft_rows, rows[np.union1d(more, near)])
             rows = np.union1d(rows, outside)
         return dU, solution, rows
@@ -360,11 +379,11 @@ class SqpSolver:
         what each row exceeds it by (the stopping test's merit, ``converged``)."""
         if not np.all(np.isfinite(dU)):
             return -np.inf
-        mu = self.problem.config.constraint_penalty
+        price = self.prices(ev)
         cost_decrease = -(ev.cost_gradient() @ dU + 0.5 * dU @ (ev.cost_hessian() @ dU))
-        violation = np.maximum(ev.constraint - allowance, 0).sum()
-        model_violation = np.maximum(ev.constraint + ev.constraint_jac @ dU - allowance, 0).sum()
-        return float(cost_decrease + mu * (violation - model_violation))
+        violation = np.maximum(ev.constraint - allowance, 0)
+        model_violation = np.maximum(ev.constraint + ev.constraint_jac @ dU - allowance, 0)
+        return float(cost_decrease + price @ (violation - model_violation))
 
     def converged(self, ev: Evaluation, dU: np.ndarray, phi: float) -> bool:
         """The stopping test at ev for the QP step dU: the predicted decrease of the merit whose
@@ -391,7 +410,14 @@ class SqpSolver:
         n_rows = ev.constraint.size
         k = min(self.settings.working_rows or n_rows, n_rows)
         rows = np.sort(np.argsort(-ev.constraint, kind="stable")[:k])
-        if not self._elastic:
+        if ev.soft is not None and ev.soft[rows].any() and not self._elastic:
+            # C53: the soft rows of the set carry their priced slacks in every QP, the hard
+            # rows are hard (dU = 0 need not be feasible: the QP may have no solution)
+            dU, solution, rows = self._solve_elastic(ev, rows, soft_rows=rows[ev.soft[rows]])
+            if solution.solved:
+                return dU, self._predicted_decrease(ev, dU), solution
+            self._elastic = True
+        elif not self._elastic:
             dU, solution, rows = self._solve_hard(ev, rows)
             if solution.solved:
                 # a step that holds every linearised row to the feasibility tolerance is the
@@ -488,4 +514,4 @@ class SqpSolver:
         self.last_evaluation = ev
         return SolveReport(ev.U.copy(), status, iterations, ev.cost(), ev.violation(),
                            1e3 * (time.perf_counter() - start), qp_iterations, message, evaluations,
-                           self._qp_solves)
+                           self._qp_solves, ev.soft_violation())

@@ -48,12 +48,13 @@ def _qp_solves_per_iteration(arrays) -> float | None:
     return float(arrays["nmpc_qp_solves"].sum() / arrays["nmpc_iterations"].sum())
 
 
-def _violated_rows(arrays) -> dict[str, int] | None:
-    """The violated solves by the constraint block of their largest row, most frequent first
-    (None: a log without the names)."""
-    if "nmpc_violated_row" not in arrays:
+def _violated_rows(arrays, soft: bool = False) -> dict[str, int] | None:
+    """The violated solves by the constraint block of their largest hard (``soft``: soft)
+    row, most frequent first (None: a log without the names)."""
+    name, violation = ("nmpc_soft_row", "nmpc_soft_violation") if soft else ("nmpc_violated_row", "nmpc_violation")
+    if name not in arrays:
         return None
-    names = arrays["nmpc_violated_row"][arrays["nmpc_violation"] > VIOLATION_TOLERANCE]
+    names = arrays[name][arrays[violation] > VIOLATION_TOLERANCE]
     found, counts = np.unique(names, return_counts=True)
     order = np.lexsort((found, -counts))
     return {str(found[k]): int(counts[k]) for k in order}
@@ -110,6 +111,11 @@ def summarize(log: WalkLog, qp_failures: int | None = None) -> dict[str, Any]:
         "max_constraint_violation": extreme(np.max, a["nmpc_violation"]),
         "violated_solves": int(np.sum(a["nmpc_violation"] > VIOLATION_TOLERANCE)),
         "violated_rows": _violated_rows(a),
+        # C53: solves whose applied plan breaks a soft row (priced, not held) by more than
+        # VIOLATION_TOLERANCE [m/s], by block (None: a log from before C53)
+        "soft_violated_solves": (int(np.sum(a["nmpc_soft_violation"] > VIOLATION_TOLERANCE))
+                                 if "nmpc_soft_violation" in a else None),
+        "soft_violated_rows": _violated_rows(a, soft=True),
         "qp_solves_per_iteration": _qp_solves_per_iteration(a),
         # C39: control steps whose applied plan held the relaxed push margin (None: a log
         # from before C39)

@@ -199,11 +199,16 @@ DRAW_JOBS = {"draws_walk": ("default, 10 s", ()),
              **{f"draws_eps_{e}": (f"default, QP tolerance {e}, 10 s", ("--config", f"docs/variants/qp_eps_{e}.toml"))
                 for e in ("1e-6", "1e-10")},
              "draws_daqp": ("default, QPs on DAQP, 10 s", ("--config", "docs/variants/qp_daqp.toml")),
+             # C53's ablation: constraint 7 and C23's rows hard, as before it
+             "draws_all_rows_hard": ("every row hard (C53 off), 10 s", ("--config", "docs/variants/all_rows_hard.toml")),
              "draws_fixed": ("fixed step, 10 s", ("--mode", "fixed")),
              "draws_ideal": ("ideal contact, 10 s", ("--contact", "ideal")),
              "draws_speed_0.45": ("0.45 m/s, 10 s", ("--config", "docs/variants/speed_0.45.toml")),
              "draws_step_up": ("5 cm step up at x = 1 m, 10 s", ("--config", "docs/variants/terrain_step_up.toml")),
              "draws_dynamic": ("dynamic balance, 16 s", ("--balance", "dynamic", "--duration", "16")),
+             "draws_dynamic_all_rows_hard": ("dynamic balance, every row hard (C53 off), 16 s",
+                                             ("--balance", "dynamic", "--duration", "16",
+                                              "--config", "docs/variants/all_rows_hard.toml")),
              "draws_dynamic_push_30": ("dynamic balance, +30 N s at the torso at 1.46 s, 10 s",
                                        ("--config", "docs/variants/dynamic_push_30.toml")),
              "draws_dynamic_push_back_15": ("dynamic balance, -15 N s at the torso at 1.46 s, 10 s",
@@ -769,13 +774,15 @@ def render_summary(jobs: dict) -> str:
               paper_push_trace(jobs),
               f"NMPC time per control step of the 20 s walk: median {walk['nmpc_ms']['median']:.1f} ms, "
               f"p99 {walk['nmpc_ms']['p99']:.0f} ms; {walk['violated_solves']} of {walk['nmpc_solves']} solves end "
-              f"with a row violated{_most_violated(walk)}, {walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
+              f"with a hard row violated{_most_violated(walk)}, {walk['soft_violated_solves']} with a soft row "
+              f"broken (C53){_most_violated(walk, key='soft_violated_rows')}, "
+              f"{walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
     return "\n".join(lines)
 
 
-def _most_violated(summary: dict, shown: int = 3) -> str:
-    """" (most in: NAME n, ...)" from the summary's ``violated_rows`` ("" if it has none)."""
-    rows = sorted((summary.get("violated_rows") or {}).items(), key=lambda row: (-row[1], row[0]))[:shown]
+def _most_violated(summary: dict, shown: int = 3, key: str = "violated_rows") -> str:
+    """" (most in: NAME n, ...)" from the summary's ``key`` ("" if it has none)."""
+    rows = sorted((summary.get(key) or {}).items(), key=lambda row: (-row[1], row[0]))[:shown]
     return f" (most in: {', '.join(f'`{name}` {count}' for name, count in rows)})" if rows else ""
 
 
@@ -1126,6 +1133,10 @@ SETTINGS = {
     "nmpc.swing_height_max": "h_m, the swing ankle's largest height [m] (constraints 5, 6)",
     "nmpc.torque_limit": "joint torque bound [N m] (constraint 8)",
     "nmpc.constraint_penalty": "mu, the exact l1 penalty's price of one unit of constraint violation [-] (C10)",
+    "nmpc.soft_constraints": "the constraints that are soft (C53): each row a slack priced `soft_price` in every QP, "
+                             "broken where holding it costs more; of `\"constraint 7\"`, `\"landing speed\"`, "
+                             "`\"landing approach\"`, `\"no hover\"` (C23's rows); `[]`: every row hard",
+    "nmpc.soft_price": "the soft rows' price per m/s of violation and sample [-], at most `constraint_penalty` (C53)",
     "nmpc.rear_force_min": "least normal force on every foot in contact [N] (D2)",
     "nmpc.stance_force_min": "least normal force on the stance foot (SSP) and the front foot (DSP) [N] (D6)",
     "nmpc.friction_margin": "the predicted friction ratio stays below mu minus this [-] (C22)",
@@ -1199,6 +1210,8 @@ def _default_text(value) -> str:
     if isinstance(value, float):
         text = format(value, ".6g")
         return text if any(c in text for c in ".ein") else text + ".0"  # a float stays a float
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_default_text(item) for item in value) + "]"
     return str(value)
 
 
@@ -1286,9 +1299,11 @@ SUMMARY_KEYS = {
     "nmpc_solves": "control steps solved",
     "nmpc_status_counts": "solves by status: `converged`, `iteration_cap`, `failed` (the shifted previous plan applied), `stopped` (a QP failed after an accepted step: the last accepted iterate applied)",
     "qp_failures": "failed solves (the shifted previous plan was applied)",
-    "max_constraint_violation": "largest constraint violation of an applied plan (in the rows' units)",
-    "violated_solves": "solves whose applied plan breaks a constraint row by more than 1e-6 (in the row's unit)",
-    "violated_rows": "`{block: count}`: the violated solves by the constraint block of their largest row (phase, output, `max`/`min`; `SSP tip_rise max` is constraint 7 after the pass)",
+    "max_constraint_violation": "largest hard-constraint violation of an applied plan (in the rows' units)",
+    "violated_solves": "solves whose applied plan breaks a hard constraint row by more than 1e-6 (in the row's unit)",
+    "violated_rows": "`{block: count}`: the violated solves by the constraint block of their largest hard row (phase, output, `max`/`min`; `DSP hip_z min` is the hip band after a predicted touchdown)",
+    "soft_violated_solves": "solves whose applied plan breaks a soft row (C53: priced, not held) by more than 1e-6 m/s",
+    "soft_violated_rows": "`{block: count}`: those solves by the block of their largest soft row (`SSP tip_rise max` is constraint 7 after the pass)",
     "qp_solves_per_iteration": "QPs solved per SQP iteration (hard, working-set and elastic QPs, cold retries)",
     "relaxed_push_margin_steps": "control steps whose applied plan held the relaxed push margin (C39)",
     "contact": "the plant's contact model",
@@ -1350,10 +1365,12 @@ LOG_ARRAYS = {
     "nmpc_status": "0 converged, 1 iteration cap, 2 failed (the shifted previous plan applied), 3 stopped (the last accepted iterate applied)",
     "nmpc_iterations": "SQP iterations",
     "nmpc_cost": "cost of the applied plan",
-    "nmpc_violation": "largest constraint violation of the applied plan",
+    "nmpc_violation": "largest hard-constraint violation of the applied plan",
     "nmpc_ms": "wall time of the solve [ms]",
     "nmpc_qp_solves": "QPs the solve solved",
-    "nmpc_violated_row": "the constraint block of the applied plan's largest violated row (empty: none), e.g. `SSP tip_rise max`",
+    "nmpc_violated_row": "the constraint block of the applied plan's largest violated hard row (empty: none), e.g. `DSP hip_z min`",
+    "nmpc_soft_violation": "largest violation of a soft row (C53) of the applied plan [m/s]",
+    "nmpc_soft_row": "its block (empty: none), e.g. `SSP tip_rise max`",
     "nmpc_push_estimate": "the push observer's torque on joint 1 [N m] (C33)",
     "nmpc_push_margin": "the push margin the applied plan holds [N m] (C39)",
 }

@@ -609,8 +609,15 @@ def test_summary_counts_the_violated_solves_by_their_worst_block(biped):
     assert s["violated_rows"] == {"SSP tip_rise max": 2, "rear friction forward": 1}
     assert list(s["violated_rows"]) == ["SSP tip_rise max", "rear friction forward"]
     assert sum(s["violated_rows"].values()) == s["violated_solves"] == 3
-    del a["nmpc_violated_row"]
-    assert summarize(log)["violated_rows"] is None
+    # the soft rows (C53) apart: their own count and blocks, the hard count unchanged
+    a["nmpc_soft_violation"] = np.array([0.3, 0.0, 2e-6, 5e-7, 0.0])
+    a["nmpc_soft_row"] = np.array(["SSP no hover", "", "SSP tip_rise max", "SSP no hover", ""])
+    s = summarize(log)
+    assert s["soft_violated_solves"] == 2 and s["violated_solves"] == 3
+    assert s["soft_violated_rows"] == {"SSP no hover": 1, "SSP tip_rise max": 1}
+    del a["nmpc_violated_row"], a["nmpc_soft_violation"], a["nmpc_soft_row"]
+    s = summarize(log)
+    assert s["violated_rows"] is None and s["soft_violated_solves"] is None and s["soft_violated_rows"] is None
 
 
 def test_summary_of_a_log_without_impact_rows(biped, tmp_path):

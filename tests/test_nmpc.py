@@ -13,7 +13,8 @@ from biped5.controller import NmpcController
 from biped5.dynamics import bias_forces
 from biped5.errors import ConfigError, SolverError
 from biped5.model import FOOT_LENGTH, GRAVITY, double_support_posture, load_model
-from biped5.nmpc import BALANCE_MODES, MODES, WEIGHT_H, O, HorizonProblem, NmpcConfig, capture_point
+from biped5.nmpc import (BALANCE_MODES, MODES, SOFT_CONSTRAINTS, WEIGHT_H, O, HorizonProblem, NmpcConfig,
+                         capture_point)
 from biped5.plant import Plant, PlantConfig, Push
 from biped5.prediction import MOTORS_AFTER_IMPACT, Predictor, torque_index
 from biped5.slsqp import solve_slsqp
@@ -52,11 +53,13 @@ def states(biped):
         if state.phase == Phase.SSP and tip[1] > 0.01:
             if tip[0] < 0 or tip[0] >= 0.05:  # (just past the pass, a V = 2 state is still rising)
                 found.setdefault("ssp_passed" if tip[0] >= 0 else "ssp_behind", state)
+            else:
+                found.setdefault("ssp_at_pass", state)
         assert state.t < 1.5, "the closed-loop run should take its first step"
-    assert len(found) == 2, "the closed-loop run should swing its foot past the stance foot"
+    assert {"ssp_behind", "ssp_passed", "ssp_at_pass"} <= set(found), "the run should swing past the stance foot"
     # the last SSP state before the landing: its horizon crosses the touchdown
     return {"dsp": dsp, "ssp_behind": found["ssp_behind"], "ssp_passed": found["ssp_passed"],
-            "ssp_landing": history[-1]}
+            "ssp_at_pass": found["ssp_at_pass"], "ssp_landing": history[-1]}
 
 
 ALL_STATES = ("dsp", "ssp_behind", "ssp_passed", "ssp_landing")
@@ -654,7 +657,7 @@ def test_on_qp_hook_sees_every_sqp_iteration_and_changes_nothing(biped, states):
     assert np.array_equal(hooked.U, plain.U) and hooked.status == plain.status
 
 
-@pytest.mark.parametrize("name, rejects", [("dsp", True), ("ssp_passed", False), ("ssp_landing", True)])
+@pytest.mark.parametrize("name, rejects", [("dsp", True), ("ssp_behind", False), ("ssp_landing", True)])
 def test_full_steps_evaluated_with_derivatives_take_the_same_steps_in_fewer_evaluations(biped, states, name, rejects):
     """An accepted full step evaluated with derivatives is not evaluated again: the same
     QP steps and plan (the values of both evaluations agree to rounding), fewer evaluations.
@@ -704,6 +707,10 @@ def test_rti_and_single_iteration_reports(biped, states):
     ({"hip_backoff": -0.001}, "hip_backoff"),
     ({"hip_backoff": 0.02}, "hip_backoff"),
     ({"hip_backoff": float("nan")}, "hip_backoff"),
+    ({"soft_constraints": ("constraint 8",)}, "soft_constraints"),
+    ({"soft_constraints": "constraint 7"}, "soft_constraints"),
+    ({"soft_price": 0.0}, "soft_price"),
+    ({"soft_price": 2e5}, "soft_price"),
 ])
 def test_config_validation(changes, field):
     with pytest.raises(ConfigError, match=field):
@@ -734,7 +741,7 @@ def test_adaptive_weight_eq8():
     past = np.linspace(x_cap + 1e-9, pole + 0.5, 50)
     assert {config.w22(x) for x in past} == {mu}
     assert dynamic.w22(pole + 0.01) == mu == NmpcConfig(constraint_penalty=mu).w22(1.0)
-    assert NmpcConfig(constraint_penalty=1e3).w22(0.1) == 1e3  # a smaller penalty caps lower
+    assert NmpcConfig(constraint_penalty=1e3, soft_price=1e2).w22(0.1) == 1e3  # a smaller penalty caps lower
     # h unset follows the balance mode; a set h stays through a change of mode
     assert config.weight_h is None and (config.eq8_h, dynamic.eq8_h) == (WEIGHT_H["static"], WEIGHT_H["dynamic"])
     assert dataclasses.replace(NmpcConfig(weight_h=70.0), balance="dynamic").eq8_h == 70.0
@@ -897,11 +904,16 @@ def test_constraint_blocks_tile_the_rows_and_name_the_most_violated(biped, state
                                         stance_ankle_x=state.stance_ankle_x)
     np.testing.assert_allclose(block["stance normal force min"],
                                (CONFIG.stance_force_min - rollout.contact_force[:, 1]) / problem.weight)
-    row = int(np.argmax(ev.constraint))
-    assert ev.constraint[row] > 0  # (perturbed: some row is violated)
-    assert next(n for n, a, b in ev.blocks if a <= row < b) == ev.most_violated()
+    soft = np.zeros(ev.constraint.size, dtype=bool) if ev.soft is None else ev.soft
+    for is_soft, named in ((False, ev.most_violated()), (True, ev.most_violated_soft())):
+        if not (soft == is_soft).any():
+            assert named == ""
+            continue
+        row = int(np.argmax(np.where(soft == is_soft, ev.constraint, -np.inf)))
+        assert ev.constraint[row] > 0 or is_soft  # (perturbed: some hard row is violated)
+        assert (next(n for n, a, b in ev.blocks if a <= row < b) if ev.constraint[row] > 0 else "") == named
     relaxed = dataclasses.replace(ev, constraint=np.minimum(ev.constraint, -1e-3))
-    assert relaxed.most_violated() == ""
+    assert relaxed.most_violated() == relaxed.most_violated_soft() == ""
 
 
 def test_a_hard_step_within_the_stopping_tolerance_is_convergence_not_elastic(biped, states, monkeypatch):
@@ -910,8 +922,8 @@ def test_a_hard_step_within_the_stopping_tolerance_is_convergence_not_elastic(bi
     converges on it instead of switching to the elastic QP; beyond the tolerance a
     negative decrease is replaced by the elastic QP's step, and only a hard QP without a
     solution sends the rest of the solve to the elastic QP."""
-    state = states["ssp_behind"]
-    solver = SqpSolver(problem_at(biped, state))
+    state = states["ssp_behind"]  # (every row hard: the hard QP's path, which soft rows skip)
+    solver = SqpSolver(problem_at(biped, state, config=dataclasses.replace(CONFIG, soft_constraints=())))
     ev = solver.problem.evaluate(solver.solve(gravity_guess(biped, state)).U)
     tolerance = solver.settings.tolerance * (1 + abs(solver.merit(ev)))
     calls = []
@@ -978,7 +990,7 @@ def test_elastic_qp_on_fewer_slacks_has_the_full_elastic_optimum(biped, states, 
     assert 0 < np.sum(ev.constraint > 0) < rows.size  # some rows violated, not all
     dU, reduced, _ = solver._solve_elastic(ev, rows)
     cfg = problem.config
-    full_qp = build_qp(ev, solver.settings, cfg.torque_limit, cfg.constraint_penalty, rows, rows)
+    full_qp = build_qp(ev, solver.settings, cfg.torque_limit, cfg.constraint_penalty, rows, rows, solver.prices(ev))
     full = qp_module.QpWorkspace(full_qp.n, full_qp.n_in, eps_abs=1e-10, max_iter=5000).solve_problem(full_qp)
     assert reduced.solved and full.solved
     assert reduced.x.size < full.x.size
@@ -1042,8 +1054,11 @@ def push_outcomes(biped, states):
             config = NmpcConfig(push_margin=margin)
             problem = HorizonProblem(biped, config)
             problem.set_state(state)
-            report = SqpSolver(problem).solve(gravity_guess(biped, state))
-            assert report.violation <= 1e-6  # rows in units of 1 % of the weight
+            solver = SqpSolver(problem)
+            report = solver.solve(gravity_guess(biped, state))
+            ev = solver.last_evaluation  # its contact rows hold (in units of 1 % of the weight)
+            contact = [ev.constraint[a:b] for n, a, b in ev.blocks if not n.startswith(("SSP ", "DSP "))]
+            assert np.concatenate(contact).max() <= 1e-6
             reasons = []
             for d in (D, -D):
                 measured = plant.measure(state, report.U[:5], np.array([d, 0, 0, 0, 0.0]))
@@ -1297,3 +1312,51 @@ def test_pass_grace_drops_constraint_7_at_the_samples_just_after_the_pass(biped,
     assert others == [n for n, _, _ in graced.blocks if n != "SSP tip_rise max"]
     for other in others:
         np.testing.assert_array_equal(block(full, other)[0], block(graced, other)[0])
+
+
+# ------------------------------------------------------------------ soft rows (C53)
+@pytest.mark.parametrize("name", ("ssp_behind", "ssp_passed", "ssp_landing"))
+def test_the_soft_rows_are_their_families_priced_at_their_price(biped, states, name):
+    """Evaluation.soft marks exactly the blocks of the families in ``soft_constraints``; the
+    merit prices them at soft_price and every other row at mu; violation() is the hard rows'
+    and soft_violation() the soft rows'; with no family soft the rows are the same, all hard."""
+    state = states[name]
+    problem = problem_at(biped, state)
+    U = gravity_guess(biped, state) + np.random.default_rng(2).normal(0.0, 20.0, problem.n_u)
+    ev = problem.evaluate(U)
+    kinds = tuple(kind for family in CONFIG.soft_constraints for kind in SOFT_CONSTRAINTS[family])
+    expected = np.zeros(ev.constraint.size, dtype=bool)
+    for block_name, start, stop in ev.blocks:
+        expected[start:stop] = block_name.split(" ", 1)[1].startswith(kinds) and block_name[:4] in ("SSP ", "DSP ")
+    assert ev.soft.any() and np.array_equal(ev.soft, expected)
+    solver = SqpSolver(problem)
+    hard, soft = ev.constraint[~ev.soft], ev.constraint[ev.soft]
+    expected_merit = (ev.cost() + CONFIG.constraint_penalty * np.maximum(hard, 0).sum()
+                      + CONFIG.soft_price * np.maximum(soft, 0).sum())
+    assert solver.merit(ev) == pytest.approx(expected_merit, rel=1e-12)
+    assert ev.violation() == max(0.0, hard.max()) and ev.soft_violation() == max(0.0, soft.max())
+    all_hard = problem_at(biped, state, config=dataclasses.replace(CONFIG, soft_constraints=())).evaluate(U)
+    assert all_hard.soft is None and np.array_equal(all_hard.constraint, ev.constraint)
+    assert all_hard.violation() == max(0.0, ev.constraint.max())
+
+
+def test_at_the_pass_no_torque_holds_constraint_7_and_the_soft_rows_keep_the_qp_feasible(biped, states):
+    """Just past the stance ankle the swing ankle still rises on its arc: at the walk's own
+    plan there, the linearised rows with constraint 7 hard have no solution in U's box (the
+    hard QP is infeasible, so every such solve went elastic). With the soft rows priced, the
+    first QP of the iteration has a solution that holds every hard row (linearised) and
+    lowers the merit model."""
+    state = states["ssp_at_pass"]
+    problem = problem_at(biped, state)
+    solver = SqpSolver(problem)
+    U = solver.solve(gravity_guess(biped, state)).U
+    ev = problem.evaluate(U)
+    all_hard = SqpSolver(problem_at(biped, state, config=dataclasses.replace(CONFIG, soft_constraints=())))
+    ev_hard = all_hard.problem.evaluate(U)
+    _, hard_solution, _ = all_hard._solve_hard(ev_hard, np.arange(ev_hard.constraint.size))
+    assert not hard_solution.solved, "constraint 7 should be out of reach just past the pass"
+    solver._elastic = False  # (as at a solve's start)
+    dU, decrease, solution = solver.qp_step(ev)
+    assert solution.solved and solver._elastic is False and decrease >= 0
+    linearised = ev.constraint + ev.constraint_jac @ dU
+    assert linearised[~ev.soft].max() <= 1e-6

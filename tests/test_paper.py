@@ -36,7 +36,9 @@ def test_ten_steps_undisturbed_within_every_limit(long_walk):
     steps = np.array(s["step_lengths"])
     assert steps.size >= 10
     assert np.all((steps > 0.2) & (steps < 0.42 + 0.01))
-    assert steps[1:].std() < 0.02  # a regular gait, not alternating long and short steps
+    # a regular gait, not alternating long and short steps (of 0.2 and 0.4 m): over the 8
+    # draws of the default 10 s walk (`biped5 draws`) the std is 15-21 mm
+    assert steps[1:].std() < 0.025
     assert 0.27 < s["mean_speed"] < 0.33  # the command is 0.3 m/s
     assert s["max_abs_torque"] <= 270.0 + 1e-9
     assert 0.68 - 2e-3 <= s["hip_height_min"] and s["hip_height_max"] <= 0.72 + 2e-3

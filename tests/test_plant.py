@@ -401,7 +401,8 @@ def test_log_save_load_round_trip(biped, tmp_path):
                           pushes=[Push(0.01, 0.01, (50.0, 0, 0, 0, 0))], recorder=recorder)
     recorder.nmpc(nmpc_time=0.0, nmpc_phase=0, nmpc_status=0, nmpc_iterations=3, nmpc_cost=1.5, nmpc_push_estimate=0.0,
                   nmpc_push_margin=100.0,
-                  nmpc_violation=0.5, nmpc_ms=12.0, nmpc_qp_solves=4, nmpc_violated_row="SSP tip_rise max")
+                  nmpc_violation=0.5, nmpc_ms=12.0, nmpc_qp_solves=4, nmpc_violated_row="DSP hip_z min",
+                  nmpc_soft_violation=0.2, nmpc_soft_row="SSP tip_rise max")
     meta = {"scenario": "round trip", "fall_time": None, "gains": [800.0, 80.0], "nested": {"dx": 0.02}}
     log = recorder.finish(meta)
     path = log.save(tmp_path / "sub" / "walk.npz")
