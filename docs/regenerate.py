@@ -213,13 +213,15 @@ DRAW_JOBS = {"draws_walk": ("default, 10 s", ()),
                                        ("--config", "docs/variants/dynamic_push_30.toml")),
              "draws_dynamic_push_back_15": ("dynamic balance, -15 N s at the torso at 1.46 s, 10 s",
                                             ("--config", "docs/variants/dynamic_push_back_15.toml")),
-             # the two onsets of the dynamic sweep where -15 N s falls, each run as long as the sweep's
-             "draws_dynamic_push_back_15_ssp1": ("dynamic balance, -15 N s at the sweep's SSP 1/3 onset (1.779 s)",
+             # the onsets of the dynamic sweep where its pushes fall, each run as long as the sweep's
+             "draws_dynamic_push_back_15_ssp1": ("dynamic balance, -15 N s at the sweep's SSP 1/3 onset (1.700 s)",
                                                  ("--config", "docs/variants/dynamic_push_back_15_ssp1.toml",
-                                                  "--duration", "3.479")),
-             "draws_dynamic_push_back_15_ssp3": ("dynamic balance, -15 N s at the sweep's SSP 3/3 onset (2.176 s)",
-                                                 ("--config", "docs/variants/dynamic_push_back_15_ssp3.toml",
-                                                  "--duration", "3.876"))}
+                                                  "--duration", "3.4")),
+             "draws_dynamic_push_back_15_ssp2": ("dynamic balance, -15 N s at the sweep's SSP 2/3 onset (1.900 s)",
+                                                 ("--config", "docs/variants/dynamic_push_back_15_ssp2.toml",
+                                                  "--duration", "3.6")),
+             "draws_dynamic_push_30_ssp1": ("dynamic balance, +30 N s at the sweep's SSP 1/3 onset (1.700 s)",
+                                            ("--config", "docs/variants/dynamic_push_30_ssp1.toml", "--duration", "3.4"))}
 
 
 def _draws(name: str, *options: str) -> Job:
@@ -775,14 +777,13 @@ def render_summary(jobs: dict) -> str:
               f"NMPC time per control step of the 20 s walk: median {walk['nmpc_ms']['median']:.1f} ms, "
               f"p99 {walk['nmpc_ms']['p99']:.0f} ms; {walk['violated_solves']} of {walk['nmpc_solves']} solves end "
               f"with a hard row violated{_most_violated(walk)}, {walk['soft_violated_solves']} with a soft row "
-              f"broken (C53){_most_violated(walk, key='soft_violated_rows')}, "
-              f"{walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
+              f"broken (C53), {walk['qp_solves_per_iteration']:.2f} QPs per SQP iteration."]
     return "\n".join(lines)
 
 
-def _most_violated(summary: dict, shown: int = 3, key: str = "violated_rows") -> str:
-    """" (most in: NAME n, ...)" from the summary's ``key`` ("" if it has none)."""
-    rows = sorted((summary.get(key) or {}).items(), key=lambda row: (-row[1], row[0]))[:shown]
+def _most_violated(summary: dict, shown: int = 3) -> str:
+    """" (most in: NAME n, ...)" from the summary's ``violated_rows`` ("" if it has none)."""
+    rows = sorted((summary.get("violated_rows") or {}).items(), key=lambda row: (-row[1], row[0]))[:shown]
     return f" (most in: {', '.join(f'`{name}` {count}' for name, count in rows)})" if rows else ""
 
 
