@@ -222,7 +222,7 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     if soft is not None:
         H[n_u:, n_u:] = ELASTIC_CURVATURE * np.eye(n_soft)
         g = np.append(g, np.full(n_soft, SLACK_PRICE) if prices is None
-                      else SLACK_PRICE / mu * prices[rows[soft]])
+                      else slack_prices(prices[rows[soft]], mu))
         slack = np.zeros((rows.size, n_soft))
         slack[soft, np.arange(n_soft)] = -1.0
         C = np.hstack((C, slack))
@@ -235,13 +235,20 @@ def build_qp(ev: Evaluation, settings: SqpSettings, torque_limit: float, mu: flo
     return QpProblem(H, g, C, np.full(u.size, -INF), u, l_box, u_box)
 
 
-def over_priced(solution: QpSolution, soft: np.ndarray, n_rows: int, price: np.ndarray | float = SLACK_PRICE) -> np.ndarray:
-    """Positions of the hard rows of an elastic QP whose multiplier exceeds a slack's price.
+def slack_prices(prices: np.ndarray, mu: float) -> np.ndarray:
+    """The rows' merit prices (``SqpSolver.prices``) as slack prices in the elastic QP, whose
+    objective is divided by mu / SLACK_PRICE: SLACK_PRICE on a hard row, less on a soft one."""
+    return SLACK_PRICE / mu * prices
+
+
+def over_priced(solution: QpSolution, soft: np.ndarray, n_rows: int, price: np.ndarray) -> np.ndarray:
+    """Positions of the hard rows of an elastic QP whose multiplier exceeds its slack's price
+    ``price`` (per row of the QP, ``slack_prices``).
 
     In the elastic QP with a slack on every row, a row's slack is zero exactly when its
-    multiplier is at most SLACK_PRICE (stationarity in s_i: SLACK_PRICE + s_i - z_i = nu_i
-    >= 0). So a solution of the QP with fewer slacks is that QP's solution iff no hard
-    row's multiplier exceeds the price (tolerance 1e-6 relative).
+    multiplier is at most its price p_i (stationarity in s_i: p_i + s_i - z_i = nu_i >= 0).
+    So a solution of the QP with fewer slacks is that QP's solution iff no hard row's
+    multiplier exceeds its price (tolerance 1e-6 relative).
     """
     hard = np.ones(n_rows, dtype=bool)
     hard[soft] = False
@@ -351,7 +358,7 @@ class SqpSolver:
         if soft_rows is None:
             soft_rows = np.flatnonzero(ev.constraint > 0)  # constraint indices, as the set grows
         prices = self.prices(ev)
-        qp_price = SLACK_PRICE / cfg.constraint_penalty * prices
+        qp_price = slack_prices(prices, cfg.constraint_penalty)
         rows = np.union1d(rows, soft_rows)
         for round_ in range(rounds):
             soft = np.arange(rows.size) if round_ == rounds - 1 else np.searchsorted(rows, soft_rows)
